@@ -1,0 +1,40 @@
+# Targets people and CI both call. Without an active virtual environment, a local .venv is
+# created and the project installed into it (editable, with the rl, bench and dev extras).
+PYTHON ?= python3
+ifdef VIRTUAL_ENV
+  VENV := $(VIRTUAL_ENV)
+else
+  VENV := .venv
+endif
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.rsis-installed
+
+.PHONY: install demo test test-slow lint bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --upgrade pip
+	$(PY) -m pip install -e '.[rl,bench,dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} MPLBACKEND=Agg $(PY) scripts/demo.py
+
+test: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} MPLBACKEND=Agg $(PY) -m pytest -q
+
+test-slow: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} MPLBACKEND=Agg $(PY) -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(PY) -m ruff check rsis_gym shields planners agents scripts tests
+	$(PY) -m mypy
+
+bench: $(STAMP)
+	$(PY) scripts/bench_env.py
+	$(PY) scripts/bench_shield.py
+
+clean:
+	rm -rf .venv results .pytest_cache build *.egg-info

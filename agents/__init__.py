@@ -1,0 +1,41 @@
+"""Human agents for rsis-gym: scripted now; replayed, interactive and learned humans plug in here.
+
+``make_human(name, **options)`` builds a registered agent; any object with ``reset(seed)`` and
+``act(obs)`` works as a human too (``bind(spec)`` is optional).
+"""
+
+from __future__ import annotations
+
+from agents.base import HumanAgent
+from agents.scripted import ApproachHuman, HandoverHuman, RandomHuman, WaypointHuman
+
+#: Registered human agents by name.
+HUMANS: dict[str, type[HumanAgent]] = {
+    "waypoints": WaypointHuman,
+    "random": RandomHuman,
+    "approach": ApproachHuman,
+    "handover": HandoverHuman,
+}
+
+
+class UnknownHumanError(KeyError):
+    """A human name that is not registered."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0])
+
+
+def make_human(name: str, **options) -> HumanAgent:
+    """The registered human agent ``name`` built with ``options``."""
+    if name not in HUMANS:
+        raise UnknownHumanError(f"unknown human {name!r}; expected one of {sorted(HUMANS)}")
+    return HUMANS[name](**options)
+
+
+def register_human(name: str, cls: type) -> None:
+    """Register a human agent class under ``name`` (for ``gym.make(..., human=name)``)."""
+    HUMANS[name] = cls
+
+
+__all__ = ["HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
+           "WaypointHuman", "make_human", "register_human"]

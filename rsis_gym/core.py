@@ -1,0 +1,362 @@
+"""The multi-agent core: robot and human as agents of one PettingZoo ``ParallelEnv`` (eq. 1–4).
+
+Each agent i has dynamics ẋ_i = f_i(x_i, u_i) (eq. 1), a behaviour u_i = B_i(π_i) (eq. 2, the
+policy outside this class) and observations y_i = h_i(x, v_i) (eq. 3). Here:
+
+* ``"robot"`` — the arm, u_R = θ̈ (normalised to [−1, 1] per joint, plus a suction command for
+  pick-and-place). It observes its joint state and the human as *perceived*
+  (:mod:`rsis_gym.perception`: exact, or noisy / delayed / dropping frames).
+* ``"human"`` — two hands driven by bounded accelerations (normalised to [−1, 1]³ per hand),
+  never faster than the speed bound, never inside the keep-out zone. It observes the true state:
+  its hands, the robot's joints and capsules, the task objects.
+
+Observation layouts (float32):
+
+=========  ===================================================================================
+agent      entries
+=========  ===================================================================================
+robot      θ (n), θ̇ (n), tool tip (3), perceived hand positions (2×3), perceived hand
+           velocities (2×3), task part (see the task's ``observation``)
+human      hand positions (2×3), hand velocities (2×3), θ (n), θ̇ (n), capsule axis end
+           points a (k×3) and b (k×3), tool tip (3), task part
+=========  ===================================================================================
+
+``human_layout`` gives the slices of the human observation by name.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from rsis_gym.perception import Perception, PerceptionConfig
+from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
+from rsis_gym.tasks import TASKS, Task
+from rsis_gym.world import HAND_NAMES, World
+
+HUMAN_REWARDS = ("cooperative", "indifferent", "adversarial")
+OPTIONS = ("control_dt", "d_min", "human_bounds", "perception", "human_reward", "max_episode_steps",
+           "render_mode", "terminate_on_collision", "render_width", "render_height", "human_substeps")
+
+
+class RSISOptionError(ValueError):
+    """An unknown or invalid option of an rsis environment."""
+
+
+class RSISActionError(ValueError):
+    """An action of the wrong shape or with NaN/inf entries."""
+
+
+@dataclass(frozen=True)
+class HumanSpec:
+    """What a human agent needs to know about the env it is bound to (see ``agents``).
+
+    Attributes:
+        task: task name.
+        bounds: the human-motion bounds the world enforces.
+        regions: (left, right) boxes for scripted waypoints.
+        control_dt: control period [s].
+        layout: slices of the human observation by name.
+        planar: hands move in the plane z = 0.
+        n_hands: number of hands.
+    """
+
+    task: str
+    bounds: HumanBounds
+    regions: tuple
+    control_dt: float
+    layout: dict[str, slice]
+    planar: bool
+    n_hands: int = len(HAND_NAMES)
+
+
+def check_options(options: dict[str, Any]) -> None:
+    """Raise :class:`RSISOptionError` for an option name rsis envs do not accept."""
+    unknown = sorted(set(options) - set(OPTIONS))
+    if unknown:
+        raise RSISOptionError(f"unknown option(s) {unknown}; expected any of {list(OPTIONS)}")
+
+
+class RSISParallelEnv(ParallelEnv):
+    """Robot and human as a PettingZoo parallel env.
+
+    Args:
+        task: ``"planar_reach"``, ``"neutral_hold"`` or ``"pick_place"``.
+        control_dt: control period t_s [s] over which actions are held (default 0.05 s).
+        d_min: minimum distance [m] for the ``violation`` info key (default per task).
+        human_bounds: :class:`HumanBounds` (or a dict of overrides of the task's defaults).
+        perception: :class:`PerceptionConfig` (or a dict) for the robot's human estimate.
+        human_reward: ``"cooperative"`` (the robot's reward), ``"indifferent"`` (0) or
+            ``"adversarial"`` (−min_distance, +10 on contact).
+        max_episode_steps: truncation length (default per task).
+        terminate_on_collision: end the episode on a robot–human contact.
+        human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+    """
+
+    metadata = {"name": "rsis_v0", "render_modes": ["rgb_array", "human"], "render_fps": 20, "is_parallelizable": True}
+
+    def __init__(self, task: str = "planar_reach", **options: Any):
+        check_options(options)
+        if task not in TASKS:
+            raise RSISOptionError(f"unknown task {task!r}; expected one of {sorted(TASKS)}")
+        self.task: Task = TASKS[task]()
+        cfg = self.task.config
+        self.task_name = task
+        control_dt = float(options.get("control_dt", 0.05))
+        if not np.isfinite(control_dt) or control_dt <= 0:
+            raise RSISOptionError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+        bounds = options.get("human_bounds") or cfg.bounds
+        if isinstance(bounds, dict):
+            bounds = replace(cfg.bounds, **bounds)
+        if not isinstance(bounds, HumanBounds):
+            raise RSISOptionError(f"human_bounds must be a HumanBounds or dict, got {type(bounds).__name__}")
+        self.d_min = float(options.get("d_min", cfg.d_min))
+        if not np.isfinite(self.d_min) or self.d_min < 0:
+            raise RSISOptionError(f"d_min must be a distance ≥ 0 in metres, got {self.d_min!r}")
+        perception = options.get("perception") or PerceptionConfig()
+        if isinstance(perception, dict):
+            perception = PerceptionConfig(**perception)
+        if not isinstance(perception, PerceptionConfig):
+            raise RSISOptionError(f"perception must be a PerceptionConfig or dict, got {type(perception).__name__}")
+        self.human_reward = options.get("human_reward", "indifferent")
+        if self.human_reward not in HUMAN_REWARDS:
+            raise RSISOptionError(f"unknown human_reward {self.human_reward!r}; expected one of {HUMAN_REWARDS}")
+        self.max_episode_steps = int(options.get("max_episode_steps", cfg.max_episode_steps))
+        self.terminate_on_collision = bool(options.get("terminate_on_collision", False))
+        self.render_mode = options.get("render_mode")
+        if self.render_mode not in (None, *self.metadata["render_modes"]):
+            raise RSISOptionError(
+                f"unknown render_mode {self.render_mode!r}; expected None or one of {self.metadata['render_modes']}"
+            )
+        self._render_size = (int(options.get("render_height", 480)), int(options.get("render_width", 640)))
+
+        self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
+                           human_substeps=int(options.get("human_substeps", 5)))
+        self.robot = self.world.robot
+        self.bounds = bounds
+        self.control_dt = self.world.control_dt
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
+        self.perception = Perception(perception, HAND_NAMES, self.world.hand_radius, bounds, self.control_dt)
+        self.action_scale = self.robot.limits.acceleration.copy()
+        self.has_suction = cfg.suction
+
+        n, k = self.robot.nq, self.robot.n_capsules
+        self.possible_agents = ["robot", "human"]
+        self.agents = list(self.possible_agents)
+        robot_obs = 2 * n + 3 + 12 + self.task.obs_size
+        names = [("hand_position", 6), ("hand_velocity", 6), ("q", n), ("dq", n), ("capsule_a", 3 * k),
+                 ("capsule_b", 3 * k), ("tcp", 3), ("task", self.task.obs_size)]
+        layout, start = {}, 0
+        for name, size in names:
+            layout[name] = slice(start, start + size)
+            start += size
+        self.human_layout = layout
+        inf = np.inf
+        self._obs_spaces = {
+            "robot": gymnasium.spaces.Box(-inf, inf, (robot_obs,), np.float32),
+            "human": gymnasium.spaces.Box(-inf, inf, (start,), np.float32),
+        }
+        self._act_spaces = {
+            "robot": gymnasium.spaces.Box(-1.0, 1.0, (n + int(self.has_suction),), np.float32),
+            "human": gymnasium.spaces.Box(-1.0, 1.0, (3 * len(HAND_NAMES),), np.float32),
+        }
+        self.human_spec = HumanSpec(task, bounds, cfg.hand_regions, self.control_dt, layout, cfg.planar)
+        self.np_random, _ = seeding.np_random(None)
+        self._estimate: HumanEstimate | None = None
+        self._steps = 0
+        self._renderer = None
+        self._viewer = None
+        self._payload = _payload_capsule(self.world) if self.has_suction else None
+
+    # --- PettingZoo API -----------------------------------------------------------------------
+    @functools.cache  # noqa: B019 - spaces are fixed per agent
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """Observation space of ``agent`` (``"robot"`` or ``"human"``)."""
+        return self._obs_spaces[_check_agent(agent)]
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """Action space of ``agent``: normalised accelerations in [−1, 1]."""
+        return self._act_spaces[_check_agent(agent)]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode; same seed, same episode."""
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        self.agents = list(self.possible_agents)
+        self.task.reset(self.world, self.np_random)
+        self._steps = 0
+        self._estimate = self.perception.reset(self.world.hands.position, self.world.hands.velocity, self.np_random)
+        info = self._info()
+        return self._observations(), {a: dict(info) for a in self.agents}
+
+    def step(self, actions: dict[str, np.ndarray]):
+        """Apply both agents' actions for one control period."""
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise RSISActionError(f"actions for {missing} missing; expected a dict with keys {self.agents}")
+        robot_action = self._check_action("robot", actions["robot"])
+        human_action = self._check_action("human", actions["human"])
+        world = self.world
+        n = self.robot.nq
+        u = robot_action[:n] * self.action_scale
+        if self.has_suction:
+            world.set_suction(robot_action[n] > 0.0)
+        world.step(u, human_action.reshape(-1, 3) * self.bounds.max_acceleration)
+        self.task.update(world)
+        self._steps += 1
+        self._estimate = self.perception.observe(world.hands.position, world.hands.velocity, self.np_random)
+        info = self._info()
+        collision = info["collision"]
+        r_robot = float(self.task.reward(world, collision))
+        if self.human_reward == "cooperative":
+            r_human = r_robot
+        elif self.human_reward == "adversarial":
+            r_human = -info["min_distance"] + (10.0 if collision else 0.0)
+        else:
+            r_human = 0.0
+        terminated = bool(self.task.terminated(world) or (self.terminate_on_collision and collision))
+        truncated = (not terminated) and self._steps >= self.max_episode_steps
+        obs = self._observations()
+        agents = list(self.agents)
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return (
+            obs,
+            {"robot": r_robot, "human": r_human},
+            {a: terminated for a in agents},
+            {a: truncated for a in agents},
+            {a: dict(info) for a in agents},
+        )
+
+    def render(self):
+        """``"rgb_array"``: an (H, W, 3) uint8 frame; ``"human"``: sync MuJoCo's passive viewer."""
+        if self.render_mode == "rgb_array":
+            import mujoco
+
+            if self._renderer is None:
+                h, w = self._render_size
+                self._renderer = mujoco.Renderer(self.world.model, height=h, width=w)
+                self._camera = _default_camera(self.task.config.planar)
+            self._renderer.update_scene(self.world.data, camera=self._camera)
+            return self._renderer.render()
+        if self.render_mode == "human":
+            import mujoco.viewer
+
+            if self._viewer is None:
+                self._viewer = mujoco.viewer.launch_passive(self.world.model, self.world.data)
+            self._viewer.sync()
+            return None
+        gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+        return None
+
+    def close(self):
+        """Release the renderer / viewer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    # --- MuJoCo inspection (Gymnasium MujocoEnv convention) ---------------------------------------
+    @property
+    def model(self):
+        """The MuJoCo ``MjModel``."""
+        return self.world.model
+
+    @property
+    def data(self):
+        """The MuJoCo ``MjData``."""
+        return self.world.data
+
+    # --- controller side ------------------------------------------------------------------------
+    def controller_view(self) -> ControllerView:
+        """What a controller may read now: joint state, perceived human, bounds, payload."""
+        return ControllerView(
+            q=self.world.q,
+            dq=self.world.dq,
+            human=self._estimate,
+            bounds=self.bounds,
+            control_dt=self.control_dt,
+            payload=self._payload if self.world.grasped else None,
+            time=self.world.time,
+        )
+
+    # --- internals ------------------------------------------------------------------------------
+    def _check_action(self, agent: str, action) -> np.ndarray:
+        space = self._act_spaces[agent]
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != space.shape:
+            raise RSISActionError(f"{agent} action must have shape {space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise RSISActionError(f"{agent} action contains NaN or inf: {a}")
+        return np.clip(a, -1.0, 1.0)  # out-of-range entries saturate (documented)
+
+    def _info(self) -> dict:
+        world = self.world
+        d = world.min_distance()
+        info = {
+            "min_distance": d,
+            "collision": bool(world.collision),
+            "violation": bool(d < self.d_min),
+            "is_success": bool(self.task.success(world)),
+        }
+        info.update(self.task.info(world))
+        return info
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        world, est = self.world, self._estimate
+        q, dq, tcp = world.q, world.dq, world.tcp
+        task_obs = self.task.observation(world, est)
+        robot = np.concatenate([q, dq, tcp, est.position.ravel(), est.velocity.ravel(), task_obs])
+        a, b = world.capsule_segments()
+        human = np.concatenate([
+            world.hands.position.ravel(), world.hands.velocity.ravel(), q, dq, a.ravel(), b.ravel(), tcp, task_obs,
+        ])
+        return {"robot": robot.astype(np.float32), "human": human.astype(np.float32)}
+
+
+def _check_agent(agent: str) -> str:
+    if agent not in ("robot", "human"):
+        raise KeyError(f"unknown agent {agent!r}; expected 'robot' or 'human'")
+    return agent
+
+
+def _payload_capsule(world: World) -> Payload:
+    """The workpiece wrapped in a capsule fixed to the last joint (paper Section VII-B)."""
+    from rsis_gym.tasks.pick_place import HALF
+
+    robot = world.robot
+    m = world.model
+    site = m.site("robot/tcp").id
+    # Tool tip in the last joint's frame; the workpiece hangs below it along the tool axis.
+    tip = m.site_pos[site].copy()
+    axis = tip / np.linalg.norm(tip)
+    return Payload(
+        joint=robot.nq, a=tip + axis * HALF * 0.5, b=tip + axis * 1.5 * HALF, radius=float(np.sqrt(2) * HALF)
+    )
+
+
+def _default_camera(planar: bool):
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    if planar:
+        cam.lookat[:] = (0.8, 0.0, 0.0)
+        cam.distance, cam.azimuth, cam.elevation = 4.5, 90.0, -89.0
+    else:
+        cam.lookat[:] = (0.5, 0.0, 0.35)
+        cam.distance, cam.azimuth, cam.elevation = 2.4, 150.0, -25.0
+    return cam

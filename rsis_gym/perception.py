@@ -1,0 +1,107 @@
+"""Perception model: the robot's estimate of the human (the paper's measurement eq. 3, y = h(x, v)).
+
+Exact by default. Noise, delay and dropout make the estimate imperfect so controllers can be
+tested under realistic sensing; the estimate carries an ``uncertainty`` radius that bounds the
+error a shield must cover (Section IV-A, Γ_H):
+
+* Gaussian position noise with standard deviation ``noise_std`` [m] contributes
+  ``noise_bound_sigmas · noise_std`` (default 4σ, violated with probability < 1e-4 per axis);
+* a delay of ``delay_steps`` control periods contributes ``max_speed · delay_steps · dt``;
+* on dropout (probability ``dropout``) the last estimate is extrapolated at constant velocity and
+  its uncertainty grows by ``max_speed · dt`` per missed frame.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rsis_gym.state import HumanBounds, HumanEstimate
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Settings of :class:`Perception`.
+
+    Attributes:
+        noise_std: position noise standard deviation [m].
+        velocity_noise_std: velocity noise standard deviation [m/s].
+        delay_steps: measurement delay in control periods.
+        dropout: probability that a frame is lost.
+        noise_bound_sigmas: how many σ the reported uncertainty covers.
+    """
+
+    noise_std: float = 0.0
+    velocity_noise_std: float = 0.0
+    delay_steps: int = 0
+    dropout: float = 0.0
+    noise_bound_sigmas: float = 4.0
+
+    def __post_init__(self):
+        for name in ("noise_std", "velocity_noise_std", "noise_bound_sigmas"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"perception {name} must be a finite number ≥ 0, got {value!r}")
+        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
+            raise ValueError(f"perception delay_steps must be an integer ≥ 0, got {self.delay_steps!r}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"perception dropout must be in [0, 1), got {self.dropout!r}")
+
+    @property
+    def exact(self) -> bool:
+        """True when the estimate equals the true state."""
+        return self.noise_std == 0 and self.velocity_noise_std == 0 and self.delay_steps == 0 and self.dropout == 0
+
+
+class Perception:
+    """Turns the true hand states into the robot's :class:`HumanEstimate`."""
+
+    def __init__(self, config: PerceptionConfig, names: tuple[str, ...], radius: np.ndarray,
+                 bounds: HumanBounds, dt: float):
+        self.config = config
+        self.names = names
+        self.radius = np.asarray(radius, dtype=float)
+        self.bounds = bounds
+        self.dt = dt
+        n = len(names)
+        self._zero = np.zeros(n)
+        self._static = config.noise_bound_sigmas * config.noise_std * np.sqrt(3.0) + (
+            bounds.max_speed * config.delay_steps * dt
+        )
+        self._buffer: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=config.delay_steps + 1)
+        self._last: HumanEstimate | None = None
+
+    def reset(self, position: np.ndarray, velocity: np.ndarray, rng: np.random.Generator) -> HumanEstimate:
+        """Start a new episode at the given true state."""
+        self._buffer.clear()
+        self._last = None
+        return self.observe(position, velocity, rng)
+
+    def observe(self, position: np.ndarray, velocity: np.ndarray, rng: np.random.Generator) -> HumanEstimate:
+        """One control period's estimate of the true hand ``position`` / ``velocity`` (n, 3)."""
+        cfg = self.config
+        if cfg.exact:
+            est = HumanEstimate(self.names, position.copy(), velocity.copy(), self.radius, self._zero)
+            self._last = est
+            return est
+        self._buffer.append((position.copy(), velocity.copy()))
+        if self._last is not None and cfg.dropout > 0 and rng.random() < cfg.dropout:
+            last = self._last
+            est = HumanEstimate(
+                self.names,
+                last.position + last.velocity * self.dt,
+                last.velocity,
+                self.radius,
+                last.uncertainty + self.bounds.max_speed * self.dt,
+            )
+        else:
+            p, v = self._buffer[0]
+            if cfg.noise_std > 0:
+                p = p + rng.normal(0.0, cfg.noise_std, size=p.shape)
+            if cfg.velocity_noise_std > 0:
+                v = v + rng.normal(0.0, cfg.velocity_noise_std, size=v.shape)
+            est = HumanEstimate(self.names, p, v, self.radius, self._zero + self._static)
+        self._last = est
+        return est

@@ -1,0 +1,89 @@
+"""What every task provides to the multi-agent core."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rsis_gym.state import HumanBounds, HumanEstimate
+from rsis_gym.world import World
+
+
+@dataclass(frozen=True)
+class HandRegion:
+    """Axis-aligned box in which a scripted human places a hand's waypoints [m]."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """A uniformly random point of the box."""
+        return rng.uniform(self.low, self.high)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Fixed facts of a task: its scene, robot and defaults.
+
+    Attributes:
+        scene: MJCF scene under ``rsis_gym/assets``.
+        robot: robot name.
+        bounds: default human-motion bounds.
+        d_min: default minimum distance [m] (paper eq. 8).
+        max_episode_steps: default episode length in control periods.
+        hand_regions: where each hand's scripted waypoints are sampled (left, right).
+        planar: hands move in the plane z = 0.
+        suction: the robot action carries a suction command.
+    """
+
+    scene: str
+    robot: str
+    bounds: HumanBounds
+    d_min: float
+    max_episode_steps: int
+    hand_regions: tuple[HandRegion, HandRegion]
+    planar: bool = False
+    suction: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+class Task:
+    """A task: initial state, task observation, robot reward, success and termination.
+
+    Subclasses set ``name`` and ``config`` and implement the hooks below. The human reward is
+    chosen by the core (cooperative = the robot's reward, indifferent = 0, adversarial = seek
+    contact) and does not live here.
+    """
+
+    name: str = ""
+    config: TaskConfig
+    #: Length of :meth:`observation`.
+    obs_size: int = 0
+
+    def reset(self, world: World, rng: np.random.Generator) -> None:
+        """Sample the initial state and put ``world`` there."""
+        raise NotImplementedError
+
+    def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
+        """Task part of the robot observation (uses the *perceived* human)."""
+        raise NotImplementedError
+
+    def update(self, world: World) -> None:
+        """Advance task-internal state (e.g. the pick-and-place phase) after a physics step."""
+
+    def reward(self, world: World, collision: bool) -> float:
+        """Robot reward of the last step."""
+        raise NotImplementedError
+
+    def success(self, world: World) -> bool:
+        """``is_success``: the task is accomplished in the current state."""
+        raise NotImplementedError
+
+    def terminated(self, world: World) -> bool:
+        """Whether the episode ends (default: on success)."""
+        return self.success(world)
+
+    def info(self, world: World) -> dict:
+        """Task-specific info keys (e.g. ``phase``)."""
+        return {}

@@ -1,0 +1,66 @@
+"""Planar reach: the paper's human–robot co-operation example (Fig. 3, eq. 7–8).
+
+The planar 2-link arm brings its end point to the human's left hand (who receives a workpiece)
+while avoiding the right hand: cost ‖θ − D(p_l)‖² + ‖u‖² (eq. 7), safe set
+min_{p ∈ C(θ)} ‖p_r − p‖ ≥ d_min (eq. 8).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rsis_gym.state import HumanBounds, HumanEstimate
+from rsis_gym.tasks.base import HandRegion, Task, TaskConfig
+from rsis_gym.world import World
+
+#: Reach tolerance: success when the end point is this close to the left hand's surface [m].
+REACH_TOLERANCE = 0.05
+
+
+class PlanarReach(Task):
+    """Reach the left hand with the planar arm's end point, avoid the right hand."""
+
+    name = "planar_reach"
+    config = TaskConfig(
+        scene="planar_reach.xml",
+        robot="planar2link",
+        bounds=HumanBounds(
+            max_speed=1.0,
+            max_acceleration=4.0,
+            keep_out_radius=0.6,
+            workspace_low=(-0.4, -2.4, -0.1),
+            workspace_high=(2.4, 2.4, 0.1),
+        ),
+        d_min=0.1,
+        max_episode_steps=200,
+        hand_regions=(
+            HandRegion((0.9, 0.6, 0.0), (1.7, 1.4, 0.0)),
+            HandRegion((0.9, -1.4, 0.0), (1.8, 0.2, 0.0)),
+        ),
+        planar=True,
+    )
+    obs_size = 3 + 1  # end point → left hand vector (3), its distance
+
+    def reset(self, world: World, rng: np.random.Generator) -> None:
+        """Arm at rest at a random configuration, hands at random points of their regions."""
+        lim = world.robot.limits
+        q = rng.uniform(0.5 * lim.lower, 0.5 * lim.upper)
+        hands = np.array([r.sample(rng) for r in self.config.hand_regions])
+        world.reset(q, hands)
+
+    def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
+        """Vector from end point to the (perceived) left hand and its length."""
+        rel = human.position[0] - world.tcp
+        return np.append(rel, np.linalg.norm(rel))
+
+    def _reach_distance(self, world: World) -> float:
+        return float(np.linalg.norm(world.hands.position[0] - world.tcp) - world.hand_radius[0])
+
+    def reward(self, world: World, collision: bool) -> float:
+        """−distance to the left hand, +1 when within tolerance, −10 on contact."""
+        dist = self._reach_distance(world)
+        return -dist + (1.0 if dist < REACH_TOLERANCE else 0.0) - (10.0 if collision else 0.0)
+
+    def success(self, world: World) -> bool:
+        """End point within :data:`REACH_TOLERANCE` of the left hand's surface."""
+        return self._reach_distance(world) < REACH_TOLERANCE

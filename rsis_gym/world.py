@@ -1,0 +1,282 @@
+"""The simulated world: MuJoCo model and data, robot dynamics, human hands, suction, contacts.
+
+Robot input is joint acceleration, u = θ̈ (paper Section III-B, ẋ_R = f + g u). Each control
+period the world realises it with real MuJoCo dynamics:
+
+* a feed-forward torque τ = M(θ) u + bias (and the load of a carried workpiece) from
+  ``mj_inverse`` at the start of the period, applied through ``qfrc_applied``;
+* plus a stiff velocity servo whose reference velocity integrates u inside MuJoCo (an
+  ``integrator`` actuator state reset to θ̇ every period), which removes the drift of the held
+  torque as the configuration changes over the period.
+
+So the realised acceleration is u up to contacts (e.g. a hand pushing the arm) and joint-range
+limits, which stay physical. Human hands are mocap bodies moved by :class:`HandDynamics`; their
+poses are refreshed ``human_substeps`` times per control period. The world measures contacts
+itself (``collision``: any robot-geom/human-geom contact after any physics chunk) and distances
+from geom poses (robot capsules vs hand spheres, radii subtracted).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from rsis_gym.geometry import capsule_sphere_distance
+from rsis_gym.human import HandDynamics
+from rsis_gym.robot import ASSETS, RobotModel
+from rsis_gym.state import HumanBounds
+
+HAND_NAMES = ("human/left_hand", "human/right_hand")
+
+#: Where the left hand holds the target box, relative to the hand centre [m].
+TARGET_OFFSET = np.array([-0.17, 0.0, -0.07])
+
+#: Gain [N·m·s/rad per unit joint inertia] of the velocity servo that tracks ∫u dt.
+SERVO_GAIN = 200.0
+
+
+class World:
+    """MuJoCo model/data of one scene plus the robot model the controller uses.
+
+    Args:
+        scene: MJCF scene file name under ``rsis_gym/assets`` (or a path).
+        robot: name of the robot (its MJCF is included by the scene).
+        bounds: human-motion bounds the hands obey.
+        control_dt: control period [s]; a multiple of the physics timestep.
+        human_substeps: how many times per control period hand poses are refreshed and contacts
+            checked.
+        planar: hands move in the robot's plane z = 0.
+    """
+
+    def __init__(self, scene: str | Path, robot: str, bounds: HumanBounds, control_dt: float,
+                 human_substeps: int = 5, planar: bool = False):
+        path = Path(scene)
+        if not path.is_absolute():
+            path = ASSETS / path
+        spec = mujoco.MjSpec.from_file(str(path))
+        self.robot = RobotModel.load(robot)
+        self._add_servos(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        timestep = m.opt.timestep
+        n_sub = round(control_dt / timestep)
+        if n_sub < 1 or abs(n_sub * timestep - control_dt) > 1e-9:
+            raise ValueError(
+                f"control_dt must be a positive multiple of the physics timestep {timestep} s, got {control_dt}"
+            )
+        self.control_dt = float(control_dt)
+        self._servo_ff = timestep * self._servo_gain
+        self.n_substeps = n_sub
+        chunks = max(1, min(int(human_substeps), n_sub))
+        while n_sub % chunks:
+            chunks -= 1
+        self._chunks = chunks
+        self._chunk_steps = n_sub // chunks
+        # Robot joints: same names in MuJoCo and Pinocchio.
+        nq = self.robot.nq
+        self._qadr = np.array([m.joint(n).qposadr[0] for n in self.robot.joint_names])
+        self._dadr = np.array([m.joint(n).dofadr[0] for n in self.robot.joint_names])
+        if not (np.all(np.diff(self._qadr) == 1) and np.all(np.diff(self._dadr) == 1)):
+            raise ValueError("robot joints must be contiguous in the scene's qpos/qvel")
+        self._qs = slice(int(self._qadr[0]), int(self._qadr[0]) + nq)
+        self._ds = slice(int(self._dadr[0]), int(self._dadr[0]) + nq)
+        self._act = slice(0, nq)  # the servos are the scene's first actuators
+        # Geoms by prefix (DESIGN.md naming).
+        names = [m.geom(i).name for i in range(m.ngeom)]
+        self.robot_geoms = np.array([i for i, n in enumerate(names) if n.startswith("robot/")])
+        self.human_geoms = np.array([i for i, n in enumerate(names) if n.startswith("human/")])
+        kind = np.zeros(m.ngeom, dtype=np.int8)
+        kind[self.robot_geoms] = 1
+        kind[self.human_geoms] = 2
+        self._geom_kind = kind
+        # Capsules (distance measurement) and hands.
+        caps = [m.geom(n).id for n in self.robot.capsule_names]
+        self._cap_ids = np.array(caps)
+        self._cap_half = m.geom_size[caps, 1].copy()
+        self._cap_radius = m.geom_size[caps, 0].copy()
+        self.hand_bodies = np.array([m.body(n).id for n in HAND_NAMES])
+        self._mocap = m.body_mocapid[self.hand_bodies]
+        self._hand_geoms = np.array([m.geom(n).id for n in HAND_NAMES])
+        self.hand_radius = m.geom_size[self._hand_geoms, 0].copy()
+        self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None)
+        self.bounds = bounds
+        # Optional task objects.
+        self.workpiece = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "workpiece")
+        self.target = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "target")
+        self.suction = _maybe_id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "suction")
+        carrier = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "target_carrier")
+        self._carrier = int(m.body_mocapid[carrier]) if carrier >= 0 else -1
+        self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
+        if self._tcp < 0:
+            self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/ee")
+        self._vec = np.zeros(m.nv)
+        self._res = np.zeros(m.nv)
+        self.collision = False
+        self.time = 0.0
+
+    def _add_servos(self, spec: mujoco.MjSpec) -> None:
+        """Velocity servos on the robot joints tracking an integrated acceleration command."""
+        mj = mujoco.MjModel.from_xml_path(str(self.robot.path))
+        d = mujoco.MjData(mj)
+        mujoco.mj_setConst(mj, d)
+        # Per-joint gain scaled by the joint's inertia at qpos0, so every joint tracks alike.
+        mujoco.mj_forward(mj, d)
+        full = np.zeros((mj.nv, mj.nv))
+        mujoco.mj_fullM(mj, d, full)
+        diag = np.diag(full)
+        self._servo_gain = SERVO_GAIN * diag
+        for name, inertia in zip(self.robot.joint_names, diag):
+            spec.add_actuator(
+                name=f"robot/servo/{name}",
+                target=name,
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR,
+                gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                gainprm=[SERVO_GAIN * inertia] + [0.0] * 9,
+                biasprm=[0.0, 0.0, -SERVO_GAIN * inertia] + [0.0] * 7,
+                actlimited=False,
+            )
+
+    # ----------------------------------------------------------------------------------------
+    # State
+    @property
+    def q(self) -> np.ndarray:
+        """Robot joint positions [rad] (copy)."""
+        return self.data.qpos[self._qs].copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Robot joint velocities [rad/s] (copy)."""
+        return self.data.qvel[self._ds].copy()
+
+    @property
+    def tcp(self) -> np.ndarray:
+        """Tool centre point (or end point) position [m]."""
+        return self.data.site_xpos[self._tcp].copy()
+
+    @property
+    def grasped(self) -> bool:
+        """True while the suction weld holds the workpiece."""
+        return self.suction >= 0 and bool(self.data.eq_active[self.suction])
+
+    def reset(self, q: np.ndarray, hand_position: np.ndarray, workpiece: np.ndarray | None = None) -> None:
+        """Put the robot at rest at ``q``, the hands at ``hand_position`` and place objects."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._qs] = q
+        if self.workpiece >= 0 and workpiece is not None:
+            jnt = m.body_jntadr[self.workpiece]
+            adr = m.jnt_qposadr[jnt]
+            d.qpos[adr : adr + 3] = workpiece
+            d.qpos[adr + 3 : adr + 7] = (1.0, 0.0, 0.0, 0.0)
+        if self.suction >= 0:
+            d.eq_active[self.suction] = 0
+        self.hands.reset(hand_position)
+        self._place_hands()
+        mujoco.mj_forward(m, d)
+        self.collision = self._robot_human_contact()
+        self.time = 0.0
+
+    # ----------------------------------------------------------------------------------------
+    # Dynamics
+    def step(self, u: np.ndarray, hand_acceleration: np.ndarray) -> None:
+        """Advance one control period with joint accelerations ``u`` and hand accelerations."""
+        m, d = self.model, self.data
+        # Feed-forward τ = M(θ) u + bias(θ, θ̇) (free-space computed torque; constraints such as
+        # joint limits, contacts and the suction weld act on top of it, and the servo absorbs
+        # the payload). M and bias are those MuJoCo computed during the last physics step.
+        # The implicit integrator treats the servo's damping K_v as (M + h K_v) θ̈: add h K_v u.
+        vec = self._vec
+        vec[self._ds] = u
+        mujoco.mj_mulM(m, d, self._res, vec)
+        d.qfrc_applied[self._ds] = self._res[self._ds] + d.qfrc_bias[self._ds] + self._servo_ff * u
+        d.act[self._act] = d.qvel[self._ds]
+        d.ctrl[self._act] = u
+        collision = False
+        p0 = self.hands.position
+        self.hands.step(hand_acceleration, self.control_dt)
+        p1 = self.hands.position
+        for k in range(1, self._chunks + 1):
+            # Hand poses along the period's chord (exact at the period's end).
+            self._place_hands(p0 + (k / self._chunks) * (p1 - p0))
+            mujoco.mj_step(m, d, self._chunk_steps)
+            if d.ncon and not collision:
+                collision = self._robot_human_contact()
+        self.collision = collision
+        self.time += self.control_dt
+
+    def _place_hands(self, position: np.ndarray | None = None) -> None:
+        d = self.data
+        p = self.hands.position if position is None else position
+        d.mocap_pos[self._mocap] = p
+        if self._carrier >= 0:
+            d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
+
+    def _robot_human_contact(self) -> bool:
+        d = self.data
+        if d.ncon == 0:
+            return False
+        kinds = self._geom_kind[d.contact.geom[: d.ncon]]
+        return bool(np.any((kinds[:, 0] | kinds[:, 1]) == 3))
+
+    def set_suction(self, on: bool, grasp_distance: float = 0.02) -> None:
+        """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""
+        if self.suction < 0:
+            return
+        d, m = self.data, self.model
+        if not on:
+            d.eq_active[self.suction] = 0
+            return
+        if d.eq_active[self.suction]:
+            return
+        top = self.workpiece_top()
+        if np.linalg.norm(self.tcp - top) <= grasp_distance:
+            # Weld at the current relative pose: pose of the workpiece in body1's frame.
+            b1 = m.eq_obj1id[self.suction]
+            b2 = m.eq_obj2id[self.suction]
+            r1 = d.xmat[b1].reshape(3, 3)
+            rel_pos = r1.T @ (d.xpos[b2] - d.xpos[b1])
+            q1inv = np.zeros(4)
+            mujoco.mju_negQuat(q1inv, d.xquat[b1])
+            rel_quat = np.zeros(4)
+            mujoco.mju_mulQuat(rel_quat, q1inv, d.xquat[b2])
+            m.eq_data[self.suction, 3:6] = rel_pos
+            m.eq_data[self.suction, 6:10] = rel_quat
+            d.eq_active[self.suction] = 1
+
+    def workpiece_top(self) -> np.ndarray:
+        """Centre of the workpiece's top face [m]."""
+        geom = self.model.body_geomadr[self.workpiece]
+        half = self.model.geom_size[geom, 2]
+        return self.data.geom_xpos[geom] + self.data.geom_xmat[geom].reshape(3, 3)[:, 2] * half
+
+    # ----------------------------------------------------------------------------------------
+    # Measurements
+    def capsule_segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame axis end points ``(a, b)`` of the robot capsules from MuJoCo geom poses."""
+        d = self.data
+        c = d.geom_xpos[self._cap_ids]
+        z = d.geom_xmat[self._cap_ids][:, [2, 5, 8]]  # each rotation's third column (capsule axis)
+        off = z * self._cap_half[:, None]
+        return c - off, c + off
+
+    def hand_distances(self) -> np.ndarray:
+        """Signed surface distance [m] of every (capsule, hand) pair, shape ``(n_capsules, n_hands)``."""
+        a, b = self.capsule_segments()
+        p = self.data.mocap_pos[self._mocap]
+        dist, _ = capsule_sphere_distance(
+            a[:, None], b[:, None], self._cap_radius[:, None], p[None], self.hand_radius[None]
+        )
+        return dist
+
+    def min_distance(self) -> float:
+        """``min_distance`` info key: robot capsules vs human geometry, radii subtracted [m]."""
+        return float(self.hand_distances().min())
+
+
+def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    return mujoco.mj_name2id(m, kind, name)

@@ -1,0 +1,6 @@
+"""Test-wide settings: headless rendering, non-interactive plots."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MPLBACKEND", "Agg")
