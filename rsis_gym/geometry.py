@@ -3,8 +3,9 @@
 Capsules are segments ``[a, b]`` swept by a radius; spheres are points swept by a radius. All
 functions broadcast over leading axes, so one call handles every robot-capsule / human-part
 pair of a control step (the paper's ``d = ‖c − p_r‖``, Section IV-D, with ``c`` the closest point
-on the robot). Measured against ``coal`` for the pair counts of this project (≤ 7 capsules ×
-2 hands) a single NumPy call is faster than per-pair library calls: see ``scripts/bench_env.py``.
+on the robot). ``scripts/bench_distance.py`` times them against per-pair ``coal`` and MuJoCo
+``mj_geomDistance`` calls for the pair counts of this project (7 capsules × 2 hands, 7 × 7
+capsules). Needs NumPy ≥ 2.0 (``np.vecdot``).
 """
 
 from __future__ import annotations
@@ -40,49 +41,54 @@ class SegmentSegment(NamedTuple):
     closest2: np.ndarray
 
 
+def _clip01(x: np.ndarray) -> np.ndarray:
+    # np.minimum/np.maximum: ~2× faster than np.clip on small arrays.
+    return np.minimum(np.maximum(x, 0.0), 1.0)
+
+
 def segment_point(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> SegmentPoint:
-    """Closest point on segment ``[a, b]`` to ``p`` (arrays ``(..., 3)``, broadcast)."""
+    """Closest point on segment ``[a, b]`` to ``p`` (arrays ``(..., 3)``, broadcast).
+
+    A zero-length segment (``a = b``) gives ``t = 0`` and ``c = a``.
+    """
     ab = b - a
-    denom = np.einsum("...i,...i->...", ab, ab)
-    t = np.einsum("...i,...i->...", p - a, ab) / np.maximum(denom, _EPS)
-    t = np.clip(t, 0.0, 1.0)
+    t = _clip01(np.vecdot(p - a, ab) / np.maximum(np.vecdot(ab, ab), _EPS))
     c = a + t[..., None] * ab
-    return SegmentPoint(np.linalg.norm(c - p, axis=-1), t, c)
+    d = c - p
+    return SegmentPoint(np.sqrt(np.vecdot(d, d)), t, c)
 
 
-def segment_segment(
-    a1: np.ndarray, b1: np.ndarray, a2: np.ndarray, b2: np.ndarray
-) -> SegmentSegment:
-    """Closest points between segments ``[a1, b1]`` and ``[a2, b2]`` (arrays ``(..., 3)``).
+def segment_segment(a1: np.ndarray, b1: np.ndarray, a2: np.ndarray, b2: np.ndarray) -> SegmentSegment:
+    """Closest points between segments ``[a1, b1]`` and ``[a2, b2]`` (arrays ``(..., 3)``, broadcast).
 
-    Handles degenerate (zero-length) and parallel segments. For parallel segments the witness
-    pair is one of the (non-unique) closest pairs.
+    Handles degenerate (zero-length) and parallel segments (Ericson, *Real-Time Collision
+    Detection*, 5.1.9). For parallel segments the witness pair is one of the (non-unique) closest
+    pairs; a zero-length segment gets ``s = 0`` (or ``t = 0``).
     """
     d1 = b1 - a1
     d2 = b2 - a2
     r = a1 - a2
-    aa = np.einsum("...i,...i->...", d1, d1)
-    ee = np.einsum("...i,...i->...", d2, d2)
-    ff = np.einsum("...i,...i->...", d2, r)
-    cc = np.einsum("...i,...i->...", d1, r)
-    bb = np.einsum("...i,...i->...", d1, d2)
+    aa = np.vecdot(d1, d1)
+    ee = np.vecdot(d2, d2)
+    ff = np.vecdot(d2, r)
+    cc = np.vecdot(d1, r)
+    bb = np.vecdot(d1, d2)
     denom = aa * ee - bb * bb
-    safe_aa = np.maximum(aa, _EPS)
-    safe_ee = np.maximum(ee, _EPS)
+    point1 = aa <= _EPS
+    point2 = ee <= _EPS
     # Unconstrained s on the infinite lines; parallel (or degenerate) lines pick s = 0.
     general = denom > _EPS * np.maximum(aa * ee, _EPS)
-    s = np.where(general, (bb * ff - cc * ee) / np.where(general, denom, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    t = np.where(ee <= _EPS, 0.0, (bb * s + ff) / safe_ee)
+    s = _clip01(np.where(general, bb * ff - cc * ee, 0.0) / np.where(general, denom, 1.0))
+    t = np.where(point2, 0.0, (bb * s + ff) / np.maximum(ee, _EPS))
     # Where t leaves [0, 1] (or segment 2 is a point), clamp t and re-minimise over s.
-    t_clamped = np.clip(t, 0.0, 1.0)
-    redo = (t != t_clamped) | (ee <= _EPS)
-    s = np.where(redo, np.clip((bb * t_clamped - cc) / safe_aa, 0.0, 1.0), s)
-    s = np.where(aa <= _EPS, 0.0, s)
-    t = t_clamped
+    t_clamped = _clip01(t)
+    redo = (t != t_clamped) | point2
+    s = np.where(redo, _clip01((bb * t_clamped - cc) / np.maximum(aa, _EPS)), s)
+    s = np.where(point1, 0.0, s)
     c1 = a1 + s[..., None] * d1
-    c2 = a2 + t[..., None] * d2
-    return SegmentSegment(np.linalg.norm(c1 - c2, axis=-1), s, t, c1, c2)
+    c2 = a2 + t_clamped[..., None] * d2
+    d = c1 - c2
+    return SegmentSegment(np.sqrt(np.vecdot(d, d)), s, t_clamped, c1, c2)
 
 
 def capsule_sphere_distance(

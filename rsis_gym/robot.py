@@ -154,7 +154,7 @@ class RobotModel:
     Example:
         >>> robot = RobotModel.load("planar2link")
         >>> kin = robot.kinematics(robot.neutral, np.zeros(robot.nq))
-        >>> kin.capsules.b[-1]  # end point of link 2
+        >>> kin.capsules.b[-1].round(9)  # end point of link 2
         array([2., 0., 0.])
     """
 
@@ -251,7 +251,6 @@ class RobotModel:
         pin.framesForwardKinematics(self.pin_model, self._data, self._check_joint_vector(q, "q"))
         return self._data.oMf[fid].translation.copy()
 
-
     def _check_joint_vector(self, x: np.ndarray, name: str) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if x.shape != (self.nq,):
@@ -269,7 +268,11 @@ class RobotModel:
         if key is not None and key == self._payload_key:
             return self._payload_table
         joint = payload.joint
-        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or not 0 <= joint < self.pin_model.njoints:
+        if (
+            isinstance(joint, bool)
+            or not isinstance(joint, (int, np.integer))
+            or not 0 <= joint < self.pin_model.njoints
+        ):
             raise RobotModelError(
                 f"Payload.joint must be a Pinocchio joint index in [0, {self.pin_model.njoints - 1}], got {joint!r}"
             )

@@ -75,6 +75,7 @@ class World:
             chunks -= 1
         self._chunks = chunks
         self._chunk_steps = n_sub // chunks
+        self._fractions = (np.arange(1, chunks + 1) / chunks)[:, None, None]
         # Robot joints: same names in MuJoCo and Pinocchio.
         nq = self.robot.nq
         self._qadr = np.array([m.joint(n).qposadr[0] for n in self.robot.joint_names])
@@ -92,6 +93,8 @@ class World:
         kind[self.robot_geoms] = 1
         kind[self.human_geoms] = 2
         self._geom_kind = kind
+        # _robot_human[g1 * ngeom + g2]: the pair is a robot geom and a human geom.
+        self._robot_human = ((kind[:, None] | kind[None, :]) == 3).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         self._cap_ids = np.array(caps)
@@ -99,6 +102,9 @@ class World:
         self._cap_radius = m.geom_size[caps, 0].copy()
         self.hand_bodies = np.array([m.body(n).id for n in HAND_NAMES])
         self._mocap = m.body_mocapid[self.hand_bodies]
+        if np.any(np.diff(self._mocap) != 1):
+            raise ValueError("hand mocap bodies must be consecutive in the scene")
+        self._mocap_slice = slice(int(self._mocap[0]), int(self._mocap[-1]) + 1)
         self._hand_geoms = np.array([m.geom(n).id for n in HAND_NAMES])
         self.hand_radius = m.geom_size[self._hand_geoms, 0].copy()
         self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None)
@@ -112,6 +118,7 @@ class World:
         self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
         if self._tcp < 0:
             self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/ee")
+        self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self.collision = False
@@ -180,6 +187,7 @@ class World:
         mujoco.mj_forward(m, d)
         self.collision = self._robot_human_contact()
         self.time = 0.0
+        self._measured = None
 
     # ----------------------------------------------------------------------------------------
     # Dynamics
@@ -199,20 +207,21 @@ class World:
         collision = False
         p0 = self.hands.position
         self.hands.step(hand_acceleration, self.control_dt)
-        p1 = self.hands.position
-        for k in range(1, self._chunks + 1):
-            # Hand poses along the period's chord (exact at the period's end).
-            self._place_hands(p0 + (k / self._chunks) * (p1 - p0))
+        # Hand poses along the period's chord, exact at the period's end.
+        poses = p0 + self._fractions * (self.hands.position - p0)
+        for pose in poses:
+            self._place_hands(pose)
             mujoco.mj_step(m, d, self._chunk_steps)
             if d.ncon and not collision:
                 collision = self._robot_human_contact()
         self.collision = collision
         self.time += self.control_dt
+        self._measured = None
 
     def _place_hands(self, position: np.ndarray | None = None) -> None:
         d = self.data
         p = self.hands.position if position is None else position
-        d.mocap_pos[self._mocap] = p
+        d.mocap_pos[self._mocap_slice] = p
         if self._carrier >= 0:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
 
@@ -220,8 +229,8 @@ class World:
         d = self.data
         if d.ncon == 0:
             return False
-        kinds = self._geom_kind[d.contact.geom[: d.ncon]]
-        return bool(np.any((kinds[:, 0] | kinds[:, 1]) == 3))
+        geom = d.contact.geom[: d.ncon]
+        return bool(self._robot_human[geom[:, 0] * self.model.ngeom + geom[:, 1]].any())
 
     def set_suction(self, on: bool, grasp_distance: float = 0.02) -> None:
         """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""
@@ -256,26 +265,33 @@ class World:
 
     # ----------------------------------------------------------------------------------------
     # Measurements
+    def _measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Capsule segments and hand distances of the current state (computed once per step)."""
+        if self._measured is None:
+            d = self.data
+            c = d.geom_xpos[self._cap_ids]
+            z = d.geom_xmat[self._cap_ids][:, [2, 5, 8]]  # each rotation's third column (capsule axis)
+            off = z * self._cap_half[:, None]
+            a, b = c - off, c + off
+            dist, _ = capsule_sphere_distance(
+                a[:, None], b[:, None], self._cap_radius[:, None], d.mocap_pos[self._mocap_slice][None],
+                self.hand_radius[None],
+            )
+            self._measured = (a, b, dist)
+        return self._measured
+
     def capsule_segments(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame axis end points ``(a, b)`` of the robot capsules from MuJoCo geom poses."""
-        d = self.data
-        c = d.geom_xpos[self._cap_ids]
-        z = d.geom_xmat[self._cap_ids][:, [2, 5, 8]]  # each rotation's third column (capsule axis)
-        off = z * self._cap_half[:, None]
-        return c - off, c + off
+        a, b, _ = self._measure()
+        return a, b
 
     def hand_distances(self) -> np.ndarray:
         """Signed surface distance [m] of every (capsule, hand) pair, shape ``(n_capsules, n_hands)``."""
-        a, b = self.capsule_segments()
-        p = self.data.mocap_pos[self._mocap]
-        dist, _ = capsule_sphere_distance(
-            a[:, None], b[:, None], self._cap_radius[:, None], p[None], self.hand_radius[None]
-        )
-        return dist
+        return self._measure()[2]
 
     def min_distance(self) -> float:
         """``min_distance`` info key: robot capsules vs human geometry, radii subtracted [m]."""
-        return float(self.hand_distances().min())
+        return float(self._measure()[2].min())
 
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

@@ -60,4 +60,8 @@
       </body>
     </body>
   </worldbody>
+  <contact>
+    <!-- The base stands on whatever the scene puts at z = 0. -->
+    <exclude body1="world" body2="robot/base"/>
+  </contact>
 </mujoco>

@@ -8,7 +8,7 @@
   <visual><global offwidth="640" offheight="480" azimuth="150" elevation="-25"/></visual>
   <default>
     <default class="object">
-      <geom contype="4" conaffinity="5" condim="4" friction="1 0.01 0.001"/>
+      <geom contype="4" conaffinity="5" condim="3" friction="1 0.01 0.001"/>
     </default>
   </default>
   <worldbody>

@@ -79,6 +79,8 @@ class PickPlace(Task):
     def __init__(self):
         self.phase = Phase.APPROACH
         self.home = np.zeros(3)
+        #: Tool-tip goal of the current phase, refreshed by :meth:`reset` and :meth:`update`.
+        self.goal = np.zeros(3)
 
     # --- geometry of objects ------------------------------------------------------------------
     @staticmethod
@@ -132,17 +134,19 @@ class PickPlace(Task):
         world.reset(world.robot.neutral, hands, workpiece=wp)
         self.phase = Phase.APPROACH
         self.home = world.tcp
+        self.goal = self.phase_goal(world)
 
     def update(self, world: World) -> None:
         """Advance the task machine from the current state (at most one phase per step)."""
         tcp = world.tcp
         p = self.phase
-        near = np.linalg.norm(tcp - self.phase_goal(world)) < REACHED
+        goal = self.phase_goal(world)
+        near = np.linalg.norm(tcp - goal) < REACHED
         if p >= Phase.LIFT and p <= Phase.LOWER and not world.grasped:
             self.phase = Phase.RELEASE if self.in_box(world) else Phase.APPROACH
         elif p == Phase.APPROACH and near:
             self.phase = Phase.DESCEND
-        elif p == Phase.DESCEND and np.linalg.norm(tcp - self.phase_goal(world)) < 0.02:
+        elif p == Phase.DESCEND and np.linalg.norm(tcp - goal) < 0.02:
             self.phase = Phase.GRASP
         elif p == Phase.GRASP and world.grasped:
             self.phase = Phase.LIFT
@@ -156,6 +160,7 @@ class PickPlace(Task):
             self.phase = Phase.RETREAT
         elif p == Phase.RELEASE and not world.grasped and not self.in_box(world):
             self.phase = Phase.APPROACH
+        self.goal = goal if self.phase == p else self.phase_goal(world)
 
     def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
         """Workpiece, box, grasp flag, phase one-hot and the tool tip's vector to its goal."""
@@ -166,12 +171,12 @@ class PickPlace(Task):
             self.target_position(world),
             [float(world.grasped)],
             one_hot,
-            self.phase_goal(world) - world.tcp,
+            self.goal - world.tcp,
         ])
 
     def reward(self, world: World, collision: bool) -> float:
         """Phase progress + closeness to the phase goal; +10 on success, −10 on contact."""
-        dist = float(np.linalg.norm(self.phase_goal(world) - world.tcp))
+        dist = float(np.linalg.norm(self.goal - world.tcp))
         r = 0.5 * (int(self.phase) - 1) + (1.0 - np.tanh(5.0 * dist))
         if self.success(world):
             r += 10.0

@@ -1,0 +1,102 @@
+"""Env throughput: steps/s of every registered rsis env beside Gymnasium's Reacher-v5.
+
+For each env, in one process: steps/s with a uniformly random policy (human agent included),
+the raw physics time of a step (``n_substeps`` × ``mj_step`` on the same model, from the same
+states), and their ratio (Python overhead factor; target ≤ 1.5). Medians over ``--repeats``.
+
+    python scripts/bench_env.py [--steps 2000] [--repeats 5] [--human waypoints] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import rsis_gym
+
+
+def time_env(env: gym.Env, steps: int, seed: int) -> tuple[float, list]:
+    """Seconds per step of a random policy, and a sample of visited states for the physics baseline."""
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    states = []
+    actions = [env.action_space.sample() for _ in range(steps)]
+    t0 = time.perf_counter()
+    for k, a in enumerate(actions):
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+        if k % 50 == 0:
+            states.append(k)
+    return (time.perf_counter() - t0) / steps, states
+
+
+def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
+    """Seconds per control period of bare ``mj_step`` × n_substeps, from states of a random rollout."""
+    u = env.unwrapped
+    model = u.model
+    data = mujoco.MjData(model)
+    n_sub = u.core.world.n_substeps
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    snapshots = []
+    for _ in range(20):
+        env.step(env.action_space.sample())
+        snap = mujoco.MjData(model)
+        mujoco.mj_copyData(snap, model, u.data)
+        snapshots.append(snap)
+    per = []
+    for snap in snapshots:
+        mujoco.mj_copyData(data, model, snap)
+        t0 = time.perf_counter()
+        for _ in range(max(1, steps // 20)):
+            mujoco.mj_step(model, data, n_sub)
+        per.append((time.perf_counter() - t0) / max(1, steps // 20))
+    return float(np.mean(per))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000, help="steps per timing run")
+    parser.add_argument("--repeats", type=int, default=5, help="timing runs; medians are reported")
+    parser.add_argument("--human", default="waypoints", help="human agent of the rsis envs")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None, help="write the headline numbers to this file")
+    args = parser.parse_args()
+
+    rows = {}
+    reacher = gym.make("Reacher-v5")
+    r_times = [time_env(reacher, args.steps, args.seed + i)[0] for i in range(args.repeats)]
+    rows["Reacher-v5"] = {"steps_per_s": 1.0 / statistics.median(r_times)}
+    for env_id in rsis_gym.ENV_IDS:
+        env = gym.make(env_id, human=args.human)
+        step_t = statistics.median(time_env(env, args.steps, args.seed + i)[0] for i in range(args.repeats))
+        phys_t = statistics.median(time_raw_physics(env, args.steps, args.seed + i) for i in range(args.repeats))
+        rows[env_id] = {
+            "steps_per_s": 1.0 / step_t,
+            "step_us": step_t * 1e6,
+            "raw_physics_us": phys_t * 1e6,
+            "overhead_ratio": step_t / phys_t,
+            "substeps": env.unwrapped.core.world.n_substeps,
+        }
+    print(f"{'env':24s} {'steps/s':>9s} {'step µs':>9s} {'physics µs':>11s} {'ratio':>6s} {'substeps':>8s}")
+    base = rows["Reacher-v5"]["steps_per_s"]
+    for name, r in rows.items():
+        if name == "Reacher-v5":
+            print(f"{name:24s} {r['steps_per_s']:9.0f} {'':>9s} {'':>11s} {'':>6s} {'':>8s}")
+        else:
+            print(f"{name:24s} {r['steps_per_s']:9.0f} {r['step_us']:9.1f} {r['raw_physics_us']:11.1f} "
+                  f"{r['overhead_ratio']:6.2f} {r['substeps']:8d}   ({r['steps_per_s'] / base:.2f}× Reacher-v5)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
