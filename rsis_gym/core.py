@@ -300,9 +300,9 @@ class RSISParallelEnv(ParallelEnv):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != space.shape:
             raise RSISActionError(f"{agent} action must have shape {space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise RSISActionError(f"{agent} action contains NaN or inf: {a}")
-        return np.clip(a, -1.0, 1.0)  # out-of-range entries saturate (documented)
+        return a.clip(-1.0, 1.0)  # out-of-range entries saturate (documented)
 
     def _info(self) -> dict:
         world = self.world

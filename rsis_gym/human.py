@@ -19,6 +19,8 @@ not allowed to get close to the robot base"):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rsis_gym.state import HumanBounds
@@ -26,6 +28,9 @@ from rsis_gym.state import HumanBounds
 
 class HandDynamics:
     """Double-integrator hands under :class:`HumanBounds`.
+
+    The per-hand arithmetic is plain Python on floats: with two hands and three axes, NumPy's
+    per-call overhead would cost more than the arithmetic itself.
 
     Args:
         bounds: the human-motion assumptions the world enforces.
@@ -37,94 +42,115 @@ class HandDynamics:
         self.bounds = bounds
         self.n_hands = n_hands
         self.planar_z = planar_z
-        self._low = np.asarray(bounds.workspace_low, dtype=float)
-        self._high = np.asarray(bounds.workspace_high, dtype=float)
+        self._low = tuple(float(x) for x in bounds.workspace_low)
+        self._high = tuple(float(x) for x in bounds.workspace_high)
+        self._axes = (0, 1) if planar_z is not None else (0, 1, 2)
         self.position = np.zeros((n_hands, 3))
         self.velocity = np.zeros((n_hands, 3))
-        self._axes = [0, 1] if planar_z is not None else [0, 1, 2]
-        eye = np.eye(3)[self._axes]
-        self._box_normals = np.concatenate([eye, -eye])  # upper faces, then lower faces
 
     def reset(self, position: np.ndarray) -> None:
         """Place the hands at rest at ``position`` (projected into the allowed region)."""
-        self.position = self.project(np.array(position, dtype=float).reshape(self.n_hands, 3))
+        p = np.array(position, dtype=float).reshape(self.n_hands, 3)
+        self.position = np.array([self._project(list(row)) for row in p])
         self.velocity = np.zeros((self.n_hands, 3))
 
     def step(self, acceleration: np.ndarray, dt: float) -> None:
         """Advance the hands by ``dt`` [s] under the commanded accelerations ``(n_hands, 3)`` [m/s²]."""
-        amax = self.bounds.max_acceleration
-        acc = _clip_norm(np.array(acceleration, dtype=float).reshape(self.n_hands, 3), amax)
-        if self.planar_z is not None:
-            acc[:, 2] = 0.0
-        v0 = self.velocity
-        normals, dist = self._boundaries()  # (h, b, 3), (h, b)
-        a_cap = _brake_cap(np.einsum("hbk,hk->hb", normals, v0), dist, amax, dt)
-        if np.any(np.einsum("hbk,hk->hb", normals, acc) > a_cap):
-            # Rare: enforce the binding boundaries one after the other.
-            for h, b in zip(*np.nonzero(np.einsum("hbk,hk->hb", normals, acc) > a_cap)):
-                n = normals[h, b]
-                a_n = acc[h] @ n
-                if a_n <= a_cap[h, b]:
-                    continue
-                tangential = acc[h] - a_n * n
-                room = np.sqrt(max(amax**2 - a_cap[h, b] ** 2, 0.0))
-                tangential *= min(1.0, room / max(np.linalg.norm(tangential), 1e-12))
-                acc[h] = tangential + a_cap[h, b] * n
-        v1 = _clip_norm(v0 + acc * dt, self.bounds.max_speed)
-        p1 = self.position + 0.5 * (v0 + v1) * dt
-        p_proj = self.project(p1)
-        moved = np.any(p_proj != p1, axis=1)
-        if moved.any():
-            # Remove the velocity component along the boundary's outward normal.
-            n = p1[moved] - p_proj[moved]
-            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-            out = np.maximum(np.einsum("ij,ij->i", v1[moved], n), 0.0)
-            v1[moved] -= out[:, None] * n
-        self.position = p_proj
-        self.velocity = v1
+        acc = np.asarray(acceleration, dtype=float).reshape(self.n_hands, 3).tolist()
+        pos, vel = self.position.tolist(), self.velocity.tolist()
+        new_p, new_v = [], []
+        for a, p, v in zip(acc, pos, vel):
+            p1, v1 = self._step_hand(a, p, v, dt)
+            new_p.append(p1)
+            new_v.append(v1)
+        self.position = np.array(new_p)
+        self.velocity = np.array(new_v)
 
-    def _boundaries(self) -> tuple[np.ndarray, np.ndarray]:
-        """Outward normals ``(n_hands, n_boundaries, 3)`` and distances of every boundary."""
-        p = self.position
-        axes = self._axes
-        box_dist = np.concatenate([self._high[axes] - p[:, axes], p[:, axes] - self._low[axes]], axis=1)
-        r = np.hypot(p[:, 0], p[:, 1])
-        inward = np.zeros((self.n_hands, 1, 3))
-        inward[:, 0, :2] = -p[:, :2] / np.maximum(r, 1e-9)[:, None]
-        below = p[:, 2] <= self.bounds.keep_out_height
-        cyl = np.where(below, r - self.bounds.keep_out_radius, np.inf)
-        normals = np.concatenate([np.broadcast_to(self._box_normals, (self.n_hands, *self._box_normals.shape)),
-                                  inward], axis=1)
-        return normals, np.concatenate([box_dist, cyl[:, None]], axis=1)
+    def _step_hand(self, a: list, p: list, v: list, dt: float) -> tuple[list, list]:
+        b = self.bounds
+        amax = b.max_acceleration
+        if self.planar_z is not None:
+            a[2] = 0.0
+        a = _clip_norm(a, amax)
+        fixed = [False, False, False]
+        # Workspace box: orthogonal faces, each axis capped on its own.
+        for i in self._axes:
+            up = _brake_cap(v[i], self._high[i] - p[i], amax, dt)
+            lo = _brake_cap(-v[i], p[i] - self._low[i], amax, dt)
+            if a[i] > up:
+                a[i], fixed[i] = up, True
+            elif a[i] < -lo:
+                a[i], fixed[i] = -lo, True
+        # Keep-out cylinder around the base axis: cap the acceleration toward the axis.
+        r = math.hypot(p[0], p[1])
+        if p[2] <= b.keep_out_height and r > 1e-9:
+            nx, ny = -p[0] / r, -p[1] / r
+            cap = _brake_cap(v[0] * nx + v[1] * ny, r - b.keep_out_radius, amax, dt)
+            a_n = a[0] * nx + a[1] * ny
+            if a_n > cap:
+                a[0] += (cap - a_n) * nx
+                a[1] += (cap - a_n) * ny
+                fixed[0] = fixed[1] = True
+        if any(fixed):
+            a = _fit_norm(a, fixed, amax)
+        v1 = _clip_norm([v[i] + a[i] * dt for i in range(3)], b.max_speed)
+        p1 = [p[i] + 0.5 * (v[i] + v1[i]) * dt for i in range(3)]
+        proj = self._project(list(p1))
+        if proj != p1:
+            # Remove the velocity component along the boundary's outward normal.
+            n = [p1[i] - proj[i] for i in range(3)]
+            norm = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
+            if norm > 0:
+                out = max(sum(v1[i] * n[i] for i in range(3)) / norm, 0.0)
+                v1 = [v1[i] - out * n[i] / norm for i in range(3)]
+        return proj, v1
 
     def project(self, p: np.ndarray) -> np.ndarray:
-        """Closest allowed positions: inside the workspace box, outside the keep-out cylinder."""
-        p = np.clip(p, self._low, self._high)
+        """Closest allowed positions ``(n, 3)``: inside the workspace box, outside the keep-out cylinder."""
+        return np.array([self._project(list(row)) for row in np.asarray(p, dtype=float).reshape(-1, 3)])
+
+    def _project(self, p: list) -> list:
+        p = [min(max(p[i], self._low[i]), self._high[i]) for i in range(3)]
         if self.planar_z is not None:
-            p[:, 2] = self.planar_z
-        r = np.hypot(p[:, 0], p[:, 1])
-        below = p[:, 2] <= self.bounds.keep_out_height
-        inside = (r < self.bounds.keep_out_radius) & below
-        if inside.any():
-            scale = self.bounds.keep_out_radius / np.maximum(r[inside], 1e-9)
-            fallback = r[inside] < 1e-9  # on the axis: push out along +x
-            p[inside, 0] = np.where(fallback, self.bounds.keep_out_radius, p[inside, 0] * scale)
-            p[inside, 1] = np.where(fallback, 0.0, p[inside, 1] * scale)
+            p[2] = self.planar_z
+        b = self.bounds
+        r = math.hypot(p[0], p[1])
+        if p[2] <= b.keep_out_height and r < b.keep_out_radius:
+            if r < 1e-9:  # on the axis: push out along +x
+                p[0], p[1] = b.keep_out_radius, 0.0
+            else:
+                p[0] *= b.keep_out_radius / r
+                p[1] *= b.keep_out_radius / r
         return p
 
 
-def _brake_cap(v_n: np.ndarray, dist: np.ndarray, amax: float, dt: float) -> np.ndarray:
-    """Largest outward acceleration that keeps x = v_n + a dt ≤ √(2 a_max s') (see module doc).
+def _brake_cap(v_n: float, dist: float, amax: float, dt: float) -> float:
+    """Largest outward acceleration keeping x = v_n + a dt ≤ √(2 a_max s') (see the module doc).
 
-    With s' = s − (v_n + x) dt / 2, the condition is x² + a_max dt x − 2 a_max s + a_max v_n dt ≤ 0,
+    With s' = s − (v_n + x) dt / 2 the condition is x² + a_max dt x − 2 a_max s + a_max v_n dt ≤ 0,
     so x ≤ x* = (−a_max dt + √(a_max² dt² + 8 a_max s − 4 a_max v_n dt)) / 2. Never below −a_max.
     """
-    disc = (amax * dt) ** 2 + 8.0 * amax * np.maximum(dist, 0.0) - 4.0 * amax * v_n * dt
-    with np.errstate(invalid="ignore"):
-        x_cap = 0.5 * (-amax * dt + np.sqrt(np.maximum(disc, 0.0)))
-    return np.where(disc >= 0, np.maximum((x_cap - v_n) / dt, -amax), -amax)
+    disc = (amax * dt) ** 2 + 8.0 * amax * max(dist, 0.0) - 4.0 * amax * v_n * dt
+    if disc < 0:
+        return -amax
+    return max((0.5 * (-amax * dt + math.sqrt(disc)) - v_n) / dt, -amax)
 
 
-def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v * np.minimum(1.0, bound / np.maximum(norm, 1e-12))
+def _fit_norm(a: list, fixed: list, amax: float) -> list:
+    """Shrink the free components so ‖a‖ ≤ a_max while the braking (fixed) ones keep their value."""
+    total = a[0] ** 2 + a[1] ** 2 + a[2] ** 2
+    if total <= amax**2:
+        return a
+    held = sum(a[i] ** 2 for i in range(3) if fixed[i])
+    free = total - held
+    if free > 0:
+        scale = math.sqrt(max(amax**2 - held, 0.0) / free)
+        a = [a[i] if fixed[i] else a[i] * min(scale, 1.0) for i in range(3)]
+    return _clip_norm(a, amax)
+
+
+def _clip_norm(v: list, bound: float) -> list:
+    norm = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    if norm <= bound:
+        return list(v)
+    return [x * bound / norm for x in v]

@@ -23,7 +23,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from rsis_gym.geometry import capsule_sphere_distance
 from rsis_gym.human import HandDynamics
 from rsis_gym.robot import ASSETS, RobotModel
 from rsis_gym.state import HumanBounds
@@ -97,9 +96,13 @@ class World:
         self._robot_human = ((kind[:, None] | kind[None, :]) == 3).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
+        if np.any(np.diff(caps) != 1):
+            raise ValueError("the robot's capsule geoms must be consecutive in the scene")
         self._cap_ids = np.array(caps)
+        self._cap_slice = slice(caps[0], caps[-1] + 1)
         self._cap_half = m.geom_size[caps, 1].copy()
         self._cap_radius = m.geom_size[caps, 0].copy()
+        self._cap_inv_len2 = 1.0 / np.maximum(4.0 * self._cap_half**2, 1e-12)
         self.hand_bodies = np.array([m.body(n).id for n in HAND_NAMES])
         self._mocap = m.body_mocapid[self.hand_bodies]
         if np.any(np.diff(self._mocap) != 1):
@@ -107,6 +110,7 @@ class World:
         self._mocap_slice = slice(int(self._mocap[0]), int(self._mocap[-1]) + 1)
         self._hand_geoms = np.array([m.geom(n).id for n in HAND_NAMES])
         self.hand_radius = m.geom_size[self._hand_geoms, 0].copy()
+        self._pair_radius = self._cap_radius[:, None] + self.hand_radius[None, :]
         self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None)
         self.bounds = bounds
         # Optional task objects.
@@ -119,6 +123,7 @@ class World:
         if self._tcp < 0:
             self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/ee")
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._reach = _reach(self.robot)
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self.collision = False
@@ -205,14 +210,19 @@ class World:
         d.act[self._act] = d.qvel[self._ds]
         d.ctrl[self._act] = u
         collision = False
+        # A contact this period is impossible if the gap exceeds how far robot and hands can move:
+        # any robot point moves at most reach · Σ|θ̇| (θ̇ changes by at most |u| dt).
+        dt = self.control_dt
+        travel = self._reach * (float(np.abs(d.qvel[self._ds]).sum()) + float(np.abs(u).sum()) * dt) * dt
+        check = self.min_distance() <= travel + self.bounds.max_speed * dt + 1e-3
         p0 = self.hands.position
-        self.hands.step(hand_acceleration, self.control_dt)
+        self.hands.step(hand_acceleration, dt)
         # Hand poses along the period's chord, exact at the period's end.
         poses = p0 + self._fractions * (self.hands.position - p0)
         for pose in poses:
             self._place_hands(pose)
             mujoco.mj_step(m, d, self._chunk_steps)
-            if d.ncon and not collision:
+            if check and d.ncon and not collision:
                 collision = self._robot_human_contact()
         self.collision = collision
         self.time += self.control_dt
@@ -266,18 +276,24 @@ class World:
     # ----------------------------------------------------------------------------------------
     # Measurements
     def _measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Capsule segments and hand distances of the current state (computed once per step)."""
+        """Capsule segments and hand distances of the current state (computed once per step).
+
+        Same result as :func:`rsis_gym.geometry.capsule_sphere_distance`, specialised to this
+        hot path (the capsule lengths are constant, so the segment normalisation is cached).
+        """
         if self._measured is None:
             d = self.data
-            c = d.geom_xpos[self._cap_ids]
-            z = d.geom_xmat[self._cap_ids][:, [2, 5, 8]]  # each rotation's third column (capsule axis)
-            off = z * self._cap_half[:, None]
-            a, b = c - off, c + off
-            dist, _ = capsule_sphere_distance(
-                a[:, None], b[:, None], self._cap_radius[:, None], d.mocap_pos[self._mocap_slice][None],
-                self.hand_radius[None],
-            )
-            self._measured = (a, b, dist)
+            caps = self._cap_slice
+            c = d.geom_xpos[caps]
+            off = d.geom_xmat[caps, 2::3] * self._cap_half[:, None]  # rotation's 3rd column = axis
+            a = c - off
+            ab = off + off
+            rel = d.mocap_pos[self._mocap_slice][None, :, :] - a[:, None, :]  # (k, h, 3)
+            t = (rel @ ab[:, :, None])[..., 0] * self._cap_inv_len2[:, None]
+            t = np.minimum(np.maximum(t, 0.0), 1.0)
+            gap = rel - t[:, :, None] * ab[:, None, :]
+            dist = np.sqrt((gap * gap).sum(axis=2)) - self._pair_radius
+            self._measured = (a, c + off, dist)
         return self._measured
 
     def capsule_segments(self) -> tuple[np.ndarray, np.ndarray]:
@@ -292,6 +308,14 @@ class World:
     def min_distance(self) -> float:
         """``min_distance`` info key: robot capsules vs human geometry, radii subtracted [m]."""
         return float(self._measure()[2].min())
+
+
+def _reach(robot: RobotModel) -> float:
+    """Bound on the distance of any robot surface point from any joint axis [m]."""
+    pm = robot.pin_model
+    chain = sum(np.linalg.norm(pm.jointPlacements[j].translation) for j in range(1, pm.njoints))
+    local = np.concatenate([robot._capsule_local_a, robot._capsule_local_b])
+    return float(chain + np.linalg.norm(local, axis=1).max() + robot.capsule_radius.max() + 0.1)  # + payload
 
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

@@ -37,6 +37,9 @@ TRAY_HALF = 0.08  # inner half size of the target box [m]
 TRAY_FLOOR = 0.005  # half thickness of the box floor [m]
 HOVER = 0.12  # height above objects for the approach / transfer goals [m]
 REACHED = 0.03  # tool-tip goal tolerance [m]
+_TOP = np.array([0.0, 0.0, HALF])  # workpiece centre → top face
+_PLACE = np.array([0.0, 0.0, TRAY_FLOOR + 2 * HALF + 0.005])  # box floor centre → tool tip at placing
+_HOVER = np.array([0.0, 0.0, HOVER])
 
 
 class Phase(IntEnum):
@@ -110,20 +113,13 @@ class PickPlace(Task):
     def phase_goal(self, world: World, phase: Phase | None = None) -> np.ndarray:
         """Tool-tip goal of ``phase`` (default: the current one) [m]."""
         phase = self.phase if phase is None else phase
-        wp = self.workpiece_position(world)
-        top = wp + np.array([0.0, 0.0, HALF])
-        box = self.target_position(world)
-        place = box + np.array([0.0, 0.0, TRAY_FLOOR + 2 * HALF + 0.005])
-        return {
-            Phase.APPROACH: top + np.array([0.0, 0.0, HOVER]),
-            Phase.DESCEND: top,
-            Phase.GRASP: top,
-            Phase.LIFT: top + np.array([0.0, 0.0, HOVER]),
-            Phase.TRANSFER: place + np.array([0.0, 0.0, HOVER]),
-            Phase.LOWER: place,
-            Phase.RELEASE: place,
-            Phase.RETREAT: self.home,
-        }[phase]
+        if phase == Phase.RETREAT:
+            return self.home
+        if phase <= Phase.LIFT:
+            goal = world.data.xpos[world.workpiece] + _TOP
+            return goal + _HOVER if phase in (Phase.APPROACH, Phase.LIFT) else goal
+        goal = world.data.xpos[world.target] + _PLACE
+        return goal + _HOVER if phase == Phase.TRANSFER else goal
 
     # --- task hooks ---------------------------------------------------------------------------
     def reset(self, world: World, rng: np.random.Generator) -> None:

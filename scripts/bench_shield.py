@@ -1,0 +1,123 @@
+"""Benchmark the SSA shield: build U_S and solve eq. (14) per control step; OSQP vs SciPy SLSQP.
+
+Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+from rsis_gym.robot import RobotModel
+from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate
+from shields import SafeSetAlgorithm
+from shields.joint_limits import joint_limit_interval
+from shields.safe_set import robot_acceleration, sampled_set_of_safe_control
+from shields.safety_index import safety_index
+
+
+def _active_states(robot, rng, n):
+    """States with two hands close to the arm (shield active)."""
+    kin0 = robot.kinematics(robot.neutral, np.zeros(robot.nq))
+    tip = kin0.capsules.b[-1]
+    out = []
+    while len(out) < n:
+        q = robot.neutral + rng.normal(0, 0.2, robot.nq)
+        dq = rng.normal(0, 0.3, robot.nq)
+        p = tip + rng.normal(0, 0.25, (2, 3))
+        p[:, 2] = np.maximum(p[:, 2], 0.3)
+        v = rng.normal(0, 0.5, (2, 3))
+        human = HumanEstimate(("l", "r"), p, v, np.full(2, 0.05), np.zeros(2))
+        out.append(ControllerView(q, dq, human, HumanBounds(), 0.05))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--env-steps", type=int, default=300, help="steps for the env steps/s comparison (0: skip)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    robot = RobotModel.load("lrmate200id7l")
+    shield = SafeSetAlgorithm(robot, d_min=0.1)
+    p = shield.params
+    caps = shield._capsules
+    views = _active_states(robot, rng, args.steps)
+    refs = rng.uniform(-1, 1, (args.steps, robot.nq)) * robot.limits.acceleration
+    t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
+    for view, u_ref in zip(views, refs):
+        t0 = time.perf_counter()
+        kin = robot.kinematics(view.q, view.dq)
+        t1 = time.perf_counter()
+        idx = safety_index(kin, caps, view.human, p.D, p.k_phi)
+        lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+        G, h = sampled_set_of_safe_control(
+            idx, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt, robot_acceleration(idx, np.clip(u_ref, lo, hi))
+        )
+        t2 = time.perf_counter()
+        res = shield._projection.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))
+        t3 = time.perf_counter()
+        t_kin.append(t1 - t0), t_build.append(t2 - t1), t_solve.append(t3 - t2)
+        statuses.append(res.status)
+        t4 = time.perf_counter()
+        sl = minimize(
+            lambda u: 0.5 * np.sum((u - u_ref) ** 2), np.clip(u_ref, lo, hi), jac=lambda u: u - u_ref,
+            bounds=list(zip(lo, hi)), method="SLSQP",
+            constraints=[{"type": "ineq", "fun": lambda u: h - G @ u, "jac": lambda u: -G}],
+            options=dict(ftol=1e-9, maxiter=200),
+        )
+        t_slsqp.append(time.perf_counter() - t4)
+        if res.status == "solved" and sl.success:
+            diffs.append(np.linalg.norm(sl.x - res.u))
+        t5 = time.perf_counter()
+        shield.filter(view, u_ref)
+        t_total.append(time.perf_counter() - t5)
+
+    def stat(x):
+        x = np.asarray(x) * 1e6
+        return dict(median_us=float(np.median(x)), p99_us=float(np.percentile(x, 99)))
+
+    out = dict(
+        robot=robot.name, hands=2, steps=args.steps, seed=args.seed,
+        kinematics=stat(t_kin), build_U_S=stat(t_build), solve_osqp=stat(t_solve),
+        build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(t_slsqp),
+        filter_total=stat(t_total),
+        slsqp_over_osqp_median=float(np.median(t_slsqp) / np.median(t_solve)),
+        solved_fraction=statuses.count("solved") / len(statuses),
+        max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
+    )
+    if args.env_steps:
+        import gymnasium as gym
+
+        import rsis_gym  # noqa: F401
+        from shields import SafeSetShield
+
+        rates = {}
+        for name, wrap in (("unshielded", False), ("shielded", True)):
+            env = gym.make("rsis/NeutralHold-v0", human="approach")
+            env = SafeSetShield(env) if wrap else env
+            env.reset(seed=args.seed)
+            env.action_space.seed(args.seed)
+            t = time.perf_counter()
+            for _ in range(args.env_steps):
+                *_, term, trunc, _info = env.step(env.action_space.sample())
+                if term or trunc:
+                    env.reset()
+            rates[name] = args.env_steps / (time.perf_counter() - t)
+        out["env_steps_per_s"] = rates
+        out["env_shielded_over_unshielded"] = rates["shielded"] / rates["unshielded"]
+    print(json.dumps(out, indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,27 @@
+"""Short-term, safety-oriented control: the Safe Set Algorithm of Liu & Tomizuka (Section IV).
+
+Modules, one idea each: :mod:`~shields.safety_index` (φ), :mod:`~shields.safe_set` (U_S,
+eq. 12–13), :mod:`~shields.joint_limits` (Γ), :mod:`~shields.projection` (eq. 14, OSQP),
+:mod:`~shields.feasibility` (Section IV-B condition), :mod:`~shields.core` (the pure algorithm),
+:mod:`~shields.wrapper` (the Gymnasium wrapper).
+"""
+
+from shields.config import ShieldParams, default_params
+from shields.core import SafeSetAlgorithm, ShieldDiagnostics
+from shields.exceptions import ShieldConfigError, ShieldError, ShieldInputError
+from shields.feasibility import check_feasibility
+from shields.safe_set import Constraint
+from shields.wrapper import SafeSetShield
+
+__all__ = [
+    "Constraint",
+    "SafeSetAlgorithm",
+    "SafeSetShield",
+    "ShieldConfigError",
+    "ShieldDiagnostics",
+    "ShieldError",
+    "ShieldInputError",
+    "ShieldParams",
+    "check_feasibility",
+    "default_params",
+]

@@ -1,0 +1,65 @@
+"""Shield parameters and the per-robot defaults (checked by :func:`shields.check_feasibility`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from shields.exceptions import ShieldConfigError
+
+
+@dataclass(frozen=True)
+class ShieldParams:
+    """Parameters of the safety index and the set of safe control (Section IV).
+
+    Attributes:
+        d_min: required surface distance robot–human in [m] (eq. 8).
+        D: index constant in [m²]; ``D > d_min²``. ``None`` → ``(d_min + D_offset)²``.
+        D_offset: used when ``D`` is ``None`` [m].
+        k_phi: index gain ``k_φ`` in [s·m] (``> 0``).
+        eta: margin ``η_R`` in [m²/s] (``> 0``): φ decreases at least this fast while positive.
+        Q: weight of eq. (14), ``(nv,)`` diagonal or ``(nv, nv)``; ``None`` → identity.
+        max_parts: human parts the QP rows are allocated for (fixed sparsity).
+    """
+
+    d_min: float = 0.1
+    D: float | None = None
+    D_offset: float = 0.1
+    k_phi: float = 1.0
+    eta: float = 0.1
+    Q: np.ndarray | None = None
+    max_parts: int = 4
+
+    def resolved(self) -> ShieldParams:
+        """These parameters with ``D`` filled in and validated."""
+        D = (self.d_min + self.D_offset) ** 2 if self.D is None else float(self.D)
+        params = replace(self, D=D)
+        for name in ("d_min", "k_phi", "eta"):
+            value = getattr(params, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ShieldConfigError(f"{name} must be a positive finite number, got {value!r}")
+        if not D > params.d_min**2:
+            raise ShieldConfigError(f"D must exceed d_min² = {params.d_min**2:.4g} m², got D = {D!r}")
+        if int(params.max_parts) < 1:
+            raise ShieldConfigError(f"max_parts must be ≥ 1, got {params.max_parts!r}")
+        return params
+
+
+#: Per-robot defaults; ``d_min`` is normally taken from the env (``env.unwrapped.d_min``).
+DEFAULTS: dict[str, dict] = {
+    "planar2link": dict(D_offset=0.1, k_phi=1.0, eta=0.1),
+    "lrmate200id7l": dict(D_offset=0.1, k_phi=1.5, eta=0.1),
+}
+
+
+def default_params(robot_name: str, **overrides) -> ShieldParams:
+    """Defaults for a shipped robot, with keyword overrides (unknown robots get the generic ones)."""
+    unknown = set(overrides) - set(ShieldParams.__dataclass_fields__)
+    if unknown:
+        raise ShieldConfigError(
+            f"unknown shield parameter(s) {sorted(unknown)}; expected {sorted(ShieldParams.__dataclass_fields__)}"
+        )
+    base = dict(DEFAULTS.get(robot_name, {}))
+    base.update({k: v for k, v in overrides.items() if v is not None or k == "D"})
+    return ShieldParams(**base).resolved()

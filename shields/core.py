@@ -1,0 +1,168 @@
+"""The Safe Set Algorithm as a pure function of the controller's view (no Gymnasium).
+
+``SafeSetAlgorithm.filter(view, u_ref)`` evaluates the safety index of every moving robot
+capsule against every perceived human part (:mod:`shields.safety_index`), builds the sampled
+set of safe control (:mod:`shields.safe_set`) and the joint-limit interval
+(:mod:`shields.joint_limits`), and projects ``u_ref`` onto ``Ω ∩ U_S`` (eq. 14,
+:mod:`shields.projection`) only if ``u_ref`` is not already safe.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from rsis_gym.robot import RobotModel
+from rsis_gym.state import ControllerView
+from shields.config import ShieldParams, default_params
+from shields.exceptions import ShieldInputError
+from shields.joint_limits import joint_limit_interval
+from shields.projection import SafeProjection
+from shields.safe_set import (
+    Constraint,
+    robot_acceleration,
+    robot_acceleration_bound,
+    sampled_set_of_safe_control,
+)
+from shields.safety_index import SafetyIndex, safety_index
+
+
+@dataclass(frozen=True)
+class ShieldDiagnostics:
+    """What the shield did at one control step.
+
+    Attributes:
+        active: ``u_ref`` was unsafe and had to be modified.
+        phi: maximum safety index over all pairs [m²] (``-inf`` without human parts).
+        min_distance: minimum surface distance of the guarded pairs (uncertainty included) [m].
+        correction: ``‖u − u_ref‖`` [rad/s²].
+        status: ``"inactive"``, ``"solved"`` or ``"fallback"``.
+        time: wall time of ``filter`` [s].
+        constraint: the ``Constraint(L, S)`` of the step (``None`` without human parts).
+    """
+
+    active: bool
+    phi: float
+    min_distance: float
+    correction: float
+    status: str
+    time: float
+    constraint: Constraint | None = None
+
+
+class SafeSetAlgorithm:
+    """SSA shield for one robot (paper Section IV).
+
+    Args:
+        robot: the controller-side robot model.
+        d_min: required distance [m]. Other keyword arguments are :class:`ShieldParams`
+            fields (``D``, ``D_offset``, ``k_phi``, ``eta``, ``Q``, ``max_parts``); missing ones
+            take the robot's defaults.
+
+    Example:
+        >>> shield = SafeSetAlgorithm(RobotModel.load("planar2link"), d_min=0.1)
+        >>> u, diag = shield.filter(view, u_ref)  # doctest: +SKIP
+    """
+
+    def __init__(self, robot: RobotModel, d_min: float = 0.1, **params):
+        self.robot = robot
+        self.params: ShieldParams = default_params(robot.name, d_min=d_min, **params)
+        moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
+        self._capsules = np.array(moving, dtype=int)
+        self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
+        max_rows = (len(moving) + 1) * int(self.params.max_parts)
+        self._projection = SafeProjection(robot.nq, max_rows, self.params.Q)
+
+    #: Re-solves with a larger robot-acceleration bound before using the bound for all of Ω.
+    margin_iterations = 2
+
+    def _box_only(self, u_ref, lo, hi, brake):
+        if _feasible(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi):
+            return u_ref.copy(), "inactive"
+        u, status, _ = self._projection.solve(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi, brake)
+        return u, status
+
+    def filter(self, view: ControllerView, u_ref: np.ndarray) -> tuple[np.ndarray, ShieldDiagnostics]:
+        """Safe joint acceleration closest to ``u_ref`` (eq. 14) and diagnostics.
+
+        Args:
+            view: the controller's view (robot state, perceived humans, bounds, period).
+            u_ref: reference joint acceleration [rad/s²], ``(nq,)``.
+
+        Raises:
+            ShieldInputError: ``u_ref`` or the state has the wrong shape or is not finite.
+        """
+        t0 = time.perf_counter()
+        nq = self.robot.nq
+        u_ref = _check_vector("u_ref", u_ref, nq)
+        q = _check_vector("view.q", view.q, nq)
+        dq = _check_vector("view.dq", view.dq, nq)
+        dt = float(view.control_dt)
+        if not np.isfinite(dt) or dt <= 0:
+            raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
+        limits = self.robot.limits
+        lo, hi = joint_limit_interval(q, dq, limits, dt)
+        human = view.human
+        n_parts = len(human.radius)
+        if n_parts > self.params.max_parts:
+            raise ShieldInputError(
+                f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
+            )
+        constraint, phi_max, d_min_seen = None, -np.inf, np.inf
+        brake = np.clip(-dq / dt, -limits.acceleration, limits.acceleration)
+        if not n_parts:
+            u, status = self._box_only(u_ref, lo, hi, brake)
+        else:
+            if not (np.all(np.isfinite(human.position)) and np.all(np.isfinite(human.velocity))):
+                raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
+            kin = self.robot.kinematics(q, dq, view.payload)
+            caps = self._capsules if view.payload is None else self._capsules_payload
+            p = self.params
+            index: SafetyIndex = safety_index(kin, caps, human, p.D, p.k_phi)
+            phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
+            a_max = view.bounds.max_acceleration
+            # The margin M needs a bound A_c on the robot point accelerations for the u applied.
+            # Start from u_ref (clipped), re-solve with the larger bound while the solution
+            # exceeds it; last resort: the bound valid for every u ∈ Ω.
+            accel = robot_acceleration(index, np.clip(u_ref, lo, hi))
+            for attempt in range(self.margin_iterations + 1):
+                if attempt == self.margin_iterations:
+                    accel = robot_acceleration_bound(index, limits.acceleration)
+                constraint = sampled_set_of_safe_control(index, p.k_phi, p.eta, a_max, dt, accel)
+                G, h = constraint
+                if attempt == 0 and _feasible(u_ref, G, h, lo, hi):
+                    u, status = u_ref.copy(), "inactive"
+                    break
+                u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
+                needed = robot_acceleration(index, u)
+                if np.all(needed <= accel * (1.0 + 1e-9) + 1e-9):
+                    break
+                accel = np.maximum(accel, needed) * 1.2
+        correction = float(np.linalg.norm(u - u_ref))
+        return u, ShieldDiagnostics(
+            active=status != "inactive",
+            phi=phi_max,
+            min_distance=d_min_seen,
+            correction=correction,
+            status=status,
+            time=time.perf_counter() - t0,
+            constraint=constraint,
+        )
+
+
+def _feasible(u, G, h, lo, hi, tol=1e-9) -> bool:
+    return bool(np.all(G @ u <= h + tol) and np.all(u >= lo - tol) and np.all(u <= hi + tol))
+
+
+def _check_vector(name: str, x, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ShieldInputError(f"{name} must be a numeric array of shape ({n},), got {type(x).__name__}") from err
+    if arr.shape != (n,):
+        raise ShieldInputError(f"{name} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ShieldInputError(f"{name} must be finite, got {arr}")
+    return arr

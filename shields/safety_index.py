@@ -1,0 +1,102 @@
+"""Safety index φ of every robot-capsule / human-part pair (paper Section IV-D).
+
+For a pair with closest point ``c`` on the capsule axis and human-part centre ``p_r``:
+
+* relative vectors ``d⃗ = c − p_r``, ``v = ċ − ṗ_r`` and the centre-line distance ``ρ = ‖d⃗‖``;
+* the **surface distance** ``d = ρ − r_capsule − r_part − σ`` in [m], with ``σ`` the estimate's
+  uncertainty radius (``HumanEstimate.uncertainty``). The requirement of eq. (8) is
+  ``d ≥ d_min``; ``d_min`` is *not* subtracted from ``d`` and therefore ``D > d_min²`` is needed;
+* ``ḋ = nᵀv`` with ``n = d⃗/ρ`` (radii are constant, so ``ḋ`` and ``d̈`` are the paper's);
+* ``φ = D − d|d| − k_φ ḋ``. For ``d ≥ 0`` this is exactly the paper's ``D − d² − k_φ ḋ``;
+  writing ``d|d|`` keeps φ decreasing in ``d`` if a pair already overlaps, so the shield then
+  still pushes the parts apart instead of holding them together.
+
+Why ``φ ≤ ε`` everywhere implies ``d ≥ d_min`` when ``ε < D − d_min²``: at ``d = d_min``,
+``k_φ ḋ = D − d_min² − φ ≥ D − d_min² − ε > 0``, so ``d`` cannot cross ``d_min`` downwards.
+
+Everything is one array expression over all pairs; no Python loop over pairs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from rsis_gym.geometry import segment_point
+from rsis_gym.robot import Kinematics
+from rsis_gym.state import HumanEstimate
+
+_RHO_FLOOR = 1e-9
+
+
+class SafetyIndex(NamedTuple):
+    """φ and the kinematic pieces of ``φ̇`` for ``P`` pairs (capsule-major order).
+
+    Attributes:
+        phi: ``(P,)`` safety index ``φ = D − d|d| − k_φ ḋ`` in [m²].
+        d: ``(P,)`` surface distance in [m].
+        d_dot: ``(P,)`` ``ḋ`` in [m/s].
+        rho: ``(P,)`` centre-line distance ``‖c − p_r‖`` in [m].
+        normal: ``(P, 3)`` unit vector ``n = (c − p_r)/ρ``.
+        v_rel: ``(P, 3)`` relative velocity ``v = ċ − ṗ_r`` in [m/s].
+        jacobian: ``(P, 3, nv)`` ``J_c`` of the closest robot point.
+        drift: ``(P, 3)`` ``H_c = J̇_c θ̇`` in [m/s²].
+        capsule: ``(P,)`` capsule index of each pair.
+        part: ``(P,)`` human-part index of each pair.
+    """
+
+    phi: np.ndarray
+    d: np.ndarray
+    d_dot: np.ndarray
+    rho: np.ndarray
+    normal: np.ndarray
+    v_rel: np.ndarray
+    jacobian: np.ndarray
+    drift: np.ndarray
+    capsule: np.ndarray
+    part: np.ndarray
+
+
+def safety_index(
+    kin: Kinematics, capsules: np.ndarray, human: HumanEstimate, D: float, k_phi: float
+) -> SafetyIndex:
+    """Evaluate φ for every pair ``capsules × human parts`` (Section IV-D).
+
+    Args:
+        kin: robot kinematics at the current ``(θ, θ̇)``.
+        capsules: ``(C,)`` indices of the capsules to guard (the moving ones).
+        human: perceived human parts (spheres).
+        D: the index constant ``D`` in [m²] (``D > d_min²``).
+        k_phi: the index gain ``k_φ`` in [s·m].
+
+    Returns:
+        The :class:`SafetyIndex` of the ``C·H`` pairs, capsule-major.
+    """
+    caps = kin.capsules
+    n_parts = len(human.radius)
+    cap = np.repeat(capsules, n_parts)
+    part = np.tile(np.arange(n_parts), len(capsules))
+    p = human.position[part]
+    sp = segment_point(caps.a[cap], caps.b[cap], p)
+    c = sp.closest
+    diff = c - p
+    rho = np.maximum(sp.distance, _RHO_FLOOR)
+    normal = diff / rho[:, None]
+    uncertainty = human.uncertainty if len(human.uncertainty) == n_parts else np.zeros(n_parts)
+    d = rho - caps.radius[cap] - human.radius[part] - uncertainty[part]
+    v_rel = kin.point_velocity(cap, c) - human.velocity[part]
+    d_dot = np.einsum("pi,pi->p", normal, v_rel)
+    phi = D - d * np.abs(d) - k_phi * d_dot
+    return SafetyIndex(
+        phi=phi,
+        d=d,
+        d_dot=d_dot,
+        rho=rho,
+        normal=normal,
+        v_rel=v_rel,
+        jacobian=kin.point_jacobian(cap, c),
+        drift=kin.point_drift(cap, c),
+        capsule=cap,
+        part=part,
+    )

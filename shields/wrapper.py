@@ -1,0 +1,79 @@
+"""``SafeSetShield``: the Safe Set Algorithm as a Gymnasium wrapper over any rsis env.
+
+Every step it reads the controller's view (``env.unwrapped.controller_view()``: joint state and
+the *perceived* humans), scales the joint part of the action to ``u = a · ū``, filters it with
+:class:`shields.SafeSetAlgorithm`, scales back and steps the env. Extra action entries (the
+pick-and-place suction command) pass through unchanged.
+
+Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max φ [m²]),
+``shield_correction`` (‖u − u_ref‖ [rad/s²]), ``shield_status`` (``"inactive"``, ``"solved"``,
+``"fallback"``), ``shield_time`` (s).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from shields.core import SafeSetAlgorithm, ShieldDiagnostics
+from shields.exceptions import ShieldInputError
+
+
+class SafeSetShield(gym.Wrapper):
+    """Wrap an rsis env so that every action is projected onto ``Ω ∩ U_S`` (eq. 14).
+
+    Args:
+        env: an rsis env (its ``unwrapped`` has ``robot``, ``controller_view()``,
+            ``action_scale`` and ``d_min``).
+        d_min: required distance [m]; ``None`` → ``env.unwrapped.d_min``.
+        **params: other :class:`shields.ShieldParams` fields (``D``, ``k_phi``, ``eta``, ``Q``…).
+
+    Raises:
+        TypeError: ``env`` is not an rsis env.
+    """
+
+    def __init__(self, env: gym.Env, d_min: float | None = None, **params):
+        super().__init__(env)
+        base = env.unwrapped
+        missing = [a for a in ("controller_view", "robot", "action_scale") if not hasattr(base, a)]
+        if missing:
+            raise TypeError(
+                f"SafeSetShield expects an rsis env whose unwrapped env has controller_view(), robot and "
+                f"action_scale; {type(base).__name__} lacks {missing}"
+            )
+        if d_min is None:
+            d_min = getattr(base, "d_min", None)
+            if d_min is None:
+                raise TypeError(f"{type(base).__name__} has no d_min; pass d_min= to SafeSetShield")
+        self.algorithm = SafeSetAlgorithm(base.robot, d_min=float(d_min), **params)
+        self._nq = base.robot.nq
+        self._scale = np.asarray(base.action_scale, dtype=float)[: self._nq]
+        self.last_diagnostics: ShieldDiagnostics | None = None
+
+    def step(self, action):
+        """Filter ``action`` and step the env; adds the ``shield_*`` info keys."""
+        shape = self.action_space.shape
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise ShieldInputError(f"action must be a numeric array of shape {shape}, got {type(action).__name__}") from err
+        if a.shape != shape:
+            raise ShieldInputError(f"action must have shape {shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ShieldInputError(f"action of shape {shape} must be finite, got {a}")
+        u_ref = np.clip(a[: self._nq], -1.0, 1.0) * self._scale
+        u, diag = self.algorithm.filter(self.env.unwrapped.controller_view(), u_ref)
+        safe = a.copy()
+        safe[: self._nq] = u / self._scale
+        safe = np.clip(safe, -1.0, 1.0).astype(self.action_space.dtype)
+        obs, reward, terminated, truncated, info = self.env.step(safe)
+        self.last_diagnostics = diag
+        info = dict(info)
+        info.update(
+            shield_active=diag.active,
+            shield_phi=diag.phi,
+            shield_correction=diag.correction,
+            shield_status=diag.status,
+            shield_time=diag.time,
+        )
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,48 @@
+"""Section IV-B feasibility check and parameter validation."""
+
+import numpy as np
+import pytest
+
+from rsis_gym.robot import RobotModel
+from rsis_gym.state import HumanBounds
+from shields import SafeSetAlgorithm, ShieldConfigError, check_feasibility
+
+CASES = [
+    ("planar2link", HumanBounds(max_speed=1.0, max_acceleration=4.0, keep_out_radius=0.6), 0.1),
+    ("lrmate200id7l", HumanBounds(max_speed=1.6, max_acceleration=6.0), 0.2),
+]
+
+
+@pytest.mark.parametrize("name,bounds,d_min", CASES)
+@pytest.mark.parametrize("dt", [0.05, 0.1])
+def test_defaults_pass(name, bounds, d_min, dt):
+    report = check_feasibility(RobotModel.load(name), bounds, dt, d_min=d_min, samples=150)
+    assert report.feasible and report.n_checked > 50
+
+
+@pytest.mark.parametrize("name,bounds,d_min", CASES)
+def test_small_gain_is_infeasible(name, bounds, d_min):
+    with pytest.raises(ShieldConfigError, match="infeasible"):
+        check_feasibility(RobotModel.load(name), bounds, 0.05, d_min=d_min, k_phi=0.05, samples=150)
+
+
+def test_fast_human_is_infeasible():
+    fast = HumanBounds(max_speed=5.0, max_acceleration=30.0)
+    with pytest.raises(ShieldConfigError, match="infeasible"):
+        check_feasibility(RobotModel.load("lrmate200id7l"), fast, 0.05, d_min=0.1, samples=100, min_capability=12.0)
+
+
+def test_report_without_raising():
+    report = check_feasibility(
+        RobotModel.load("planar2link"), CASES[0][1], 0.05, k_phi=0.05, samples=50, raise_on_failure=False
+    )
+    assert not report.feasible and np.isfinite(report.worst_continuous)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [(dict(D=0.005), "D must exceed"), (dict(k_phi=0.0), "k_phi"), (dict(eta=-1.0), "eta"), (dict(foo=1), "unknown")],
+)
+def test_bad_parameters_raise(kwargs, match):
+    with pytest.raises(ShieldConfigError, match=match):
+        SafeSetAlgorithm(RobotModel.load("planar2link"), d_min=0.1, **kwargs)
