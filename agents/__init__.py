@@ -7,7 +7,18 @@
 from __future__ import annotations
 
 from agents.base import HumanAgent
+from agents.learned import LearnedHuman, LearnedHumanError, LearnedHumanSpaceError
+from agents.recording import (
+    Recording,
+    RecordingError,
+    RecordingFormatError,
+    RecordingMismatchError,
+    RecordHuman,
+    load_recording,
+)
+from agents.replay import ReplayHuman
 from agents.scripted import ApproachHuman, HandoverHuman, RandomHuman, WaypointHuman
+from agents.teleop import KeyboardTeleop, TeleopHuman
 
 #: Registered human agents by name.
 HUMANS: dict[str, type[HumanAgent]] = {
@@ -15,6 +26,8 @@ HUMANS: dict[str, type[HumanAgent]] = {
     "random": RandomHuman,
     "approach": ApproachHuman,
     "handover": HandoverHuman,
+    "replay": ReplayHuman,
+    "learned": LearnedHuman,
 }
 
 
@@ -38,4 +51,7 @@ def register_human(name: str, cls: type) -> None:
 
 
 __all__ = ["HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
-           "WaypointHuman", "make_human", "register_human"]
+           "WaypointHuman", "make_human", "register_human",
+           "KeyboardTeleop", "LearnedHuman", "LearnedHumanError", "LearnedHumanSpaceError", "RecordHuman", "Recording",
+           "RecordingError", "RecordingFormatError", "RecordingMismatchError", "ReplayHuman", "TeleopHuman",
+           "load_recording"]

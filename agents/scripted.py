@@ -91,31 +91,40 @@ class RandomHuman(HumanAgent):
 class ApproachHuman(HumanAgent):
     """A hand goes for the robot at full acceleration and speed, then retreats (paper Fig. 10).
 
-    The hand heads for the closest point of the robot's capsules (re-aimed every step, so it
-    chases the arm) during ``approach_time`` seconds, then returns to where it started during
-    ``retreat_time``; the cycle starts after ``delay`` and repeats if ``repeat``.
+    At the start of each approach the hand aims at the closest point of the robot's capsules and
+    lunges there at full acceleration and speed for ``approach_time`` seconds, then returns to
+    where it started during ``retreat_time``; the cycle starts after ``delay`` and repeats if
+    ``repeat``. With ``chase=True`` the aim is renewed every step, so the hand follows a
+    retreating arm (a stronger adversary: a fixed-base arm can be cornered against its joint
+    limits, which no shield can prevent).
 
     Args:
         hand: ``"right"`` or ``"left"`` (or ``"both"``).
-        delay, approach_time, retreat_time: phase durations [s].
+        delay: seconds before the first approach.
+        approach_time: seconds of each approach.
+        retreat_time: seconds of each retreat.
         repeat: cycle for the whole episode.
+        chase: re-aim at the robot's closest point every step.
     """
 
-    def __init__(self, hand: str = "right", delay: float = 0.5, approach_time: float = 2.0,
-                 retreat_time: float = 2.0, repeat: bool = True):
+    def __init__(self, hand: str = "right", delay: float = 0.5, approach_time: float = 1.5,
+                 retreat_time: float = 1.5, repeat: bool = True, chase: bool = False):
         super().__init__()
         if hand not in ("left", "right", "both"):
             raise ValueError(f"hand must be 'left', 'right' or 'both', got {hand!r}")
         self.hands_moving = {"left": [0], "right": [1], "both": [0, 1]}[hand]
         self.delay, self.approach_time, self.retreat_time, self.repeat = delay, approach_time, retreat_time, repeat
+        self.chase = chase
         self._t = 0.0
         self._home: np.ndarray | None = None
+        self._aim: dict[int, np.ndarray] = {}
 
     def reset(self, seed: int | None = None) -> None:
         """Restart the cycle."""
         super().reset(seed)
         self._t = 0.0
         self._home = None
+        self._aim = {}
 
     def approaching(self) -> bool:
         """True while in the approach phase."""
@@ -134,12 +143,15 @@ class ApproachHuman(HumanAgent):
         if self._home is None:
             self._home = pos.copy()
         cmd = self.toward(pos, vel, self._home).reshape(-1, 3)
-        if self.approaching():
+        if not self.approaching():
+            self._aim = {}
+        else:
             a, b = self.capsules(obs)
             for i in self.hands_moving:
-                sp = segment_point(a, b, pos[i])
-                goal = sp.closest[np.argmin(sp.distance)]
-                direction = goal - pos[i]
+                if self.chase or i not in self._aim:
+                    sp = segment_point(a, b, pos[i])
+                    self._aim[i] = sp.closest[np.argmin(sp.distance)]
+                direction = self._aim[i] - pos[i]
                 if spec.planar:
                     direction[2] = 0.0
                 # Bang-bang: full acceleration along the desired velocity change.

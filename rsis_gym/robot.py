@@ -135,6 +135,25 @@ class Kinematics:
         velocity = twists[..., 0, :] + turn[..., 0, :]
         return twists[..., 2, :] + turn[..., 1, :] + _cross(twists[..., 1, :], velocity)
 
+    def normal_terms(self, capsule: np.ndarray, point: np.ndarray, normal: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Projections on directions ``n`` (P, 3) of the points ``c`` (P, 3) fixed on ``capsule`` (P,).
+
+        What a distance-based safety index needs, without forming ``J_c`` (P, 3, nv):
+
+        Returns:
+            ``(nᵀJ_c (P, nv), nᵀH_c (P,), ċ (P, 3))`` with ``H_c = J̇_c θ̇`` and ``ċ = J_c θ̇``.
+        """
+        # nᵀ J_p = nᵀ J_lin + (p × n)ᵀ J_ang (from J_p = J_lin − [p]× J_ang).
+        p_x_n = _cross(point, normal)
+        n_jac = (np.concatenate((normal, p_x_n), axis=1) @ self._JdJ[:6]) * self.support[capsule]
+        twists = self._twists[capsule]  # (P, 4, 3): v_O, ω, a_O, α
+        omega = twists[:, 1]
+        velocity = twists[:, 0] + _cross(omega, point)
+        # nᵀH = n·a_O + n·(α × p) + n·(ω × ṗ) = n·a_O + α·(p × n) + ω·(ṗ × n).
+        n_drift = ((normal * twists[:, 2]) + (p_x_n * twists[:, 3]) + (omega * _cross(velocity, normal))).sum(axis=1)
+        return n_jac, n_drift, velocity
+
     def point_velocity(self, capsule: np.ndarray, point: np.ndarray) -> np.ndarray:
         """``ċ = J_c θ̇`` (…, 3)."""
         twists = self._twists.take(capsule, axis=0)

@@ -92,8 +92,10 @@ class World:
         kind[self.robot_geoms] = 1
         kind[self.human_geoms] = 2
         self._geom_kind = kind
-        # _robot_human[g1 * ngeom + g2]: the pair is a robot geom and a human geom.
+        # _robot_human[g1 * ngeom + g2]: the pair is a robot geom and a human geom;
+        # _robot_env: a robot geom and a geom that is neither robot nor human (table, objects).
         self._robot_human = ((kind[:, None] | kind[None, :]) == 3).ravel()
+        self._robot_env = (((kind[:, None] == 1) & (kind[None, :] == 0)) | ((kind[:, None] == 0) & (kind[None, :] == 1))).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         if np.any(np.diff(caps) != 1):
@@ -127,6 +129,9 @@ class World:
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self.collision = False
+        #: Robot touching the table or objects at the end of the last step (not a safety event
+        #: of the shield's model, but it jolts joints).
+        self.robot_env_contact = False
         self.time = 0.0
 
     def _add_servos(self, spec: mujoco.MjSpec) -> None:
@@ -191,6 +196,7 @@ class World:
         self._place_hands()
         mujoco.mj_forward(m, d)
         self.collision = self._robot_human_contact()
+        self.robot_env_contact = self._contact(self._robot_env)
         self.time = 0.0
         self._measured = None
 
@@ -225,6 +231,7 @@ class World:
             if check and d.ncon and not collision:
                 collision = self._robot_human_contact()
         self.collision = collision
+        self.robot_env_contact = self._contact(self._robot_env)
         self.time += self.control_dt
         self._measured = None
 
@@ -236,11 +243,15 @@ class World:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
 
     def _robot_human_contact(self) -> bool:
+        return self._contact(self._robot_human)
+
+    def _contact(self, table: np.ndarray) -> bool:
+        """Whether a current MuJoCo contact is between geoms the pair table marks."""
         d = self.data
         if d.ncon == 0:
             return False
         geom = d.contact.geom[: d.ncon]
-        return bool(self._robot_human[geom[:, 0] * self.model.ngeom + geom[:, 1]].any())
+        return bool(table[geom[:, 0] * self.model.ngeom + geom[:, 1]].any())
 
     def set_suction(self, on: bool, grasp_distance: float = 0.02) -> None:
         """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""

@@ -1,5 +1,10 @@
 """Benchmark the SSA shield: build U_S and solve eq. (14) per control step; OSQP vs SciPy SLSQP.
 
+The states are those of shielded NeutralHold rollouts (6-DOF arm, two hands, the "approach"
+human lunging at the arm, a random reference policy) at the steps where the shield is active,
+so the numbers are for the case that matters. In the same run: the same projection solved by
+SciPy SLSQP (baseline), and env steps/s shielded vs unshielded.
+
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
 """
 
@@ -13,28 +18,43 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from rsis_gym.robot import RobotModel
-from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate
-from shields import SafeSetAlgorithm
+import gymnasium as gym
+from tqdm import tqdm
+
+import rsis_gym  # noqa: F401 - registers the envs
+from shields import SafeSetShield
 from shields.joint_limits import joint_limit_interval
-from shields.safe_set import robot_acceleration, sampled_set_of_safe_control
+from shields.safe_set import sampled_set_of_safe_control
 from shields.safety_index import safety_index
 
 
-def _active_states(robot, rng, n):
-    """States with two hands close to the arm (shield active)."""
-    kin0 = robot.kinematics(robot.neutral, np.zeros(robot.nq))
-    tip = kin0.capsules.b[-1]
+def _active_states(n: int, seed: int):
+    """(view, u_ref) pairs of shielded NeutralHold rollouts where the shield was active."""
     out = []
-    while len(out) < n:
-        q = robot.neutral + rng.normal(0, 0.2, robot.nq)
-        dq = rng.normal(0, 0.3, robot.nq)
-        p = tip + rng.normal(0, 0.25, (2, 3))
-        p[:, 2] = np.maximum(p[:, 2], 0.3)
-        v = rng.normal(0, 0.5, (2, 3))
-        human = HumanEstimate(("l", "r"), p, v, np.full(2, 0.05), np.zeros(2))
-        out.append(ControllerView(q, dq, human, HumanBounds(), 0.05))
-    return out
+    env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=dict_human()))
+    scale = env.unwrapped.action_scale
+    episode = 0
+    with tqdm(total=n, desc="collecting active states", leave=False) as bar:
+        while len(out) < n:
+            env.reset(seed=seed + episode)
+            env.action_space.seed(seed + episode)
+            episode += 1
+            for _ in range(200):
+                view = env.unwrapped.controller_view()
+                action = env.action_space.sample()
+                _, _, term, trunc, info = env.step(action)
+                if info["shield_active"] and len(out) < n:
+                    out.append((view, action * scale))
+                    bar.update()
+                if term or trunc:
+                    break
+    return out, env.algorithm
+
+
+def dict_human():
+    import agents
+
+    return agents.make_human("approach", hand="both", approach_time=1.0, retreat_time=1.0)
 
 
 def main(argv=None):
@@ -44,22 +64,19 @@ def main(argv=None):
     ap.add_argument("--env-steps", type=int, default=300, help="steps for the env steps/s comparison (0: skip)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
-    rng = np.random.default_rng(args.seed)
-    robot = RobotModel.load("lrmate200id7l")
-    shield = SafeSetAlgorithm(robot, d_min=0.1)
+    states, shield = _active_states(args.steps, args.seed)
+    robot = shield.robot
     p = shield.params
     caps = shield._capsules
-    views = _active_states(robot, rng, args.steps)
-    refs = rng.uniform(-1, 1, (args.steps, robot.nq)) * robot.limits.acceleration
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
-    for view, u_ref in zip(views, refs):
+    for view, u_ref in tqdm(states, desc="timing", leave=False):
         t0 = time.perf_counter()
         kin = robot.kinematics(view.q, view.dq)
         t1 = time.perf_counter()
         idx = safety_index(kin, caps, view.human, p.D, p.k_phi)
         lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
         G, h = sampled_set_of_safe_control(
-            idx, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt, robot_acceleration(idx, np.clip(u_ref, lo, hi))
+            idx, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt, p.D, np.clip(u_ref, lo, hi)
         )
         t2 = time.perf_counter()
         res = shield._projection.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))

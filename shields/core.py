@@ -19,13 +19,9 @@ from rsis_gym.state import ControllerView
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
+from shields.keep_out import clip_to_reachable
 from shields.projection import SafeProjection
-from shields.safe_set import (
-    Constraint,
-    robot_acceleration,
-    robot_acceleration_bound,
-    sampled_set_of_safe_control,
-)
+from shields.safe_set import Constraint, sampled_set_of_safe_control
 from shields.safety_index import SafetyIndex, safety_index
 
 
@@ -75,8 +71,28 @@ class SafeSetAlgorithm:
         max_rows = (len(moving) + 1) * int(self.params.max_parts)
         self._projection = SafeProjection(robot.nq, max_rows, self.params.Q)
 
-    #: Re-solves with a larger robot-acceleration bound before using the bound for all of Ω.
-    margin_iterations = 2
+    #: Extra clearance [m] when clipping capsules to the part hands can reach
+    #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.
+    keep_out_margin = 0.05
+
+    def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
+        """Safety indices of the pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
+        human = view.human
+        if not (np.all(np.isfinite(human.position)) and np.all(np.isfinite(human.velocity))):
+            raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
+        kin = self.robot.kinematics(q, dq, view.payload)
+        caps = self._capsules if view.payload is None else self._capsules_payload
+        p, b = self.params, view.bounds
+        sigma = human.uncertainty if len(human.uncertainty) == len(human.radius) else 0.0
+        a_seg, b_seg, reachable = clip_to_reachable(
+            kin.capsules.a[caps], kin.capsules.b[caps], kin.capsules.radius[caps], b.keep_out_radius,
+            b.keep_out_height, p.d_min + float(np.max(human.radius + sigma)) + self.keep_out_margin,
+        )
+        if not reachable.any():
+            return None
+        if not reachable.all():
+            caps, a_seg, b_seg = caps[reachable], a_seg[reachable], b_seg[reachable]
+        return safety_index(kin, caps, human, p.D, p.k_phi, (a_seg, b_seg))
 
     def _box_only(self, u_ref, lo, hi, brake):
         if _feasible(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi):
@@ -112,34 +128,21 @@ class SafeSetAlgorithm:
             )
         constraint, phi_max, d_min_seen = None, -np.inf, np.inf
         brake = np.clip(-dq / dt, -limits.acceleration, limits.acceleration)
-        if not n_parts:
+        index = self._index(view, q, dq) if n_parts else None
+        if index is None:  # no human part, or none can reach the robot
             u, status = self._box_only(u_ref, lo, hi, brake)
         else:
-            if not (np.all(np.isfinite(human.position)) and np.all(np.isfinite(human.velocity))):
-                raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
-            kin = self.robot.kinematics(q, dq, view.payload)
-            caps = self._capsules if view.payload is None else self._capsules_payload
             p = self.params
-            index: SafetyIndex = safety_index(kin, caps, human, p.D, p.k_phi)
             phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
-            a_max = view.bounds.max_acceleration
-            # The margin M needs a bound A_c on the robot point accelerations for the u applied.
-            # Start from u_ref (clipped), re-solve with the larger bound while the solution
-            # exceeds it; last resort: the bound valid for every u ∈ Ω.
-            accel = robot_acceleration(index, np.clip(u_ref, lo, hi))
-            for attempt in range(self.margin_iterations + 1):
-                if attempt == self.margin_iterations:
-                    accel = robot_acceleration_bound(index, limits.acceleration)
-                constraint = sampled_set_of_safe_control(index, p.k_phi, p.eta, a_max, dt, accel)
-                G, h = constraint
-                if attempt == 0 and _feasible(u_ref, G, h, lo, hi):
-                    u, status = u_ref.copy(), "inactive"
-                    break
+            constraint = sampled_set_of_safe_control(
+                index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, p.D, np.clip(u_ref, lo, hi),
+                view.bounds.max_speed,
+            )
+            G, h = constraint
+            if _feasible(u_ref, G, h, lo, hi):
+                u, status = u_ref.copy(), "inactive"
+            else:
                 u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
-                needed = robot_acceleration(index, u)
-                if np.all(needed <= accel * (1.0 + 1e-9) + 1e-9):
-                    break
-                accel = np.maximum(accel, needed) * 1.2
         correction = float(np.linalg.norm(u - u_ref))
         return u, ShieldDiagnostics(
             active=status != "inactive",

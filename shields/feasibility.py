@@ -15,8 +15,9 @@ states:
   ``d = √(D + k_φ v_max)``;
 
 and evaluates both the continuous condition ``min_Ω φ̇ < −η_R`` (eq. 12–13, worst ``p̈``) and
-the sampled one: the row of :func:`shields.safe_set.sampled_set_of_safe_control` is
-satisfiable inside Ω on the level set ``φ = −½ t_s² M`` that the sampled loop maintains. It raises :class:`ShieldConfigError` naming the worst state otherwise.
+the sampled one: the next-sample row of :func:`shields.safe_set.sampled_set_of_safe_control`
+is satisfiable inside Ω on the level set ``φ = 0``. It raises :class:`ShieldConfigError` naming
+the worst state otherwise.
 """
 
 from __future__ import annotations
@@ -29,12 +30,7 @@ from rsis_gym.robot import RobotModel
 from rsis_gym.state import HumanBounds, HumanEstimate
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldConfigError
-from shields.safe_set import (
-    pair_margin_rate,
-    robot_acceleration_bound,
-    sampled_set_of_safe_control,
-    set_of_safe_control,
-)
+from shields.safe_set import sampled_set_of_safe_control, set_of_safe_control
 from shields.safety_index import safety_index
 
 
@@ -120,15 +116,8 @@ def check_feasibility(
             continue
         index = _tip_index(kin, tip, n, b, d, v_max, part_radius, p)
         L, S = set_of_safe_control(index, p.k_phi, p.eta, a_max, switch=False)
-        # The sampled loop holds φ at −½ t_s² M rather than 0 (see shields.safe_set): check there.
-        d_s = d
-        for _ in range(4):
-            index_s = _tip_index(kin, tip, n, b, d_s, v_max, part_radius, p)
-            M = pair_margin_rate(index_s, p.k_phi, a_max, control_dt, robot_acceleration_bound(index_s, ubar))[0]
-            d_s = np.sqrt(p.D + p.k_phi * v_max + 0.5 * control_dt**2 * M)
-        Ls, Ss = sampled_set_of_safe_control(
-            index_s, p.k_phi, p.eta, a_max, control_dt, robot_acceleration_bound(index_s, ubar)
-        )
+        # Sampled loop: the next-sample row must be satisfiable inside Ω from the level set φ = 0.
+        Ls, Ss = sampled_set_of_safe_control(index, p.k_phi, p.eta, a_max, control_dt, p.D, zeros, v_max)
         best = -np.abs(L[0]) @ ubar  # min over the box of L u
         cont = best - S[0]  # min φ̇ + η_R
         samp = -np.abs(Ls[0]) @ ubar - Ss[0]

@@ -14,29 +14,31 @@ switch (13b) keeps the row only where ``φ ≥ 0`` (``S = ∞`` otherwise):
 :func:`set_of_safe_control`.
 
 Sampled time (what the env runs: ``u`` held for ``t_s = control_dt``). The switch ``φ ≥ 0``
-oscillates and, worse, lets φ cross 0 between samples. :func:`sampled_set_of_safe_control`
-replaces it by one row per pair that is always present (fixed QP sparsity) and bounds φ over the
-*whole* next period:
+oscillates and lets φ cross 0 between samples. :func:`sampled_set_of_safe_control` instead
+constrains the *next sample* φ_{k+1}, predicted along the pair's normal ``n`` over the period
+with the robot point's acceleration held, ``β(u) = nᵀ(J_c u + H_c)``, and the human part doing
+its worst within its bounds: approaching along ``n`` at full acceleration ``a_max`` until its
+approach speed ``w = nᵀṗ_r`` reaches ``v_max``. With ``Δ_h`` the part's approach displacement
+over the period and ``w₁`` its final approach speed (closed forms below),
 
-    φ(t) ≤ φ_k + t · φ̇⁺(u) + ½ t² M,    t ∈ [0, t_s],                            (★)
+    d₁(β) = d + ṙ t_s + ½ β t_s² − Δ_h,   ḋ₁(β) = ṙ + β t_s − w₁,   (ṙ = nᵀċ = ḋ + w)
+    φ₁(β) = D − d₁|d₁| − k_φ ḋ₁,
 
-where ``φ̇⁺(u) = L u − S₀`` is an upper bound of φ̇ at the sample (worst human acceleration;
-the curvature term ``(vᵀv − ḋ²)/ρ ≥ 0`` is dropped, which only makes it larger, and removes the
-one term whose rate of change is unbounded near ``ρ → 0``) and ``M`` bounds the growth of
-``φ̇⁺`` over the period from the human and robot bounds (``pair_margin_rate``). The row is
+and the row requires φ₁ ≤ max(φ_k − η_R t_s, 0): from φ_k ≤ 0 the index stays ≤ 0, from
+φ_k > 0 it decreases by η_R t_s per period. Since d₁ is affine in β, φ₁ is *concave* in β (for
+d₁ ≥ 0), so its tangent at β₀ = β(u_lin) is an upper bound everywhere:
 
-    L u ≤ S₀ + max(−φ_k / t_s, −η_R) − ½ t_s M,
+    φ₁(β) ≤ φ₁(β₀) + φ₁'(β₀)(β − β₀),   φ₁'(β) = −(|d₁| t_s² + k_φ t_s).
 
-i.e. "the bound (★) at ``t_s`` is ≤ max(0, φ_k − η_R t_s)". Because (★) is convex in ``t`` its
-maximum over the period is at an end point, so
-
-* if ``φ_k ≤ 0`` then ``φ(t) ≤ 0`` on the whole period (no inter-sample crossing);
-* if ``φ_k > 0`` then φ decreases by ``η_R t_s`` per period until it is ≤ 0.
-
-Far from the human (``φ_k ≪ 0``) the row is slack by ``−φ_k/t_s`` and never binds, so no switch
-is needed. What ``M`` neglects (the robot's own jerk ``J̇_c u + Ḣ_c`` over one period) is
-second-order in ``t_s`` and absorbed by the gap ``D − d_min²`` (see :mod:`shields.safety_index`:
-any overshoot ``ε < D − d_min²`` still gives ``d ≥ d_min``); the closed-loop tests check it.
+The row ``φ₁(β₀) + φ₁'(β₀) nᵀJ_c (u − u_lin) ≤ max(φ_k − η_R t_s, 0)`` is therefore linear in
+``u`` and sufficient for the predicted condition, for any linearisation point (``u_lin`` is the
+clipped reference, which makes it tight where it matters). Its slope is the paper's
+``L = −k_φ nᵀJ_c`` scaled by ``t_s(1 + |d₁| t_s / k_φ)``: the continuous-time SSA is the limit
+``t_s → 0``. Far from the human (φ_k ≪ 0) the row is slack and never binds, so the QP keeps
+one row per pair (fixed sparsity) without a switch. What the prediction neglects — the change
+of ``β`` as the arm moves during one period, and the curvature of ``d`` (``(vᵀv − ḋ²)/ρ ≥ 0``,
+which only helps) — is second order in ``t_s`` and covered by the gap ``D − d_min²``; the
+closed-loop tests check the promise on the real (MuJoCo) sampled system.
 """
 
 from __future__ import annotations
@@ -57,13 +59,12 @@ class Constraint(NamedTuple):
 
 def safe_direction(index: SafetyIndex, k_phi: float) -> np.ndarray:
     """``L = −k_φ nᵀ J_c`` for every pair, shape ``(P, nv)`` (eq. 13a)."""
-    return -k_phi * np.einsum("pi,pij->pj", index.normal, index.jacobian)
+    return -k_phi * index.n_jacobian
 
 
 def _s_without_margin(index: SafetyIndex, k_phi: float, max_acceleration: float) -> np.ndarray:
     """``2|d|ḋ + k_φ (nᵀH_c − a_max)`` (S of eq. 13b without η_R and without curvature)."""
-    n_h = np.einsum("pi,pi->p", index.normal, index.drift)
-    return 2.0 * np.abs(index.d) * index.d_dot + k_phi * (n_h - max_acceleration)
+    return 2.0 * np.abs(index.d) * index.d_dot + k_phi * (index.n_drift - max_acceleration)
 
 
 def curvature(index: SafetyIndex) -> np.ndarray:
@@ -93,43 +94,15 @@ def set_of_safe_control(
     return Constraint(safe_direction(index, k_phi), S)
 
 
-def robot_acceleration_bound(index: SafetyIndex, acceleration_limit: np.ndarray) -> np.ndarray:
-    """``A_c = Σ_i ‖J_c e_i‖ ū_i + ‖H_c‖ ≥ ‖J_c u + H_c‖`` for every ``u ∈ Ω``, shape ``(P,)``."""
-    col = np.linalg.norm(index.jacobian, axis=1)  # (P, nv): ‖J_c e_i‖, lever of joint i
-    return col @ acceleration_limit + np.linalg.norm(index.drift, axis=1)
+def human_worst_approach(w: np.ndarray, a_max: float, v_max: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Largest approach displacement ``Δ_h`` and final approach speed ``w₁`` over one period.
 
-
-def robot_acceleration(index: SafetyIndex, u: np.ndarray) -> np.ndarray:
-    """``‖c̈‖ = ‖J_c u + H_c‖`` of every pair's robot point for the input ``u``, shape ``(P,)``."""
-    return np.linalg.norm(index.jacobian @ u + index.drift, axis=1)
-
-
-def pair_margin_rate(
-    index: SafetyIndex,
-    k_phi: float,
-    max_acceleration: float,
-    dt: float,
-    robot_accel: np.ndarray,
-) -> np.ndarray:
-    """``M`` of (★): a bound on ``d/dt φ̇⁺`` over one period, shape ``(P,)`` in [m²/s²].
-
-    ``φ̇⁺ = −2|d|ḋ − k_φ (nᵀ a_c − a_max)`` with ``a_c = J_c u + H_c``. Its rate is
-    ``−2 sgn(d) ḋ² − 2|d| d̈ − k_φ (ṅᵀ a_c + nᵀ ȧ_c)``. Over the period, with
-    ``A_c = Σ_i ‖J_c e_i‖ ū_i + ‖H_c‖`` (robot point acceleration for any ``u ∈ Ω``),
-    ``V = ‖v‖ + (A_c + a_max) t_s`` (relative speed) and
-    ``ρ_lo = ρ − V t_s`` (closest centre distance):
-
-    * ``−2|d| d̈ ≤ 2 (|d| + V t_s)(a_max + A_c)`` since ``d̈ ≥ −(a_max + A_c)`` (curvature ≥ 0);
-    * ``|ṅᵀ a_c| ≤ (V / ρ_lo) A_c`` since ``‖ṅ‖ ≤ ‖v‖/ρ``;
-    * ``−2 sgn(d) ḋ² ≤ 0`` for ``d ≥ 0`` (kept as ``2V²`` if the pair overlaps);
-    * ``nᵀ ȧ_c`` (robot jerk) is neglected (see the module docstring).
+    The part accelerates toward the robot at ``a_max`` from approach speed ``w`` until ``v_max``.
     """
-    a_c = robot_accel
-    a_rel = a_c + max_acceleration
-    V = np.linalg.norm(index.v_rel, axis=1) + a_rel * dt
-    rho_lo = np.maximum(index.rho - V * dt, 0.25 * index.rho + 1e-3)
-    M = 2.0 * (np.abs(index.d) + V * dt) * a_rel + k_phi * V / rho_lo * a_c
-    return M + np.where(index.d < 0.0, 2.0 * V**2, 0.0)
+    w = np.minimum(w, v_max)
+    tau = np.clip((v_max - w) / a_max, 0.0, dt)  # time to reach v_max
+    cruise = np.where(tau < dt, np.minimum(v_max, 1e9) * (dt - tau), 0.0)  # at v_max (none if v_max = ∞)
+    return w * tau + 0.5 * a_max * tau * tau + cruise, w + a_max * tau
 
 
 def sampled_set_of_safe_control(
@@ -138,26 +111,32 @@ def sampled_set_of_safe_control(
     eta: float,
     max_acceleration: float,
     dt: float,
-    robot_accel: np.ndarray,
+    D: float,
+    u_lin: np.ndarray,
+    max_speed: float = np.inf,
 ) -> Constraint:
-    """Sampled-time ``U_S``: one always-present row per pair keeping (★) below 0 over the period.
+    """Sampled-time ``U_S``: one always-present row per pair bounding the next-sample φ (module doc).
 
     Args:
-        index: safety indices of the pairs.
+        index: safety indices of the pairs at the current sample.
         k_phi: ``k_φ`` in [s·m].
         eta: ``η_R`` in [m²/s].
         max_acceleration: human bound ``a_max`` in [m/s²].
         dt: control period ``t_s`` in [s] over which ``u`` is held.
-        robot_accel: ``(P,)`` bound ``A_c ≥ ‖J_c u + H_c‖`` of the robot point acceleration
-            [m/s²] valid for the ``u`` that will be applied.
+        D: index constant ``D`` in [m²].
+        u_lin: ``(nv,)`` linearisation input (e.g. the clipped reference) [rad/s²].
+        max_speed: human bound ``v_max`` in [m/s].
 
     Returns:
-        ``Constraint(L, S)`` with ``S = S₀ + max(−φ/t_s, −η_R) − ½ t_s M``.
+        ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ max(φ_k − η_R t_s, 0)`` under the model.
     """
-    M = pair_margin_rate(index, k_phi, max_acceleration, dt, robot_accel)
-    S = (
-        _s_without_margin(index, k_phi, max_acceleration)
-        + np.maximum(-index.phi / dt, -eta)
-        - 0.5 * dt * M
-    )
-    return Constraint(safe_direction(index, k_phi), S)
+    nJ = index.n_jacobian  # (P, nv): nᵀ J_c
+    beta0 = nJ @ u_lin + index.n_drift
+    travel, w1 = human_worst_approach(index.approach, max_acceleration, max_speed, dt)
+    r_dot = index.d_dot + index.approach
+    d1 = index.d + r_dot * dt + 0.5 * beta0 * dt * dt - travel
+    phi1 = D - d1 * np.abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
+    slope = -(np.abs(d1) * dt * dt + k_phi * dt)
+    G = slope[:, None] * nJ
+    h = np.maximum(index.phi - eta * dt, 0.0) - phi1 + G @ u_lin
+    return Constraint(G, h)

@@ -8,7 +8,8 @@
   Joint ranges [deg] (datasheet): J1 +-170, J2 -100..+145, J3 -72..+190 (the J3 stroke is
   coupled with J2 on the real arm; this is the single-joint range), J4 +-190, J5 +-125, J6 +-360.
   Maximum joint speeds [deg/s] (datasheet): 370, 310, 410, 550, 545, 1000; the velocity limits
-  below are those speeds, rounded down in rad/s.
+  below are those speeds, rounded down in rad/s. The datasheet gives no accelerations; the
+  acceleration limits (Omega) below let every joint reach its top speed in 0.25 s.
   Mass: ~25 kg arm, payload 7 kg. A suction tool (capsule, 100 mm) sits on the flange; the
   site "robot/tcp" is its tip, pointing along the flange +x axis.
 
@@ -21,7 +22,7 @@
   <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
   <custom>
     <numeric name="rsis/velocity_limit" data="6.45 5.41 7.15 9.59 9.51 17.45"/>
-    <numeric name="rsis/acceleration_limit" data="15 15 15 25 25 40"/>
+    <numeric name="rsis/acceleration_limit" data="25 21 28 38 38 70"/>
     <numeric name="rsis/neutral" data="0 0 0 0 1.5707963 0"/>
   </custom>
   <default>

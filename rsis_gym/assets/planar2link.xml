@@ -13,8 +13,8 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
   <custom>
-    <numeric name="rsis/velocity_limit" data="2.0 2.0"/>
-    <numeric name="rsis/acceleration_limit" data="8.0 8.0"/>
+    <numeric name="rsis/velocity_limit" data="3.0 3.0"/>
+    <numeric name="rsis/acceleration_limit" data="15.0 15.0"/>
     <numeric name="rsis/neutral" data="0.0 0.0"/>
   </custom>
   <default>

@@ -48,6 +48,24 @@ class TaskConfig:
     extra: dict = field(default_factory=dict)
 
 
+#: Minimum surface distance [m] between robot and hands in a sampled initial state.
+START_CLEARANCE = 0.3
+
+
+def sample_hands(world: World, regions, rng: np.random.Generator, q: np.ndarray, tries: int = 100,
+                 **reset_kwargs) -> np.ndarray:
+    """Reset ``world`` with hands sampled in ``regions`` at least :data:`START_CLEARANCE` from the robot.
+
+    Returns the hand positions used (the last try if none was clear).
+    """
+    for _ in range(tries):
+        hands = np.array([r.sample(rng) for r in regions])
+        world.reset(q, hands, **reset_kwargs)
+        if world.min_distance() >= START_CLEARANCE:
+            break
+    return hands
+
+
 class Task:
     """A task: initial state, task observation, robot reward, success and termination.
 

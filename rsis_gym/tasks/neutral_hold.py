@@ -16,10 +16,13 @@ from rsis_gym.world import World
 #: Success while every joint is within this of neutral [rad].
 HOLD_TOLERANCE = 0.05
 
+#: Human bounds around the 6-DOF arm. The keep-out radius keeps the hands where the arm can
+#: still move away: the shoulder (link 1, within 0.13 m of the base axis) turns about J1 only,
+#: so a hand must stay d_min + 0.1 m (√D of the shield's index) plus its radius beyond it.
 ARM_BOUNDS = HumanBounds(
     max_speed=1.6,
     max_acceleration=6.0,
-    keep_out_radius=0.3,
+    keep_out_radius=0.5,
     workspace_low=(-0.6, -1.0, 0.05),
     workspace_high=(1.4, 1.0, 1.4),
 )

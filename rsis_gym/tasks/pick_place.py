@@ -23,12 +23,13 @@ tool-tip goal (:meth:`PickPlace.phase_goal`) used by the dense reward and by pla
 
 from __future__ import annotations
 
+from dataclasses import replace
 from enum import IntEnum
 
 import numpy as np
 
 from rsis_gym.state import HumanEstimate
-from rsis_gym.tasks.base import HandRegion, Task, TaskConfig
+from rsis_gym.tasks.base import HandRegion, Task, TaskConfig, sample_hands
 from rsis_gym.tasks.neutral_hold import ARM_BOUNDS
 from rsis_gym.world import World
 
@@ -67,7 +68,7 @@ class PickPlace(Task):
     config = TaskConfig(
         scene="pick_place.xml",
         robot="lrmate200id7l",
-        bounds=ARM_BOUNDS,
+        bounds=replace(ARM_BOUNDS, keep_out_radius=0.4),  # d_min 0.05: see ARM_BOUNDS
         d_min=0.05,
         max_episode_steps=600,
         hand_regions=(
@@ -126,8 +127,7 @@ class PickPlace(Task):
         """Arm at neutral, workpiece at a random spot on the table, hands in their regions."""
         lo, hi = self.config.extra["workpiece_low"], self.config.extra["workpiece_high"]
         wp = np.append(rng.uniform(lo, hi), HALF)
-        hands = np.array([r.sample(rng) for r in self.config.hand_regions])
-        world.reset(world.robot.neutral, hands, workpiece=wp)
+        sample_hands(world, self.config.hand_regions, rng, world.robot.neutral, workpiece=wp)
         self.phase = Phase.APPROACH
         self.home = world.tcp
         self.goal = self.phase_goal(world)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from rsis_gym.state import HumanBounds, HumanEstimate
-from rsis_gym.tasks.base import HandRegion, Task, TaskConfig
+from rsis_gym.tasks.base import HandRegion, Task, TaskConfig, sample_hands
 from rsis_gym.world import World
 
 #: Reach tolerance: success when the end point is this close to the left hand's surface [m].
@@ -45,8 +45,7 @@ class PlanarReach(Task):
         """Arm at rest at a random configuration, hands at random points of their regions."""
         lim = world.robot.limits
         q = rng.uniform(0.5 * lim.lower, 0.5 * lim.upper)
-        hands = np.array([r.sample(rng) for r in self.config.hand_regions])
-        world.reset(q, hands)
+        sample_hands(world, self.config.hand_regions, rng, q)
 
     def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
         """Vector from end point to the (perceived) left hand and its length."""

@@ -1,0 +1,184 @@
+"""Long-term planners on one problem: CFS vs SQP (SLSQP) vs IPOPT (paper Section VII-B).
+
+The 6-DOF arm (``lrmate200id7l``) moves its tool across the table in T = 2 s (a linear joint-space
+reference between two IK poses) while a sphere (a hand, r = 0.06 m) moves at constant velocity
+across its path; d_min = 0.05 m plus a long-term margin of 0.05 m. Every solver gets the *same*
+:class:`planners.TrajectoryProblem` (cost, bounds, velocity rows, collision constraints and their
+analytic gradients) and the same start (the colliding reference). For each horizon h (t_s = T/h;
+the paper used h ≤ 6 and reports CFS 0.341 s, SQP 3.726 s, ITP 2.384 s) it prints the median
+solve time, iterations, final cost, cost gap to CFS and max constraint violation, and CFS's split
+into convexification (constraint values + Jacobians + QP data) and QP (OSQP) time.
+
+Solvers: ``cfs`` (OSQP, persistent workspace), ``slsqp`` (SciPy, BFGS), ``ipopt`` (CasADi,
+L-BFGS: the standard choice with first derivatives only) and ``ipopt-h`` (IPOPT with the exact
+cost Hessian and zero constraint curvature — the second-order information CFS uses). IPOPT's
+``nlpsol`` construction time is *not* counted in its solve time (reported separately).
+
+Usage: ``python scripts/bench_planners.py --seed 0 --trials 5 --horizons 6 20 50 --json results/bench_planners.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from planners import CFS, IPOPT, SLSQP, HumanPrediction, TrajectoryProblem
+from planners.ik import solve_ik
+from rsis_gym.robot import RobotModel
+
+DURATION = 2.0  # T [s]
+D_MIN = 0.05
+MARGIN = 0.05
+HAND_RADIUS = 0.06
+
+
+def make_problem(robot: RobotModel, h: int, rng: np.random.Generator) -> TrajectoryProblem:
+    """One random crossing scenario whose straight reference collides and whose start is clear."""
+    for _ in range(100):
+        a = np.array([rng.uniform(0.40, 0.60), rng.uniform(-0.45, -0.25), rng.uniform(0.20, 0.35)])
+        b = np.array([rng.uniform(0.40, 0.60), rng.uniform(0.25, 0.45), rng.uniform(0.20, 0.35)])
+        qa = solve_ik(robot, a, robot.neutral, raise_on_failure=False)
+        qb = solve_ik(robot, b, qa, raise_on_failure=False)
+        ts = DURATION / h
+        ref = np.linspace(qa, qb, h + 1)
+        t = np.arange(h + 1) * ts
+        t_cross = rng.uniform(0.4, 0.6) * DURATION
+        k = int(round(t_cross / ts))
+        crossing = robot.frame_position(ref[k], "robot/tcp") + rng.uniform(-0.03, 0.03, 3)
+        heading = rng.uniform(-0.5, 0.5) + (np.pi if rng.random() < 0.5 else 0.0)  # mostly along ±x
+        velocity = rng.uniform(0.3, 0.5) * np.array([np.cos(heading), np.sin(heading), 0.0])
+        pos = crossing + (t - k * ts)[:, None] * velocity
+        pred = HumanPrediction(pos[:, None], np.array([HAND_RADIUS]), ("obstacle",))
+        problem = TrajectoryProblem(robot, ref, ts, pred, d_min=D_MIN, margin=MARGIN, w1=1.0, w2=1e-3)
+        g = problem.linearize(problem.initial_guess()).values
+        if g.min() < -0.02 and g[0].min() > 0.05:  # the reference collides, the first step is clear
+            return problem
+    raise RuntimeError("could not draw a crossing scenario")
+
+
+def solvers():
+    return {
+        "cfs": CFS(),
+        "slsqp": SLSQP(ftol=1e-6),
+        "ipopt": IPOPT(tol=1e-6),
+        "ipopt-h": IPOPT(tol=1e-6, hessian="cost"),
+    }
+
+
+def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
+    times = np.array([r["time"] for r in rows])
+    gap = np.array([r["cost"] / c["cost"] - 1.0 for r, c in zip(rows, cfs_rows)])
+    out = {
+        "time_median_s": float(np.median(times)),
+        "time_max_s": float(times.max()),
+        "iterations_median": float(np.median([r["iterations"] for r in rows])),
+        "cost_median": float(np.median([r["cost"] for r in rows])),
+        "cost_gap_to_cfs_max": float(np.abs(gap).max()),
+        "max_violation": float(max(r["violation"] for r in rows)),
+        "converged": int(sum(r["converged"] for r in rows)),
+        "trials": len(rows),
+    }
+    if "convexify" in rows[0]:
+        out["convexify_median_s"] = float(np.median([r["convexify"] for r in rows]))
+        out["qp_median_s"] = float(np.median([r["qp"] for r in rows]))
+    if "setup" in rows[0]:
+        out["setup_median_s"] = float(np.median([r["setup"] for r in rows]))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--trials", type=int, default=5, help="random scenarios per horizon")
+    ap.add_argument("--horizons", type=int, nargs="+", default=[6, 20, 50])
+    ap.add_argument("--solvers", nargs="+", default=["cfs", "slsqp", "ipopt", "ipopt-h"],
+                    choices=["cfs", "slsqp", "ipopt", "ipopt-h"])
+    ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
+    args = ap.parse_args(argv)
+    if "cfs" not in args.solvers:
+        args.solvers = ["cfs", *args.solvers]
+    robot = RobotModel.load("lrmate200id7l")
+    rng = np.random.default_rng(args.seed)
+    problems = {h: [make_problem(robot, h, rng) for _ in range(args.trials)] for h in args.horizons}
+    results: dict[int, dict[str, list[dict]]] = {h: {s: [] for s in args.solvers} for h in args.horizons}
+    t_start = time.perf_counter()
+    with tqdm(total=len(args.horizons) * args.trials * len(args.solvers), desc="solves", file=sys.stderr) as bar:
+        for h in args.horizons:
+            objs = solvers()  # one CFS per horizon: its OSQP workspace is reused across trials
+            for problem in problems[h]:
+                for name in args.solvers:
+                    res = objs[name].solve(problem)
+                    row = dict(time=res.solve_time, iterations=res.iterations, cost=res.cost,
+                               violation=res.max_violation, converged=res.converged and res.feasible)
+                    if name == "cfs":
+                        row.update(convexify=res.convexify_time, qp=res.qp_time)
+                    if name.startswith("ipopt"):
+                        row["setup"] = objs[name].setup_time
+                    results[h][name].append(row)
+                    bar.update()
+    table = {h: {s: summarise(results[h][s], results[h]["cfs"]) for s in args.solvers} for h in args.horizons}
+
+    print(f"\nlrmate200id7l, sphere crossing the path, T = {DURATION} s, d_min = {D_MIN} m + margin {MARGIN} m, "
+          f"{args.trials} scenarios per h (seed {args.seed})\n")
+    head = f"{'h':>3} {'solver':>8} {'median ms':>10} {'iters':>6} {'cost':>9} {'Δcost':>8} {'max viol':>9} {'ok':>5}"
+    print(head + "   CFS split convexify / QP")
+    print("-" * (len(head) + 27))
+    for h in args.horizons:
+        for s in args.solvers:
+            r = table[h][s]
+            line = (f"{h:>3} {s:>8} {1e3 * r['time_median_s']:>10.1f} {r['iterations_median']:>6.0f} "
+                    f"{r['cost_median']:>9.4f} {100 * r['cost_gap_to_cfs_max']:>7.3f}% {r['max_violation']:>9.1e} "
+                    f"{r['converged']:>2}/{r['trials']:<2}")
+            if s == "cfs":
+                line += f"   {1e3 * r['convexify_median_s']:.1f} ms / {1e3 * r['qp_median_s']:.1f} ms"
+            if "setup_median_s" in r:
+                line += f"   (nlpsol build {1e3 * r['setup_median_s']:.0f} ms, not counted)"
+            print(line)
+    ratios = {}
+    print("\nspeed-up of CFS (ratio of median solve times, and the smallest per-scenario ratio):")
+    for h in args.horizons:
+        ratios[h] = {}
+        cfs_t = np.array([r["time"] for r in results[h]["cfs"]])
+        for s in args.solvers:
+            if s == "cfs":
+                continue
+            t = np.array([r["time"] for r in results[h][s]])
+            ratios[h][s] = {"median_ratio": float(np.median(t) / np.median(cfs_t)), "min_ratio": float((t / cfs_t).min())}
+            print(f"  h = {h:>2}: {s:>8} / cfs = {ratios[h][s]['median_ratio']:7.1f}×  (min {ratios[h][s]['min_ratio']:.1f}×)")
+    checks = {}
+    for h in args.horizons:
+        r = ratios[h]
+        same = all(table[h][s]["cost_gap_to_cfs_max"] <= 0.05 for s in args.solvers)
+        feas = all(table[h][s]["max_violation"] <= 1e-4 for s in args.solvers)
+        checks[h] = {
+            "cfs_10x_slsqp": bool(r.get("slsqp", {}).get("median_ratio", np.inf) >= 10),
+            "cfs_5x_ipopt": bool(r.get("ipopt", {}).get("median_ratio", np.inf) >= 5),
+            "cfs_5x_ipopt_h": bool(r.get("ipopt-h", {}).get("median_ratio", np.inf) >= 5),
+            "costs_within_5pct": bool(same),
+            "all_feasible": bool(feas),
+        }
+        if h == 20:
+            checks[h]["cfs_median_le_20ms"] = bool(table[h]["cfs"]["time_median_s"] <= 0.020)
+    print("\ntargets:", json.dumps(checks))
+    print(f"total wall time {time.perf_counter() - t_start:.1f} s")
+    out = {
+        "config": {"robot": "lrmate200id7l", "duration_s": DURATION, "d_min": D_MIN, "margin": MARGIN,
+                   "trials": args.trials, "seed": args.seed, "horizons": args.horizons},
+        "results": {str(h): table[h] for h in args.horizons},
+        "speedup": {str(h): ratios[h] for h in args.horizons},
+        "targets": {str(h): checks[h] for h in args.horizons},
+    }
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

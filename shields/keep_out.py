@@ -1,0 +1,61 @@
+"""Use the human keep-out zone: the parts of the robot no hand can come close to need no constraint.
+
+The paper's safety argument for a fixed-base arm assumes "the human hand is not allowed to get
+close to the robot base" (Section IV-D). The world enforces it as a vertical cylinder of radius
+``R`` around the base axis that hand *centres* never enter (:class:`rsis_gym.HumanBounds`). A
+capsule point at horizontal distance ``r`` from the axis is therefore at least
+``R − r − r_capsule − r_hand − σ`` from any hand surface (σ: the estimate's uncertainty). Where
+that is at least ``d_min + margin`` the point can never violate eq. (8), whatever anyone does:
+
+* capsules lying entirely in that inner region are dropped (their rows would only demand motion
+  the shoulder of an arm cannot make, e.g. a hand approaching fast toward the keep-out boundary);
+* capsules that leave the region through one end are clipped to their outer part (the radial
+  distance along a segment is convex, so the outer part is a single sub-segment).
+
+``margin`` absorbs the robot's own motion during one control period. Capsules reaching above the
+cylinder's height are kept whole.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def clip_to_reachable(a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray, keep_out_radius: float,
+                      keep_out_height: float, clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clip capsule axes ``[a, b]`` (n, 3) to the part a hand can come within ``clearance`` of.
+
+    Args:
+        a, b: capsule axis end points (world frame) [m].
+        capsule_radius: (n,) capsule radii [m].
+        keep_out_radius: radius ``R`` of the keep-out cylinder hand centres never enter [m].
+        keep_out_height: top of the cylinder [m].
+        clearance: ``d_min + r_hand + σ + margin`` [m].
+
+    Returns:
+        ``(a', b', reachable)``: clipped end points and a mask of capsules that need a row.
+    """
+    r_safe = keep_out_radius - capsule_radius - clearance  # points inside r_safe are unreachable
+    ra = np.hypot(a[:, 0], a[:, 1])
+    rb = np.hypot(b[:, 0], b[:, 1])
+    low = np.maximum(a[:, 2], b[:, 2]) + capsule_radius <= keep_out_height  # entirely below the top
+    in_a = (ra < r_safe) & low
+    in_b = (rb < r_safe) & low
+    reachable = ~(in_a & in_b)
+    a2, b2 = a.copy(), b.copy()
+    one = in_a ^ in_b
+    if np.any(one):
+        # Crossing of |xy(t)| = r_safe with xy(t) = a_xy + t (b_xy − a_xy): the root in [0, 1].
+        d = (b - a)[one, :2]
+        o = a[one, :2]
+        qa = (d * d).sum(axis=1)
+        qb = 2.0 * (o * d).sum(axis=1)
+        qc = (o * o).sum(axis=1) - r_safe[one] ** 2
+        root = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+        t_out = np.where(in_a[one], (-qb + root), (-qb - root)) / np.maximum(2.0 * qa, 1e-12)
+        t_out = np.clip(t_out, 0.0, 1.0)
+        cut = a[one] + t_out[:, None] * (b - a)[one]
+        idx = np.flatnonzero(one)
+        a2[idx[in_a[one]]] = cut[in_a[one]]
+        b2[idx[in_b[one]]] = cut[in_b[one]]
+    return a2, b2, reachable

@@ -1,0 +1,152 @@
+"""Every registered human agent: PettingZoo API through the core, bounds over long rollouts, bad names."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+from test_agents_common import HumanDriven, build_human
+
+import agents
+import rsis_gym
+from agents.teleop import TeleopHuman
+
+TASKS = ["planar_reach", "neutral_hold"]
+NAMES = sorted(agents.HUMANS)
+ENV_IDS = {v: k for k, v in rsis_gym.ENV_IDS.items()}
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("learned")
+
+
+def test_every_design_name_is_registered():
+    # DESIGN.md's stable names for make_human.
+    assert {"waypoints", "random", "approach", "handover", "replay", "learned"} <= set(agents.HUMANS)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("task", TASKS)
+def test_parallel_api_with_human_actions(name, task, model_dir):
+    env = HumanDriven(rsis_gym.parallel_env(task), build_human(name, task, model_dir))
+    parallel_api_test(env, num_cycles=60)
+    assert len(env.actions) >= 60  # the human agent really acted
+    space = env.action_space("human")
+    assert all(space.contains(a.astype(np.float32)) for a in env.actions)
+
+
+def _on_cylinder(position, bounds, tol=1e-6):
+    return np.abs(np.hypot(position[:, 0], position[:, 1]) - bounds.keep_out_radius) < tol
+
+
+def _on_boundary(position, bounds, planar, tol=1e-6):
+    """Per hand: on a face of the workspace box or on the keep-out cylinder."""
+    low, high = np.asarray(bounds.workspace_low), np.asarray(bounds.workspace_high)
+    face = (np.abs(position - low) < tol) | (np.abs(position - high) < tol)
+    if planar:
+        face[:, 2] = False
+    return face.any(axis=1) | _on_cylinder(position, bounds, tol)
+
+
+def _check_hands(position, velocity, prev_velocity, bounds, dt, planar, strict=False):
+    """Speed and keep-out always; workspace and acceleration bound with the world's known exceptions.
+
+    Known world issues (rsis_gym/human.py; ``strict=True`` checks them, see the xfail test): the
+    last-resort projection onto the allowed region removes the outward velocity at once (a jump
+    beyond ``max_acceleration · dt``, away from the boundary), and where a box face meets the
+    keep-out cylinder the projection can push a hand out of the box by a few mm.
+    """
+    speed = np.linalg.norm(velocity, axis=1)
+    assert np.all(speed <= bounds.max_speed + 1e-9), speed
+    r = np.hypot(position[:, 0], position[:, 1])
+    below = position[:, 2] <= bounds.keep_out_height
+    assert np.all(r[below] >= bounds.keep_out_radius - 1e-9), r
+    if planar:
+        assert np.allclose(position[:, 2], 0.0)
+    low, high = np.asarray(bounds.workspace_low), np.asarray(bounds.workspace_high)
+    outside = ((position < low - 1e-9) | (position > high + 1e-9)).any(axis=1)
+    acc = np.linalg.norm(velocity - prev_velocity, axis=1) / dt
+    over = acc > bounds.max_acceleration * (1 + 1e-6) + 1e-9
+    if strict:
+        assert not outside.any(), position
+        assert not over.any(), acc
+    else:
+        assert np.all(_on_cylinder(position, bounds)[outside]), position
+        assert np.all(_on_boundary(position, bounds, planar)[over]), (acc, position)
+
+
+def _teleop_with_keys():
+    human = TeleopHuman(level=3)
+    rng = np.random.default_rng(0)
+    keys = ["UP", "DOWN", "LEFT", "RIGHT", "PAGE_UP", "PAGE_DOWN", "HOME", "INSERT"]
+    return human, lambda: human.press(keys[rng.integers(len(keys))])
+
+
+@pytest.mark.parametrize("name", NAMES + ["teleop"])
+@pytest.mark.parametrize("task", TASKS)
+def test_human_never_breaks_the_bounds(name, task, model_dir):
+    """450 steps (3 episodes' worth, resets included) with a random robot: bounds hold at every step."""
+    tick = None
+    if name == "teleop":
+        human, tick = _teleop_with_keys()
+    else:
+        human = build_human(name, task, model_dir)
+    env = gym.make(ENV_IDS[task], human=human)
+    core = env.unwrapped.core
+    bounds, dt, planar = core.bounds, core.control_dt, core.task.config.planar
+    env.action_space.seed(1)
+    actions = []
+    act = human.act
+    human.act = lambda obs: actions.append(np.asarray(act(obs))) or actions[-1]
+    env.reset(seed=1)
+    hands = core.world.hands
+    for _ in range(450):
+        if tick is not None:
+            tick()
+        prev = hands.velocity.copy()
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        _check_hands(hands.position, hands.velocity, prev, bounds, dt, planar)
+        if term or trunc:
+            env.reset()
+    actions = np.array(actions)
+    assert actions.shape == (450, 6) and np.all(np.isfinite(actions))
+    assert np.all(np.abs(actions) <= 1.0 + 1e-6)
+    if name != "learned":  # a policy's box action may exceed the acceleration ball (the world clips it)
+        assert np.all(np.linalg.norm(actions.reshape(-1, 2, 3), axis=2) <= 1.0 + 1e-5)
+    # The hands actually moved (a frozen human would pass the bounds trivially).
+    assert np.abs(actions).max() > 0.05
+
+
+@pytest.mark.xfail(strict=True, reason="world issue (rsis_gym/human.py, not agents): the final projection onto the "
+                   "allowed region makes velocity jumps beyond max_acceleration·dt and, at a box face next to the "
+                   "keep-out cylinder, lets a hand leave the workspace box by mm")
+@pytest.mark.parametrize("task", ["neutral_hold", "planar_reach"])
+def test_world_keeps_every_bound_strictly(task):
+    env = gym.make(ENV_IDS[task], human="random")
+    core = env.unwrapped.core
+    env.reset(seed=1)
+    hands = core.world.hands
+    for _ in range(450):
+        prev = hands.velocity.copy()
+        _, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+        _check_hands(hands.position, hands.velocity, prev, core.bounds, core.control_dt,
+                     core.task.config.planar, strict=True)
+        if term or trunc:
+            env.reset()
+
+
+def test_unknown_human_name_is_a_clear_error():
+    with pytest.raises(agents.UnknownHumanError, match="unknown human 'ghost'; expected one of"):
+        agents.make_human("ghost")
+    with pytest.raises(agents.UnknownHumanError, match="replay"):
+        gym.make("rsis/NeutralHold-v0", human="ghost")
+
+
+@pytest.mark.parametrize("name", ["replay", "learned"])
+def test_humans_that_need_a_file_say_so(name):
+    with pytest.raises(ValueError, match="needs exactly one of path="):
+        agents.make_human(name)
+    with pytest.raises(ValueError, match="needs exactly one of path="):
+        gym.make("rsis/NeutralHold-v0", human=name)

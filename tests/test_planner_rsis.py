@@ -1,0 +1,83 @@
+"""RSISPolicy (CFS long-term planning + tracking, Fig. 4–5) on rsis/PickPlace-v0."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rsis_gym  # noqa: F401  (registers the envs)
+from planners import ProblemError, RSISPolicy
+
+
+def run_episode(env, policy, seed, max_steps=None):
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    steps, contacts, shield, min_d = 0, 0, 0, np.inf
+    while True:
+        action, _ = policy.predict(obs)
+        assert action.shape == env.action_space.shape and action.dtype == np.float32
+        assert env.action_space.contains(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        contacts += bool(info["collision"])
+        shield += bool(info.get("shield_active", False))
+        min_d = min(min_d, info["min_distance"])
+        if terminated or truncated or (max_steps and steps >= max_steps):
+            break
+    return dict(success=bool(info["is_success"]), steps=steps, contacts=contacts, shield=shield, min_distance=min_d)
+
+
+def test_rsis_policy_completes_pick_and_place():
+    env = gym.make("rsis/PickPlace-v0", human="waypoints")
+    policy = RSISPolicy(env)
+    out = run_episode(env, policy, seed=0)
+    assert out["success"], out
+    assert out["contacts"] == 0
+    phases = {r.phase for r in policy.records}
+    assert phases >= {1, 2, 4, 5, 6}  # replanned at the phase changes
+    assert all(r.feasible for r in policy.records)
+    summary = policy.summary()
+    assert summary["plans"] == len(policy.records) and summary["solve_time_median"] < 0.1
+
+
+def test_background_planning_models_the_computation_delay():
+    env = gym.make("rsis/PickPlace-v0", human="waypoints")
+    policy = RSISPolicy(env, background=True, replan_period=0.25)
+    try:
+        run_episode(env, policy, seed=1, max_steps=60)
+    finally:
+        policy.close()
+    assert len(policy.records) >= 5
+    dt = env.unwrapped.control_dt
+    for r in policy.records:
+        assert r.active_time >= r.request_time + r.solve_time - 1e-9  # never before it was computed
+        assert r.active_time - r.request_time <= r.solve_time + dt + 1e-9  # nor later than one step after
+
+
+def test_rsis_policy_rejects_other_envs_and_options():
+    with pytest.raises(TypeError, match="needs an rsis/PickPlace env"):
+        RSISPolicy(gym.make("rsis/NeutralHold-v0"))
+    env = gym.make("rsis/PickPlace-v0")
+    with pytest.raises(ProblemError, match="unknown RSISPolicy option"):
+        RSISPolicy(env, horizon=3)
+    with pytest.raises(ProblemError, match="replan_period must be a positive"):
+        RSISPolicy(env, replan_period=0.0)
+    with pytest.raises(ProblemError, match="unknown CFS option"):
+        RSISPolicy(env, cfs={"tolerance": 1.0})
+
+
+@pytest.mark.slow
+def test_rsis_under_the_shield_is_safe_and_completes_the_task():
+    """RSIS (CFS + SSA) with a scripted moving human: contacts, success, task time, shield use."""
+    import shields
+
+    outs = []
+    for seed in range(10):
+        env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+        policy = RSISPolicy(env)
+        outs.append(run_episode(env, policy, seed=seed))
+    contacts = sum(o["contacts"] for o in outs)
+    success = np.mean([o["success"] for o in outs])
+    shield = sum(o["shield"] for o in outs) / sum(o["steps"] for o in outs)
+    print(f"\nRSIS+SSA waypoints: success {success:.0%}, contact steps {contacts}, shield active {shield:.1%}")
+    assert contacts == 0
+    assert success >= 0.8
