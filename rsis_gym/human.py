@@ -110,17 +110,27 @@ class HandDynamics:
         return np.array([self._project(list(row)) for row in np.asarray(p, dtype=float).reshape(-1, 3)])
 
     def _project(self, p: list) -> list:
-        p = [min(max(p[i], self._low[i]), self._high[i]) for i in range(3)]
+        lo, hi = self._low, self._high
+        p = [min(max(p[i], lo[i]), hi[i]) for i in range(3)]
         if self.planar_z is not None:
             p[2] = self.planar_z
         b = self.bounds
+        R = b.keep_out_radius
         r = math.hypot(p[0], p[1])
-        if p[2] <= b.keep_out_height and r < b.keep_out_radius:
+        if p[2] <= b.keep_out_height and r < R:
             if r < 1e-9:  # on the axis: push out along +x
-                p[0], p[1] = b.keep_out_radius, 0.0
+                p[0], p[1] = R, 0.0
             else:
-                p[0] *= b.keep_out_radius / r
-                p[1] *= b.keep_out_radius / r
+                p[0] *= R / r
+                p[1] *= R / r
+            # Where a box face cuts the cylinder, slide along the face onto the circle.
+            for i, j in ((0, 1), (1, 0)):
+                if p[i] < lo[i] or p[i] > hi[i]:
+                    p[i] = min(max(p[i], lo[i]), hi[i])
+                    along = math.sqrt(max(R * R - p[i] * p[i], 0.0))
+                    p[j] = math.copysign(along, p[j] if p[j] != 0 else 1.0)
+                    if not lo[j] <= p[j] <= hi[j]:  # the face's arc lies outside the box
+                        p[j] = min(max(p[j], lo[j]), hi[j])
         return p
 
 

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+import agents
 import rsis_gym
 from rsis_gym.state import HumanBounds
 from rsis_gym.tasks.pick_place import Phase
@@ -43,7 +44,7 @@ def _robot_human_contacts(model, data):
 @pytest.mark.parametrize("env_id", list(rsis_gym.ENV_IDS))
 def test_collision_flag_is_mujoco_contact(env_id):
     # With one contact check per period, `collision` must equal MuJoCo's end-of-step contacts.
-    env = gym.make(env_id, human="approach", human_substeps=1)
+    env = gym.make(env_id, human=agents.make_human("approach", hand="both", chase=True), human_substeps=1)
     seen = 0
     for seed in range(4):
         env.reset(seed=seed)
