@@ -22,6 +22,8 @@ import numpy as np
 
 from rsis_gym.robot import JointLimits
 
+_MIRROR = np.array([[1.0], [-1.0]])  # rows: the joint, and the joint mirrored (lower limit as upper)
+
 
 def _upper_bound(q, dq, q_max, u_bar, dt):
     """Largest ``u`` satisfying conditions 2–3 for the upper limit ``q_max`` (vectorised)."""
@@ -58,8 +60,10 @@ def joint_limit_interval(
         joint moves toward, clipped to Ω (hardest allowed braking).
     """
     u_bar = limits.acceleration
-    hi_pos = _upper_bound(q, dq, limits.upper, u_bar, dt)
-    lo_pos = -_upper_bound(-q, -dq, -limits.lower, u_bar, dt)
+    # Both limits in one pass: the lower limit is the upper limit of the mirrored joint.
+    bounds = np.stack((limits.upper, -limits.lower))
+    pos = _upper_bound(_MIRROR * q, _MIRROR * dq, bounds, u_bar, dt)
+    hi_pos, lo_pos = pos[0], -pos[1]
     hi = np.minimum(np.minimum(u_bar, hi_pos), (limits.velocity - dq) / dt)
     lo = np.maximum(np.maximum(-u_bar, lo_pos), (-limits.velocity - dq) / dt)
     bad = lo > hi
@@ -70,3 +74,4 @@ def joint_limit_interval(
         lo = np.where(bad, brake, lo)
         hi = np.where(bad, brake, hi)
     return lo, hi
+

@@ -18,6 +18,8 @@ cylinder's height are kept whole.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -42,20 +44,23 @@ def clip_to_reachable(a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray, 
     in_a = (ra < r_safe) & low
     in_b = (rb < r_safe) & low
     reachable = ~(in_a & in_b)
+    one = np.flatnonzero(in_a ^ in_b)
+    if not len(one):
+        return a, b, reachable
     a2, b2 = a.copy(), b.copy()
-    one = in_a ^ in_b
-    if np.any(one):
-        # Crossing of |xy(t)| = r_safe with xy(t) = a_xy + t (b_xy − a_xy): the root in [0, 1].
-        d = (b - a)[one, :2]
-        o = a[one, :2]
-        qa = (d * d).sum(axis=1)
-        qb = 2.0 * (o * d).sum(axis=1)
-        qc = (o * o).sum(axis=1) - r_safe[one] ** 2
-        root = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
-        t_out = np.where(in_a[one], (-qb + root), (-qb - root)) / np.maximum(2.0 * qa, 1e-12)
-        t_out = np.clip(t_out, 0.0, 1.0)
-        cut = a[one] + t_out[:, None] * (b - a)[one]
-        idx = np.flatnonzero(one)
-        a2[idx[in_a[one]]] = cut[in_a[one]]
-        b2[idx[in_b[one]]] = cut[in_b[one]]
+    for k in one.tolist():  # at most a few capsules: scalar arithmetic is cheapest
+        # Crossing of |xy(t)| = r_safe with xy(t) = a_xy + t (b_xy − a_xy), t ∈ [0, 1]: the larger
+        # root when a is inside (leaving), the smaller when b is inside (entering).
+        ox, oy = a[k, 0], a[k, 1]
+        dx, dy = b[k, 0] - ox, b[k, 1] - oy
+        qa = dx * dx + dy * dy
+        qb = 2.0 * (ox * dx + oy * dy)
+        qc = ox * ox + oy * oy - r_safe[k] ** 2
+        root = math.sqrt(max(qb * qb - 4.0 * qa * qc, 0.0))
+        t = ((-qb + root) if in_a[k] else (-qb - root)) / max(2.0 * qa, 1e-12)
+        cut = a[k] + min(max(t, 0.0), 1.0) * (b[k] - a[k])
+        if in_a[k]:
+            a2[k] = cut
+        else:
+            b2[k] = cut
     return a2, b2, reachable

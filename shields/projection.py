@@ -126,6 +126,15 @@ class SafeProjection:
             raise ShieldInputError(f"at most {m} safe-set rows were allocated, got {k}")
         h = np.minimum(np.where(np.isfinite(h), h, _INF), _INF)
         q = -self.Q @ u_ref
+        # A row that no input in the box satisfies makes the QP infeasible: skip to the fallback
+        # (whose slacks stay in the rows' own units, e.g. predicted φ overshoot in m²).
+        if np.any(np.minimum(G * lo, G * hi).sum(axis=1) > h + self.tolerance * (1.0 + np.abs(h))):
+            return ProjectionResult(self._fallback(u_ref, q, G, h, lo, hi, brake), "fallback", "row infeasible in box")
+        G_raw, h_raw = G, h
+        # Unit rows for the primary QP: the same set, better conditioned for OSQP.
+        scale = 1.0 / np.maximum(np.sqrt((G * G).sum(axis=1)), 1e-12)
+        G = G * scale[:, None]
+        h = np.where(h < _INF, h * scale, _INF)
         A = self._A_val
         A[:k] = G
         A[k:m] = 0.0
@@ -138,9 +147,9 @@ class SafeProjection:
         status = res.info.status
         if res.info.status_val == _SOLVED and res.x is not None and np.all(np.isfinite(res.x)):
             u = np.clip(res.x, lo, hi)
-            if np.all(G @ u <= h + self.tolerance * (1.0 + np.abs(h))):
+            if np.all(G_raw @ u <= h_raw + self.tolerance * (1.0 + np.abs(h_raw))):
                 return ProjectionResult(u, "solved", status)
-        return ProjectionResult(self._fallback(u_ref, q, G, h, lo, hi, brake), "fallback", status)
+        return ProjectionResult(self._fallback(u_ref, q, G_raw, h_raw, lo, hi, brake), "fallback", status)
 
     def _fallback(self, u_ref, q, G, h, lo, hi, brake) -> np.ndarray:
         """Slack-relaxed QP (minimum violation of ``U_S`` inside the box), else braking."""
