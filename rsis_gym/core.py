@@ -138,7 +138,7 @@ class RSISParallelEnv(ParallelEnv):
         self._render_size = (int(options.get("render_height", 480)), int(options.get("render_width", 640)))
 
         self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
-                           human_substeps=int(options.get("human_substeps", 5)))
+                           human_substeps=int(options.get("human_substeps", 5)), obstacles=cfg.obstacles)
         self.robot = self.world.robot
         self.bounds = bounds
         self.control_dt = self.world.control_dt
@@ -174,6 +174,7 @@ class RSISParallelEnv(ParallelEnv):
         self._renderer = None
         self._viewer = None
         self._payload = _payload_capsule(self.world) if self.has_suction else None
+        self._obstacles = list(cfg.obstacles)
 
     # --- PettingZoo API -----------------------------------------------------------------------
     @functools.cache  # noqa: B019 - spaces are fixed per agent
@@ -283,11 +284,20 @@ class RSISParallelEnv(ParallelEnv):
 
     # --- controller side ------------------------------------------------------------------------
     def controller_view(self) -> ControllerView:
-        """What a controller may read now: joint state, perceived human, bounds, payload."""
+        """What a controller may read now: joint state, perceived obstacle hands, bounds, payload.
+
+        ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``); the robot
+        observation carries all perceived hands.
+        """
+        est = self._estimate
+        if len(self._obstacles) != len(est.names):  # the shield avoids the obstacle hands only
+            i = self._obstacles
+            est = HumanEstimate(tuple(est.names[k] for k in i), est.position[i], est.velocity[i], est.radius[i],
+                                est.uncertainty[i])
         return ControllerView(
             q=self.world.q,
             dq=self.world.dq,
-            human=self._estimate,
+            human=est,
             bounds=self.bounds,
             control_dt=self.control_dt,
             payload=self._payload if self.world.grasped else None,

@@ -47,10 +47,12 @@ class World:
         human_substeps: how many times per control period hand poses are refreshed and contacts
             checked.
         planar: hands move in the robot's plane z = 0.
+        obstacles: indices of the hands (0 left, 1 right) the robot must avoid; ``collision`` and
+            ``min_distance`` refer to these (a hand receiving the workpiece is the task's goal).
     """
 
     def __init__(self, scene: str | Path, robot: str, bounds: HumanBounds, control_dt: float,
-                 human_substeps: int = 5, planar: bool = False):
+                 human_substeps: int = 5, planar: bool = False, obstacles: tuple[int, ...] = (0, 1)):
         path = Path(scene)
         if not path.is_absolute():
             path = ASSETS / path
@@ -88,14 +90,24 @@ class World:
         names = [m.geom(i).name for i in range(m.ngeom)]
         self.robot_geoms = np.array([i for i, n in enumerate(names) if n.startswith("robot/")])
         self.human_geoms = np.array([i for i, n in enumerate(names) if n.startswith("human/")])
+        bad = [i for i in obstacles if i not in range(len(HAND_NAMES))]
+        if bad or not obstacles:
+            raise ValueError(
+                f"obstacles must be a non-empty subset of hand indices 0..{len(HAND_NAMES) - 1}, got {obstacles}"
+            )
+        self.obstacles = tuple(int(i) for i in obstacles)
         kind = np.zeros(m.ngeom, dtype=np.int8)
         kind[self.robot_geoms] = 1
-        kind[self.human_geoms] = 2
+        kind[self.human_geoms] = 4  # human geoms that are not obstacles (e.g. a receiving hand)
+        kind[[m.geom(HAND_NAMES[i]).id for i in self.obstacles]] = 2
         self._geom_kind = kind
-        # _robot_human[g1 * ngeom + g2]: the pair is a robot geom and a human geom;
-        # _robot_env: a robot geom and a geom that is neither robot nor human (table, objects).
-        self._robot_human = ((kind[:, None] | kind[None, :]) == 3).ravel()
-        self._robot_env = (((kind[:, None] == 1) & (kind[None, :] == 0)) | ((kind[:, None] == 0) & (kind[None, :] == 1))).ravel()
+        # Pair tables indexed by g1 * ngeom + g2 (obstacles: the hands the robot must avoid;
+        # anything else: table, objects, a receiving hand).
+        # One table of bit codes: 1 = robot–obstacle contact, 2 = robot–anything-else contact.
+        robot_human = (kind[:, None] | kind[None, :]) == 3
+        other = (kind == 0) | (kind == 4)
+        robot_env = ((kind[:, None] == 1) & other[None, :]) | (other[:, None] & (kind[None, :] == 1))
+        self._contact_code = (robot_human * 1 + robot_env * 2).astype(np.uint8).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         if np.any(np.diff(caps) != 1):
@@ -125,12 +137,11 @@ class World:
         if self._tcp < 0:
             self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/ee")
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._reach = _reach(self.robot)
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self.collision = False
-        #: Robot touching the table or objects at the end of the last step (not a safety event
-        #: of the shield's model, but it jolts joints).
+        #: Robot touching the table, objects or a non-obstacle hand during the last step (checked
+        #: with ``collision``; not a safety event of the shield's model, but it jolts joints).
         self.robot_env_contact = False
         self.time = 0.0
 
@@ -195,8 +206,9 @@ class World:
         self.hands.reset(hand_position)
         self._place_hands()
         mujoco.mj_forward(m, d)
-        self.collision = self._robot_human_contact()
-        self.robot_env_contact = self._contact(self._robot_env)
+        codes = self._contacts()
+        self.collision = bool(codes & 1)
+        self.robot_env_contact = bool(codes & 2)
         self.time = 0.0
         self._measured = None
 
@@ -215,12 +227,8 @@ class World:
         d.qfrc_applied[self._ds] = self._res[self._ds] + d.qfrc_bias[self._ds] + self._servo_ff * u
         d.act[self._act] = d.qvel[self._ds]
         d.ctrl[self._act] = u
-        collision = False
-        # A contact this period is impossible if the gap exceeds how far robot and hands can move:
-        # any robot point moves at most reach · Σ|θ̇| (θ̇ changes by at most |u| dt).
+        codes = 0
         dt = self.control_dt
-        travel = self._reach * (float(np.abs(d.qvel[self._ds]).sum()) + float(np.abs(u).sum()) * dt) * dt
-        check = self.min_distance() <= travel + self.bounds.max_speed * dt + 1e-3
         p0 = self.hands.position
         self.hands.step(hand_acceleration, dt)
         # Hand poses along the period's chord, exact at the period's end.
@@ -228,10 +236,10 @@ class World:
         for pose in poses:
             self._place_hands(pose)
             mujoco.mj_step(m, d, self._chunk_steps)
-            if check and d.ncon and not collision:
-                collision = self._robot_human_contact()
-        self.collision = collision
-        self.robot_env_contact = self._contact(self._robot_env)
+            if d.ncon:
+                codes |= self._contacts()
+        self.collision = bool(codes & 1)
+        self.robot_env_contact = bool(codes & 2)
         self.time += self.control_dt
         self._measured = None
 
@@ -242,16 +250,13 @@ class World:
         if self._carrier >= 0:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
 
-    def _robot_human_contact(self) -> bool:
-        return self._contact(self._robot_human)
-
-    def _contact(self, table: np.ndarray) -> bool:
-        """Whether a current MuJoCo contact is between geoms the pair table marks."""
+    def _contacts(self) -> int:
+        """Bit codes of the current MuJoCo contacts: 1 robot–obstacle, 2 robot–anything else."""
         d = self.data
         if d.ncon == 0:
-            return False
+            return 0
         geom = d.contact.geom[: d.ncon]
-        return bool(table[geom[:, 0] * self.model.ngeom + geom[:, 1]].any())
+        return int(np.bitwise_or.reduce(self._contact_code[geom[:, 0] * self.model.ngeom + geom[:, 1]]))
 
     def set_suction(self, on: bool, grasp_distance: float = 0.02) -> None:
         """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""
@@ -317,16 +322,8 @@ class World:
         return self._measure()[2]
 
     def min_distance(self) -> float:
-        """``min_distance`` info key: robot capsules vs human geometry, radii subtracted [m]."""
-        return float(self._measure()[2].min())
-
-
-def _reach(robot: RobotModel) -> float:
-    """Bound on the distance of any robot surface point from any joint axis [m]."""
-    pm = robot.pin_model
-    chain = sum(np.linalg.norm(pm.jointPlacements[j].translation) for j in range(1, pm.njoints))
-    local = np.concatenate([robot._capsule_local_a, robot._capsule_local_b])
-    return float(chain + np.linalg.norm(local, axis=1).max() + robot.capsule_radius.max() + 0.1)  # + payload
+        """``min_distance`` info key: robot capsules vs the obstacle hands, radii subtracted [m]."""
+        return float(self._measure()[2][:, self.obstacles].min())
 
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

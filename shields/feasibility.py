@@ -78,6 +78,7 @@ def check_feasibility(
         bounds: human-motion bounds (``v_max``, ``a_max``).
         control_dt: control period ``t_s`` [s] for the sampled condition.
         params: shield parameters; ``None`` → the robot's defaults with ``overrides``.
+        **overrides: :class:`ShieldParams` fields overriding the robot's defaults (``d_min``, …).
         samples: number of sampled states.
         seed: sampling seed.
         min_capability: exclude states whose tip acceleration capability along ``n`` is below
@@ -131,7 +132,8 @@ def check_feasibility(
     if raise_on_failure and not report.feasible:
         raise ShieldConfigError(
             f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
-            f"{robot.name} under v_max={v_max} m/s, a_max={a_max} m/s², t_s={control_dt} s: at θ={np.round(worst_q, 3)} "
+            f"{robot.name} under v_max={v_max} m/s, a_max={a_max} m/s², t_s={control_dt} s: "
+            f"at θ={np.round(worst_q, 3)} "
             f"min_Ω φ̇ + η = {worst_c:.4g} (must be < 0), sampled slack {worst_s:.4g} (must be ≤ 0). "
             "Increase k_phi or decrease D, eta or control_dt."
         )

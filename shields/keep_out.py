@@ -28,7 +28,8 @@ def clip_to_reachable(a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray, 
     """Clip capsule axes ``[a, b]`` (n, 3) to the part a hand can come within ``clearance`` of.
 
     Args:
-        a, b: capsule axis end points (world frame) [m].
+        a: capsule axis start points (world frame) [m], ``(n, 3)``.
+        b: capsule axis end points [m], ``(n, 3)``.
         capsule_radius: (n,) capsule radii [m].
         keep_out_radius: radius ``R`` of the keep-out cylinder hand centres never enter [m].
         keep_out_height: top of the cylinder [m].

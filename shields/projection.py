@@ -115,13 +115,14 @@ class SafeProjection:
             u_ref: reference input, ``(nv,)``.
             G: ``(k, nv)`` with ``k ≤ max_rows``.
             h: ``(k,)``; ``+inf`` allowed.
-            lo, hi: box, ``lo ≤ hi``.
+            lo: lower box bound, ``lo ≤ hi``.
+            hi: upper box bound.
             brake: last-resort input (clipped into the box).
 
         Returns:
             :class:`ProjectionResult`.
         """
-        k, nv, m = G.shape[0], self.nv, self.m
+        k, m = G.shape[0], self.m
         if k > m:
             raise ShieldInputError(f"at most {m} safe-set rows were allocated, got {k}")
         h = np.minimum(np.where(np.isfinite(h), h, _INF), _INF)

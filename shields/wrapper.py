@@ -56,7 +56,9 @@ class SafeSetShield(gym.Wrapper):
         try:
             a = np.asarray(action, dtype=float)
         except (TypeError, ValueError) as err:
-            raise ShieldInputError(f"action must be a numeric array of shape {shape}, got {type(action).__name__}") from err
+            raise ShieldInputError(
+                f"action must be a numeric array of shape {shape}, got {type(action).__name__}"
+            ) from err
         if a.shape != shape:
             raise ShieldInputError(f"action must have shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):

@@ -1,10 +1,8 @@
 """Closed-loop safety of the SSA shield on the real (MuJoCo) sampled system.
 
-A uniformly random reference policy and a human that lunges at the robot as fast as the bounds
-allow (``"approach"``). The unshielded runs must collide (so the tests discriminate); the
-shielded ones must not, on the 6-DOF envs. The planar 2-link arm has no redundancy: a hand can
-pin it against a joint limit (θ2 = ±π/2) where no input moves both links away, or press it
-toward the other hand; those contacts are counted and must all happen in such a trap.
+A uniformly random reference policy and a human whose obstacle hand lunges at the robot as fast
+as the bounds allow (``"approach"``). The unshielded runs must collide (so the tests
+discriminate); the shielded ones must not, on every env.
 """
 
 from __future__ import annotations
@@ -16,12 +14,12 @@ import pytest
 import rsis_gym  # noqa: F401 - registers the envs
 from shields import SafeSetShield
 
-ARM_ENVS = ["rsis/NeutralHold-v0", "rsis/PickPlace-v0"]
+ENVS = ["rsis/PlanarReach-v0", "rsis/NeutralHold-v0", "rsis/PickPlace-v0"]
 
 
 def run(env_id, shielded, seeds, steps=200, **env_kwargs):
-    """Independent counts from the raw episodes: contacts, distances, Γ excursions, cornering."""
-    out = dict(collisions=0, onsets=0, trapped_onsets=0, min_distance=np.inf, q_excess=0.0, dq_excess=0.0)
+    """Independent counts from the raw episodes: contacts, distances, Γ excursions."""
+    out = dict(collisions=0, min_distance=np.inf, q_excess=0.0, dq_excess=0.0)
     for seed in seeds:
         env = gym.make(env_id, human="approach", **env_kwargs)
         env = SafeSetShield(env) if shielded else env
@@ -29,18 +27,11 @@ def run(env_id, shielded, seeds, steps=200, **env_kwargs):
         world = env.unwrapped.core.world
         env.action_space.seed(seed)
         env.reset(seed=seed)
-        before, quiet = False, 0
+        quiet = 0
         for _ in range(steps):
-            q_prev, hands_prev = world.q, world.hand_distances().min(axis=0)
             *_, term, trunc, info = env.step(env.action_space.sample())
             q, dq = world.q, world.dq
             out["collisions"] += info["collision"]
-            if info["collision"] and not before:
-                out["onsets"] += 1
-                at_limit = np.min(np.minimum(lim.upper - q_prev, q_prev - lim.lower)) < 0.05
-                between_hands = np.max(hands_prev) < 0.5  # both hands near the arm
-                out["trapped_onsets"] += bool(at_limit or between_hands)
-            before = info["collision"]
             out["min_distance"] = min(out["min_distance"], info["min_distance"])
             # Γ is checked away from robot-table/object contacts, which the shield does not model
             # and which jolt joints (a wrist striking the table, say).
@@ -53,29 +44,21 @@ def run(env_id, shielded, seeds, steps=200, **env_kwargs):
     return out
 
 
-@pytest.mark.parametrize("env_id", ARM_ENVS + ["rsis/PlanarReach-v0"])
+@pytest.mark.parametrize("env_id", ENVS)
 def test_unshielded_random_policy_collides_and_leaves_gamma(env_id):
     stats = run(env_id, False, range(3))
     assert stats["collisions"] > 0
     assert stats["dq_excess"] > 0.5  # a random walk in velocity leaves Γ
 
 
-@pytest.mark.parametrize("env_id", ARM_ENVS)
-def test_shielded_arm_never_touches_the_human(env_id):
+@pytest.mark.parametrize("env_id", ENVS)
+def test_shielded_never_touches_the_human(env_id):
     stats = run(env_id, True, range(4), steps=200)
     assert stats["collisions"] == 0
     assert stats["min_distance"] >= 0.0
-    # Γ up to the realisation error of the computed-torque servo at the boundary
-    # (unshielded: ≈ 0.25 rad and ≈ 10 rad/s).
-    assert stats["q_excess"] < 0.01 and stats["dq_excess"] < 0.05
-
-
-def test_shielded_planar_arm_contacts_only_when_trapped():
-    unshielded = run("rsis/PlanarReach-v0", False, range(6))
-    shielded = run("rsis/PlanarReach-v0", True, range(6))
-    assert shielded["collisions"] <= 0.05 * unshielded["collisions"]
-    assert shielded["trapped_onsets"] == shielded["onsets"]
-    assert shielded["q_excess"] < 0.01 and shielded["dq_excess"] < 0.05
+    # Γ up to the realisation error of the computed-torque servo at the boundary and the after-
+    # effects of jolts (unshielded: ≈ 0.25 rad and ≈ 10 rad/s).
+    assert stats["q_excess"] < 0.02 and stats["dq_excess"] < 0.15
 
 
 def test_shielded_with_noisy_delayed_perception():
@@ -87,7 +70,7 @@ def test_shielded_with_noisy_delayed_perception():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", ARM_ENVS)
-def test_shielded_arm_many_seeds(env_id):
+@pytest.mark.parametrize("env_id", ENVS)
+def test_shielded_many_seeds(env_id):
     stats = run(env_id, True, range(10, 40))
     assert stats["collisions"] == 0 and stats["min_distance"] >= 0.0

@@ -11,7 +11,7 @@ import agents
 import rsis_gym
 from rsis_gym.state import HumanBounds
 from rsis_gym.tasks.pick_place import Phase
-from rsis_gym.world import World
+from rsis_gym.world import HAND_NAMES, World
 
 
 @pytest.mark.parametrize("scene, robot", [("planar_reach.xml", "planar2link"), ("neutral_hold.xml", "lrmate200id7l")])
@@ -32,12 +32,15 @@ def test_realised_acceleration_equals_command(scene, robot):
         assert np.all(np.abs(world.q - expected_q) < 0.02 * lim * world.control_dt**2)
 
 
-def _robot_human_contacts(model, data):
-    """Independent count: contacts whose geoms are a robot/... and a human/... geom."""
+def _robot_human_contacts(env):
+    """Independent count: contacts between a robot/... geom and an obstacle hand's geom."""
+    u = env.unwrapped
+    model, data = u.model, u.data
+    obstacles = {HAND_NAMES[i] for i in u.core.world.obstacles}
     n = 0
     for c in data.contact[: data.ncon] if data.ncon else []:
-        names = {model.geom(int(c.geom1)).name.split("/")[0], model.geom(int(c.geom2)).name.split("/")[0]}
-        n += names == {"robot", "human"}
+        names = {model.geom(int(c.geom1)).name, model.geom(int(c.geom2)).name}
+        n += any(x.startswith("robot/") for x in names) and bool(names & obstacles)
     return n
 
 
@@ -51,7 +54,7 @@ def test_collision_flag_is_mujoco_contact(env_id):
         for _ in range(120):
             *_, term, trunc, info = env.step(env.action_space.sample())
             u = env.unwrapped
-            contacts = _robot_human_contacts(u.model, u.data)
+            contacts = _robot_human_contacts(env)
             assert info["collision"] == (contacts > 0)
             if info["collision"]:
                 seen += 1
@@ -69,7 +72,7 @@ def test_collision_flag_catches_contacts_between_samples():
     for _ in range(200):
         *_, term, trunc, info = env.step(env.action_space.sample())
         u = env.unwrapped
-        if _robot_human_contacts(u.model, u.data):
+        if _robot_human_contacts(env):
             assert info["collision"]
         if term or trunc:
             env.reset()

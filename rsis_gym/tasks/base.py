@@ -35,6 +35,8 @@ class TaskConfig:
         hand_regions: where each hand's scripted waypoints are sampled (left, right).
         planar: hands move in the plane z = 0.
         suction: the robot action carries a suction command.
+        obstacles: hands (0 left, 1 right) the robot must avoid (eq. 8 avoids the right hand; the
+            left hand is the task's goal in reach and pick-and-place).
     """
 
     scene: str
@@ -45,6 +47,7 @@ class TaskConfig:
     hand_regions: tuple[HandRegion, HandRegion]
     planar: bool = False
     suction: bool = False
+    obstacles: tuple[int, ...] = (0, 1)
     extra: dict = field(default_factory=dict)
 
 
@@ -61,7 +64,7 @@ def sample_hands(world: World, regions, rng: np.random.Generator, q: np.ndarray,
     for _ in range(tries):
         hands = np.array([r.sample(rng) for r in regions])
         world.reset(q, hands, **reset_kwargs)
-        if world.min_distance() >= START_CLEARANCE:
+        if world.hand_distances().min() >= START_CLEARANCE:
             break
     return hands
 

@@ -76,6 +76,7 @@ class PickPlace(Task):
             HandRegion((0.45, -0.7, 0.25), (1.0, 0.2, 0.8)),
         ),
         suction=True,
+        obstacles=(1,),
         extra={"workpiece_low": (0.35, -0.45), "workpiece_high": (0.6, -0.2)},
     )
     obs_size = 3 + 3 + 1 + 8 + 3  # workpiece, target, grasped, phase one-hot, goal − tcp

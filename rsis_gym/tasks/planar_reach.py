@@ -38,6 +38,7 @@ class PlanarReach(Task):
             HandRegion((0.9, -1.4, 0.0), (1.8, 0.2, 0.0)),
         ),
         planar=True,
+        obstacles=(1,),
     )
     obs_size = 3 + 1  # end point → left hand vector (3), its distance
 
