@@ -9,11 +9,11 @@ from __future__ import annotations
 from agents.base import HumanAgent
 from agents.learned import LearnedHuman, LearnedHumanError, LearnedHumanSpaceError
 from agents.recording import (
+    RecordHuman,
     Recording,
     RecordingError,
     RecordingFormatError,
     RecordingMismatchError,
-    RecordHuman,
     load_recording,
 )
 from agents.replay import ReplayHuman

@@ -241,7 +241,7 @@ def make_human_env(task: str = "neutral_hold", robot: str = "expert", shield: st
     if shield not in ROBOT_SHIELDS:
         raise ValueError(f"unknown shield {shield!r}; expected one of {ROBOT_SHIELDS}")
     env = gym.make(ids[task], human_reward=human_reward, **options)
-    base = env.unwrapped
+    base: Any = env.unwrapped
     base.robot_policy = robot_policy(robot, env, seed)
     if shield == "ssa":
         import shields

@@ -97,7 +97,7 @@ class RecordingMetadata:
         """The recorded bounds as :class:`HumanBounds` (``None`` if not recorded)."""
         if not self.bounds:
             return None
-        b = {k: (float(v) if isinstance(v, str) else v) for k, v in self.bounds.items()}
+        b: dict[str, Any] = {k: (float(v) if isinstance(v, str) else v) for k, v in self.bounds.items()}
         for key in ("workspace_low", "workspace_high"):
             if key in b:
                 b[key] = tuple(float(x) for x in b[key])
@@ -175,7 +175,7 @@ class Recording:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = asdict(self.metadata)
         meta["hand_names"] = list(meta["hand_names"])
-        arrays = {
+        arrays: dict[str, Any] = {
             "format": np.array(FORMAT_NAME),
             "version": np.array(FORMAT_VERSION),
             "metadata": np.array(json.dumps(meta, sort_keys=True, allow_nan=False)),

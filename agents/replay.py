@@ -9,13 +9,17 @@ interpolates exactly. Each control step the command is
 
 a velocity feed-forward that reproduces the recorded step exactly when the hands are on the
 trajectory, plus a PD correction (ω = min(``omega``, 0.8 / t_s), k_p = ω², k_d = 2ω, stable for
-the sampled double integrator), norm-clipped to the acceleration bound. Where the world's
-speed clip and boundary brakes (:mod:`rsis_gym.human`) would alter that command, the replay
-corrects it by a few fixed-point iterations on a copy of the hand model, so the *realised*
-velocity is the intended one (the world is deterministic and the bounds are known). Replayed in an env reset
-with the recording's seed (``recording.metadata.seed``), the hands start where they started and
-the replay reproduces the recorded positions to float precision; from another start they
-converge to the trajectory within about 4/ω seconds.
+the sampled double integrator), norm-clipped to the acceleration bound. The world's speed clip
+and boundary brakes (:mod:`rsis_gym.human`) may alter a command, so the replay refines it with
+Gauss–Newton steps on a copy of the hand model (the world is deterministic and its bounds are
+known) until the *realised* state is the recorded next sample (on track) or the PD's intent.
+
+Accuracy: replayed in an env reset with the recording's seed (``recording.metadata.seed``), the
+hands start where they started and the replay reproduces the recorded positions to float
+precision while the recorded hands stay off the world's boundaries; where the recording was
+projected onto a boundary (a hand pressed against a workspace face or the keep-out cylinder at
+the speed bound) the step can be missed by up to ~1 cm, corrected within a few steps. From
+another start the hands converge to the trajectory within about 4/ω seconds.
 
 ``time_scale`` > 1 plays faster (τ = time_scale · t in recording time; velocities scale by
 time_scale, accelerations by time_scale²); the scaled speeds must respect the env's bound.
@@ -62,9 +66,10 @@ class ReplayHuman(HumanAgent):
             raise ValueError(f"time_scale must be a positive number, got {time_scale!r}")
         if not (np.isfinite(omega) and omega > 0):
             raise ValueError(f"omega must be a positive bandwidth in rad/s, got {omega!r}")
-        self.recording = load_recording(path) if recording is None else recording
-        if not isinstance(self.recording, Recording):
-            raise TypeError(f"recording must be an agents.recording.Recording, got {type(self.recording).__name__}")
+        loaded = recording if path is None else load_recording(path)
+        if not isinstance(loaded, Recording):
+            raise TypeError(f"recording must be an agents.recording.Recording, got {type(loaded).__name__}")
+        self.recording: Recording = loaded
         self.path = None if path is None else Path(path)
         self.loop, self.time_scale, self.strict, self.omega = bool(loop), float(time_scale), strict, float(omega)
         rec = self.recording
@@ -161,6 +166,7 @@ class ReplayHuman(HumanAgent):
         Jacobian ``[t_s; t_s / 2]`` of the unconstrained double integrator.
         """
         model, amax = self._model, self._require_spec().bounds.max_acceleration
+        assert model is not None  # set by bind, which _require_spec checked
         p_target, v_target = target
         cmd, best, best_err = acc, acc, np.inf
         for _ in range(self.refine_iterations):

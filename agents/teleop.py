@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import queue
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def key_code(key: int | str) -> int:
     raise TeleopKeyError(f"unknown key {key!r}; expected a GLFW key code (int) or one of {sorted(KEY_CODES)}")
 
 
-def parse_keymap(keymap: Mapping[int | str, str]) -> dict[int, str]:
+def parse_keymap(keymap: Mapping[Any, str]) -> dict[int, str]:
     """Key code → command, validating every entry."""
     out: dict[int, str] = {}
     for key, command in keymap.items():
@@ -113,7 +114,7 @@ class KeyboardTeleop:
         if hand not in _HANDS:
             raise ValueError(f"hand must be 'left' or 'right', got {hand!r}")
         self.n_hands = n_hands
-        self.keymap = parse_keymap(DEFAULT_KEYMAP if keymap is None else keymap)
+        self.keymap = parse_keymap(keymap if keymap is not None else dict(DEFAULT_KEYMAP))
         self.step, self.speed_levels, self.planar = float(step), levels, planar
         self._initial = (min(_HANDS[hand], n_hands - 1), level)
         self._project = project
@@ -154,6 +155,7 @@ class KeyboardTeleop:
             if positions is None:
                 raise RuntimeError("KeyboardTeleop has no targets yet: call start(positions) or pass positions=")
             self.start(positions)
+        assert self.targets is not None and self.home is not None
         i = self.active
         if command in _DIRECTIONS:
             axis, sign = _DIRECTIONS[command]
@@ -208,7 +210,8 @@ class TeleopHuman(HumanAgent):
         super().__init__()
         if not (np.isfinite(max_lead) and max_lead > 0):
             raise ValueError(f"max_lead must be a positive distance in metres, got {max_lead!r}")
-        self._options = dict(keymap=keymap, step=step, speed_levels=speed_levels, level=level, hand=hand)
+        self._options: dict[str, Any] = dict(keymap=keymap, step=step, speed_levels=speed_levels, level=level,
+                                             hand=hand)
         self.keys = KeyboardTeleop(**self._options)  # validates the options before any env exists
         self.max_lead = float(max_lead)
         self._queue: queue.SimpleQueue[int] = queue.SimpleQueue()

@@ -60,22 +60,22 @@ class RecursiveLeastSquares:
 
     λ = 1 weighs all data alike (ordinary least squares in the limit); λ < 1 forgets with time
     constant ≈ 1 / (1 − λ) samples, so the estimate tracks coefficients that change. Without
-    excitation F grows like λ^{−k} ("covariance wind-up"); its trace is capped at
-    ``max_trace`` to keep it bounded.
+    excitation F grows like λ^{−k} in the unexcited directions ("covariance wind-up"); its
+    eigenvalues are clipped at ``max_eigenvalue`` (the excited directions are untouched).
 
     Args:
         n_params: m.
         forgetting: λ ∈ (0, 1].
         initial_covariance: F_0 = initial_covariance · I (large = little trust in θ_0).
         theta0: θ_0 (default 0).
-        max_trace: cap on trace(F) (default 10 · m · initial_covariance).
+        max_eigenvalue: cap on the eigenvalues of F (default 10 · initial_covariance).
 
     Raises:
         PredictionError: bad sizes or parameters.
     """
 
     def __init__(self, n_params: int, forgetting: float = 0.98, initial_covariance: float = 100.0,
-                 theta0: Sequence[float] | None = None, max_trace: float | None = None):
+                 theta0: Sequence[float] | None = None, max_eigenvalue: float | None = None):
         if int(n_params) != n_params or n_params < 1:
             raise PredictionError(f"n_params must be a positive integer, got {n_params!r}")
         if not (np.isfinite(forgetting) and 0.0 < forgetting <= 1.0):
@@ -85,7 +85,9 @@ class RecursiveLeastSquares:
         self.n_params = int(n_params)
         self.forgetting = float(forgetting)
         self.initial_covariance = float(initial_covariance)
-        self.max_trace = float(max_trace) if max_trace is not None else 10.0 * n_params * initial_covariance
+        self.max_eigenvalue = float(max_eigenvalue) if max_eigenvalue is not None else 10.0 * initial_covariance
+        if not (np.isfinite(self.max_eigenvalue) and self.max_eigenvalue > 0):
+            raise PredictionError(f"max_eigenvalue must be a positive number, got {max_eigenvalue!r}")
         theta = np.zeros(self.n_params) if theta0 is None else np.asarray(theta0, dtype=float)
         if theta.shape != (self.n_params,) or not np.all(np.isfinite(theta)):
             raise PredictionError(f"theta0 must be {self.n_params} finite numbers, got {theta0!r}")
@@ -119,9 +121,10 @@ class RecursiveLeastSquares:
         self.theta = self.theta + gain @ error
         F = (F - gain @ phi @ F) / lam
         F = 0.5 * (F + F.T)
-        trace = float(np.trace(F))
-        if trace > self.max_trace:
-            F *= self.max_trace / trace
+        if np.trace(F) > self.max_eigenvalue:  # trace ≥ λ_max: only then can a clip be needed
+            w, V = np.linalg.eigh(F)
+            if w[-1] > self.max_eigenvalue:
+                F = (V * np.minimum(w, self.max_eigenvalue)) @ V.T
         self.covariance = F
         self.n_updates += 1
         return error
@@ -231,10 +234,11 @@ class HumanPredictor:
     # --- state ---------------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget the measurements and error statistics (learned coefficients are kept)."""
-        self._last: HumanEstimate | None = None
-        self._ctx: FeatureContext | None = None
-        self.position_mse: np.ndarray | None = None
-        self.velocity_mse: np.ndarray | None = None
+        self._last: HumanEstimate | None = None  # None: no measurement yet
+        self._ctx = FeatureContext(np.zeros((0, 3)))
+        #: Running mean-squared one-step errors per part, position [m²] and velocity [m²/s²].
+        self.position_mse = np.zeros(0)
+        self.velocity_mse = np.zeros(0)
         self.n_updates = 0
 
     @property
@@ -421,10 +425,10 @@ class FeatureModelPredictor(HumanPredictor):
         m = len(names)
         if initial is None:
             initial = [1.0 if n == "velocity" else 0.0 for n in names]
-        initial = np.asarray(initial, dtype=float)
-        if initial.shape != (m,):
-            raise PredictionError(f"initial must have one coefficient per feature ({m}), got shape {initial.shape}")
-        self.forgetting, self.initial, self.initial_covariance = forgetting, initial, initial_covariance
+        theta0 = np.asarray(initial, dtype=float)
+        if theta0.shape != (m,):
+            raise PredictionError(f"initial must have one coefficient per feature ({m}), got shape {theta0.shape}")
+        self.forgetting, self.initial, self.initial_covariance = forgetting, theta0, initial_covariance
         RecursiveLeastSquares(m, forgetting, initial_covariance, initial)  # validate the RLS parameters now
         self._rls: list[RecursiveLeastSquares] = []
         super().__init__(dt, bounds, confidence, error_forgetting)

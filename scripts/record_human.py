@@ -1,4 +1,4 @@
-"""Record a scripted human's hand trajectories to a replayable file (:mod:`agents.recording`).
+r"""Record a scripted human's hand trajectories to a replayable file (:mod:`agents.recording`).
 
 The recordings are labelled ``generated`` (synthetic, not a person's motion). ``--shipped``
 regenerates the small set shipped in ``agents/data/`` for tests and demos.

@@ -1,4 +1,4 @@
-"""Train an adversarial human with PPO against a fixed robot policy, then count its contacts.
+r"""Train an adversarial human with PPO against a fixed robot policy, then count its contacts.
 
 The red-team experiment for the shield: the human's Gymnasium view (``rsis/*Human-v0``) with
 ``human_reward="adversarial"`` (−min_distance every step, +10 on contact, within the world's
@@ -18,6 +18,7 @@ Usage::
     python scripts/train_human.py --task neutral_hold --robot expert --shield none --timesteps 40000 \\
         --seed 0 --out models/adv_none --json results/adv_none.json
     python scripts/train_human.py --shield ssa --timesteps 40000 --eval-shields none,ssa --baseline approach
+    python scripts/train_human.py --out models/adv_none --evaluate-only --eval-shields ssa   # re-evaluate
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from tqdm import tqdm
 
 import agents
-from agents.learned import ROBOT_POLICIES, ROBOT_SHIELDS, make_human_env, model_path, sidecar_path
+from agents.learned import ROBOT_POLICIES, ROBOT_SHIELDS, make_human_env, model_path, read_sidecar, sidecar_path
 
 
 def _progress_callback(total: int, enabled: bool):
@@ -122,10 +123,13 @@ def main(argv=None):
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--learning-rate", type=float, default=3e-4)
     ap.add_argument("--eval-episodes", type=int, default=100)
-    ap.add_argument("--eval-shields", default=None, help="comma-separated shields to evaluate against (default: --shield)")
+    ap.add_argument("--eval-shields", default=None,
+                    help="comma-separated shields to evaluate against (default: --shield)")
     ap.add_argument("--baseline", default=None, help="also evaluate a scripted human, e.g. 'approach'")
-    ap.add_argument("--out", type=Path, default=None, help="model path (default models/adversarial_<task>_<robot>_<shield>)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="model path (default models/adversarial_<task>_<robot>_<shield>)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers as JSON")
+    ap.add_argument("--evaluate-only", action="store_true", help="skip training; evaluate the model at --out")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = ap.parse_args(argv)
@@ -142,32 +146,38 @@ def main(argv=None):
     out = args.out or Path("models") / f"adversarial_{args.task}_{args.robot}_{args.shield}"
     progress = not args.no_progress
 
-    env = Monitor(make_human_env(args.task, robot=args.robot, shield=args.shield, seed=args.seed),
-                  info_keywords=("collision",))
-    model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size,
-                learning_rate=args.learning_rate, seed=args.seed, device="cpu", verbose=0)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=_progress_callback(args.timesteps, progress))
-    train_time = time.perf_counter() - t0
     saved = model_path(out)
-    saved.parent.mkdir(parents=True, exist_ok=True)
-    model.save(str(saved))
-    env.close()
-    summary = {
-        "algorithm": "PPO", "task": args.task, "robot": args.robot, "shield": args.shield,
-        "human_reward": "adversarial", "timesteps": args.timesteps, "seed": args.seed,
-        "train_time_s": train_time, "model": str(saved),
-        "observation_shape": list(model.observation_space.shape), "action_shape": list(model.action_space.shape),
-    }
-    sidecar_path(saved).write_text(json.dumps(summary, indent=2))
+    if args.evaluate_only:
+        if not saved.is_file():
+            ap.error(f"--evaluate-only needs an existing model at {saved}")
+        summary = read_sidecar(saved)
+        summary.pop("evaluation", None)
+    else:
+        env = Monitor(make_human_env(args.task, robot=args.robot, shield=args.shield, seed=args.seed),
+                      info_keywords=("collision",))
+        model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size,
+                    learning_rate=args.learning_rate, seed=args.seed, device="cpu", verbose=0)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=args.timesteps, callback=_progress_callback(args.timesteps, progress))
+        train_time = time.perf_counter() - t0
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        model.save(str(saved))
+        env.close()
+        summary = {
+            "algorithm": "PPO", "task": args.task, "robot": args.robot, "shield": args.shield,
+            "human_reward": "adversarial", "timesteps": args.timesteps, "seed": args.seed,
+            "train_time_s": train_time, "model": str(saved),
+            "observation_shape": list(model.observation_space.shape), "action_shape": list(model.action_space.shape),
+        }
+        sidecar_path(saved).write_text(json.dumps(summary, indent=2))
+        print(f"trained {args.timesteps} steps in {train_time:.0f} s ({args.timesteps / train_time:.0f} steps/s); "
+              f"saved {saved}")
 
     human = agents.make_human("learned", path=saved)  # what users load; checks the spaces
     probe = make_human_env(args.task, robot=args.robot, shield="none")
     human.bind(probe.unwrapped.core.human_spec)
     probe.close()
     eval_seed = 10_000 + args.seed
-    print(f"trained {args.timesteps} steps in {train_time:.0f} s ({args.timesteps / train_time:.0f} steps/s); "
-          f"saved {saved}")
     print(f"evaluation: {args.eval_episodes} episodes, task {args.task}, robot {args.robot}")
     rows = {}
     for s in shields_eval:

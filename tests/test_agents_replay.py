@@ -13,10 +13,10 @@ from test_agents_common import SHIPPED
 import agents
 from agents.recording import (
     FORMAT_VERSION,
+    RecordHuman,
     Recording,
     RecordingFormatError,
     RecordingMismatchError,
-    RecordHuman,
     load_recording,
 )
 from agents.replay import ReplayHuman
@@ -130,7 +130,7 @@ def test_save_load_round_trip_keeps_everything(waypoints, tmp_path):
     assert (meta.task, meta.control_dt, meta.n_hands, meta.seed, meta.generated) == ("neutral_hold", 0.05, 2, 3, True)
 
 
-@pytest.mark.parametrize("path", sorted(SHIPPED.values()) + [SHIPPED["neutral_hold"].parent / "neutral_hold_approach.npz"])
+@pytest.mark.parametrize("path", sorted(SHIPPED["neutral_hold"].parent.glob("*.npz")))
 def test_shipped_recordings_are_labelled_generated(path):
     rec = load_recording(path)
     assert rec.metadata.generated and rec.metadata.source.startswith("scripted:")
@@ -186,7 +186,8 @@ def test_wrong_version_and_format(waypoints, tmp_path):
 def test_missing_keys_and_bad_metadata(waypoints, tmp_path):
     path = waypoints.save(tmp_path / "rec.npz")
     np.savez(tmp_path / "few.npz", position=waypoints.position)
-    with pytest.raises(RecordingFormatError, match=r"lacks the recording keys \['format', 'version', 'metadata', 'velocity'\]"):
+    missing = r"lacks the recording keys \['format', 'version', 'metadata', 'velocity'\]"
+    with pytest.raises(RecordingFormatError, match=missing):
         load_recording(tmp_path / "few.npz")
     with pytest.raises(RecordingFormatError, match="malformed metadata"):
         load_recording(_rewrite(path, metadata=np.array("{not json")))
@@ -202,7 +203,8 @@ def test_bad_arrays(waypoints, tmp_path):
     nan[5, 1, 2] = np.nan
     with pytest.raises(RecordingFormatError, match="position contains NaN or inf"):
         load_recording(_rewrite(path, position=nan))
-    with pytest.raises(RecordingFormatError, match=r"position must have shape \(T \+ 1 ≥ 2, n_hands=2, 3\), got \(121, 6\)"):
+    shape = r"position must have shape \(T \+ 1 ≥ 2, n_hands=2, 3\), got \(121, 6\)"
+    with pytest.raises(RecordingFormatError, match=shape):
         load_recording(_rewrite(path, position=waypoints.position.reshape(-1, 6)))
     with pytest.raises(RecordingFormatError, match="differ in shape"):
         load_recording(_rewrite(path, velocity=waypoints.velocity[:-1]))

@@ -155,7 +155,8 @@ def test_presses_from_another_thread_are_all_applied():
         th.join()
     human.act(env.unwrapped._human_obs)
     assert human.pressed == 100
-    assert human.keys.targets[1, 0] == pytest.approx(min(start[1, 0] + 1.0, env.unwrapped.core.bounds.workspace_high[0]))
+    high = env.unwrapped.core.bounds.workspace_high[0]
+    assert human.keys.targets[1, 0] == pytest.approx(min(start[1, 0] + 1.0, high))
 
 
 def test_teleop_agent_option_errors():
