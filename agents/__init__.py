@@ -1,4 +1,4 @@
-"""Human agents for rsis-gym: scripted now; replayed, interactive and learned humans plug in here.
+"""Human agents for rsis-gym: scripted, replayed, interactive (teleop) and learned humans.
 
 ``make_human(name, **options)`` builds a registered agent; any object with ``reset(seed)`` and
 ``act(obs)`` works as a human too (``bind(spec)`` is optional).

@@ -40,12 +40,16 @@ def parallel_env(task: str = "planar_reach", **options) -> RSISParallelEnv:
 
 
 def _register() -> None:
+    from rsis_gym.tasks import TASKS
+
     for env_id, task in ENV_IDS.items():
+        # Episodes end by Gymnasium's TimeLimit (so gym.make(..., max_episode_steps=N) works).
+        steps = TASKS[task].config.max_episode_steps
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="rsis_gym.envs:RobotEnv", kwargs={"task": task})
+            gym.register(env_id, entry_point="rsis_gym.envs:RobotEnv", kwargs={"task": task}, max_episode_steps=steps)
         human_id = env_id.replace("-v0", "Human-v0")
         if human_id not in gym.registry:
-            gym.register(human_id, entry_point="rsis_gym.envs:HumanEnv", kwargs={"task": task})
+            gym.register(human_id, entry_point="rsis_gym.envs:HumanEnv", kwargs={"task": task}, max_episode_steps=steps)
 
 
 _register()

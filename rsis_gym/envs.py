@@ -19,6 +19,10 @@ import numpy as np
 from rsis_gym.core import RSISParallelEnv
 
 
+#: The core's own truncation is off in the Gymnasium views; the registered TimeLimit applies.
+_NO_LIMIT = 2**62
+
+
 class HumanAgentError(TypeError):
     """A human agent that does not provide ``reset(seed)`` / ``act(obs)``."""
 
@@ -62,6 +66,7 @@ class RobotEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
     def __init__(self, task: str, human: Any = "waypoints", render_mode: str | None = None, **options: Any):
+        options.setdefault("max_episode_steps", _NO_LIMIT)  # gym.make's TimeLimit truncates
         self.core = RSISParallelEnv(task, render_mode=render_mode, **options)
         self.human = resolve_human(human, self.core)
         self.render_mode = render_mode
@@ -115,8 +120,9 @@ class HumanEnv(gym.Env):
 
     Args:
         task: task name of the core.
-        robot_policy: an object with SB3's ``predict(obs, deterministic=True) -> (action, state)``
-            or a callable ``obs -> action``; default: zero acceleration (robot holds still).
+        robot_policy: an object with SB3's ``predict(obs, deterministic=True) -> (action, state)``,
+            a callable ``obs -> action``, or a class built as ``robot_policy(env)`` (e.g.
+            :class:`planners.expert.NeutralPD`); default: zero acceleration (robot coasts).
         robot_shield: optional object with ``filter(view, u_ref) -> (u, diagnostics)`` (e.g.
             :class:`shields.SafeSetAlgorithm`) applied to the robot's joint accelerations.
         human_reward: default ``"adversarial"``.
@@ -127,7 +133,10 @@ class HumanEnv(gym.Env):
 
     def __init__(self, task: str, robot_policy: Any = None, robot_shield: Any = None,
                  human_reward: str = "adversarial", render_mode: str | None = None, **options: Any):
+        options.setdefault("max_episode_steps", _NO_LIMIT)  # gym.make's TimeLimit truncates
         self.core = RSISParallelEnv(task, render_mode=render_mode, human_reward=human_reward, **options)
+        if isinstance(robot_policy, type):
+            robot_policy = robot_policy(self)
         if robot_policy is not None and not (callable(robot_policy) or hasattr(robot_policy, "predict")):
             raise TypeError(f"robot_policy must have predict(obs) or be callable, got {type(robot_policy).__name__}")
         if robot_shield is not None and not callable(getattr(robot_shield, "filter", None)):
@@ -140,8 +149,17 @@ class HumanEnv(gym.Env):
         self.action_space = self.core.action_space("human")
         self._robot_obs: np.ndarray | None = None
 
+    robot = property(lambda self: self.core.robot)
+    control_dt = property(lambda self: self.core.control_dt)
+    d_min = property(lambda self: self.core.d_min)
+    action_scale = property(lambda self: self.core.action_scale)
     model = property(lambda self: self.core.model)
     data = property(lambda self: self.core.data)
+    task = property(lambda self: self.core.task)
+
+    def controller_view(self):
+        """The robot controller's inputs (joint state, perceived obstacle hands, bounds)."""
+        return self.core.controller_view()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the world; the seed determines the episode."""

@@ -34,8 +34,7 @@ def _record(human, seed=3, steps=120, env_id="rsis/NeutralHold-v0", **options):
 
 
 def _replay_positions(human, seed, steps, env_id="rsis/NeutralHold-v0", **options):
-    env = gym.make(env_id, human=human, **options)
-    env.unwrapped.core.max_episode_steps = steps + 1  # one episode, however long
+    env = gym.make(env_id, human=human, max_episode_steps=steps + 1, **options)  # one episode, however long
     env.reset(seed=seed)
     hands = env.unwrapped.core.world.hands
     out = [hands.position.copy()]

@@ -100,8 +100,7 @@ def test_custom_keymap_and_bad_keymaps():
 
 # --- the agent in an env --------------------------------------------------------------------------
 def _env(human, env_id="rsis/NeutralHold-v0"):
-    env = gym.make(env_id, human=human)
-    env.unwrapped.core.max_episode_steps = 10_000
+    env = gym.make(env_id, human=human, max_episode_steps=10_000)
     env.reset(seed=0)
     return env, env.unwrapped.core.world.hands
 

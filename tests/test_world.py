@@ -51,9 +51,9 @@ def test_collision_flag_is_mujoco_contact(env_id):
     seen = 0
     for seed in range(4):
         env.reset(seed=seed)
+        env.action_space.seed(seed)
         for _ in range(120):
             *_, term, trunc, info = env.step(env.action_space.sample())
-            u = env.unwrapped
             contacts = _robot_human_contacts(env)
             assert info["collision"] == (contacts > 0)
             if info["collision"]:
