@@ -69,7 +69,7 @@ class SafeProjection:
         Q: np.ndarray | None = None,
         eps: float = 1e-6,
         tolerance: float = 1e-6,
-        slack_weight: float = 1e4,
+        slack_weight: float = 1e7,
     ):
         Q = np.eye(nv) if Q is None else np.asarray(Q, dtype=float)
         if Q.ndim == 1:

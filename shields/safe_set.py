@@ -24,13 +24,17 @@ over the period and ``w₁`` its final approach speed (closed forms below),
     d₁(β) = d + ṙ t_s + ½ β t_s² − Δ_h,   ḋ₁(β) = ṙ + β t_s − w₁,   (ṙ = nᵀċ = ḋ + w)
     φ₁(β) = D − d₁|d₁| − k_φ ḋ₁,
 
-and the row requires φ₁ ≤ max(φ_k − η_R t_s, 0): from φ_k ≤ 0 the index stays ≤ 0, from
-φ_k > 0 it decreases by η_R t_s per period. Since d₁ is affine in β, φ₁ is *concave* in β (for
-d₁ ≥ 0), so its tangent at β₀ = β(u_lin) is an upper bound everywhere:
+and the row requires φ₁ ≤ −η_R t_s: the next sample lies inside the safe set with the margin
+η_R t_s (the sampled counterpart of φ̇ ≤ −η_R). From φ_k ≤ 0 that keeps the index ≤ 0; from
+φ_k > 0 (the human broke the assumptions, or a fallback step) it demands the whole way back at
+once — a mere decrease of η_R t_s per period, the literal discretisation, would let a fast hand
+close in while φ stays positive — and when that is infeasible the fallback minimises the
+predicted overshoot. Since d₁ is affine in β, φ₁ is *concave* in β (for d₁ ≥ 0), so its
+tangent at β₀ = β(u_lin) is an upper bound everywhere:
 
     φ₁(β) ≤ φ₁(β₀) + φ₁'(β₀)(β − β₀),   φ₁'(β) = −(|d₁| t_s² + k_φ t_s).
 
-The row ``φ₁(β₀) + φ₁'(β₀) nᵀJ_c (u − u_lin) ≤ max(φ_k − η_R t_s, 0)`` is therefore linear in
+The row ``φ₁(β₀) + φ₁'(β₀) nᵀJ_c (u − u_lin) ≤ −η_R t_s`` is therefore linear in
 ``u`` and sufficient for the predicted condition, for any linearisation point (``u_lin`` is the
 clipped reference, which makes it tight where it matters). Its slope is the paper's
 ``L = −k_φ nᵀJ_c`` scaled by ``t_s(1 + |d₁| t_s / k_φ)``: the continuous-time SSA is the limit
@@ -128,7 +132,7 @@ def sampled_set_of_safe_control(
         max_speed: human bound ``v_max`` in [m/s].
 
     Returns:
-        ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ max(φ_k − η_R t_s, 0)`` under the model.
+        ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ −η_R t_s`` under the model.
     """
     nJ = index.n_jacobian  # (P, nv): nᵀ J_c
     beta0 = nJ @ u_lin + index.n_drift
@@ -138,5 +142,5 @@ def sampled_set_of_safe_control(
     phi1 = D - d1 * np.abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
     slope = -(np.abs(d1) * dt * dt + k_phi * dt)
     G = slope[:, None] * nJ
-    h = np.maximum(index.phi - eta * dt, 0.0) - phi1 + G @ u_lin
+    h = -eta * dt - phi1 + G @ u_lin
     return Constraint(G, h)

@@ -73,7 +73,7 @@ class PickPlace(Task):
         max_episode_steps=600,
         hand_regions=(
             HandRegion((0.7, 0.25, 0.25), (0.85, 0.5, 0.45)),
-            HandRegion((0.45, -0.7, 0.25), (1.0, 0.2, 0.8)),
+            HandRegion((0.6, -0.6, 0.3), (1.0, 0.1, 0.8)),
         ),
         suction=True,
         obstacles=(1,),
