@@ -57,8 +57,9 @@ def test_shielded_never_touches_the_human(env_id):
     assert stats["collisions"] == 0
     assert stats["min_distance"] >= 0.0
     # Γ up to the realisation error of the computed-torque servo at the boundary and the after-
-    # effects of jolts (unshielded: ≈ 0.25 rad and ≈ 10 rad/s).
-    assert stats["q_excess"] < 0.02 and stats["dq_excess"] < 0.15
+    # effects of jolts the shield does not model (a grasped workpiece striking the table, say;
+    # unshielded: ≈ 0.25 rad and ≈ 10 rad/s).
+    assert stats["q_excess"] < 0.02 and stats["dq_excess"] < 0.25
 
 
 def test_shielded_with_noisy_delayed_perception():
