@@ -258,7 +258,7 @@ class World:
         geom = d.contact.geom[: d.ncon]
         return int(np.bitwise_or.reduce(self._contact_code[geom[:, 0] * self.model.ngeom + geom[:, 1]]))
 
-    def set_suction(self, on: bool, grasp_distance: float = 0.02) -> None:
+    def set_suction(self, on: bool, grasp_distance: float = 0.03) -> None:
         """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""
         if self.suction < 0:
             return

@@ -1,9 +1,12 @@
 """Reproduce Section VII-A / Fig. 10: hold the neutral pose while a human approaches and leaves.
 
-NeutralHold env, ``control_dt = 0.1`` s, ``d_min = 0.2`` m, "approach" human; reference policy is
-a PD stabiliser to the neutral pose. Runs shielded and unshielded with the same seed and writes a
-three-panel PNG (joint deviation, min distance shielded solid / unshielded dashed, shield
-activity) to ``--out``; prints steps inside d_min with and without the shield.
+NeutralHold env with the paper's ``t_s = 0.1`` s and ``d_min = 0.2`` m; the human's right hand
+waits, goes for the arm at full speed, stays there and leaves (as in Fig. 10); the reference
+policy is a PD stabiliser to the neutral pose (the paper's "stabilizing controller"). Runs the
+same seeded episode unshielded, with the SSA as the paper implements it (eq. 12–14 at the
+samples, switch 13b) and with the default sampled-time SSA, and writes a three-panel PNG like
+Fig. 10 (joint deviation from neutral; minimum distance, shielded solid, unshielded dashed;
+shield activity) to ``--out``; prints steps inside d_min for each.
 """
 
 from __future__ import annotations
@@ -25,15 +28,18 @@ def pd_action(env, kp=20.0, kd=8.0):
     return np.clip(u / env.unwrapped.action_scale, -1, 1).astype(np.float32)
 
 
-def rollout(shielded, seed, steps):
+def rollout(shield, seed, steps):
     import gymnasium as gym
 
+    import agents
     import rsis_gym  # noqa: F401
     from shields import SafeSetShield
 
-    env = gym.make("rsis/NeutralHold-v0", human="approach", control_dt=0.1, d_min=0.2)
-    if shielded:
-        env = SafeSetShield(env)
+    human = agents.make_human("approach", hand="right", delay=2.0, approach_time=7.0, retreat_time=6.0,
+                              repeat=False)
+    env = gym.make("rsis/NeutralHold-v0", human=human, control_dt=0.1, d_min=0.2, max_episode_steps=steps)
+    if shield is not None:
+        env = SafeSetShield(env, discretization=shield)
     env.reset(seed=seed)
     rec = dict(t=[], dev=[], dist=[], active=[], collision=[])
     for k in range(steps):
@@ -58,33 +64,36 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import matplotlib.pyplot as plt
 
-    on, off = rollout(True, args.seed, args.steps), rollout(False, args.seed, args.steps)
+    runs = {name: rollout(shield, args.seed, args.steps)
+            for name, shield in (("unshielded", None), ("paper", "paper"), ("sampled", "sampled"))}
+    off, on = runs["unshielded"], runs["paper"]
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     ax[0].plot(on["t"], on["dev"])
-    ax[0].set_ylabel("θ − θ_neutral [rad]")
-    ax[1].plot(on["t"], on["dist"], "b-", label="shielded")
-    ax[1].plot(off["t"], off["dist"], "b--", label="unshielded")
+    ax[0].set_ylabel("θ − θ_neutral [rad]\n(SSA as in the paper)")
+    ax[1].plot(on["t"], on["dist"], "b-", label="SSA as in the paper")
+    ax[1].plot(runs["sampled"]["t"], runs["sampled"]["dist"], "g-", label="SSA sampled (default)")
+    ax[1].plot(off["t"], off["dist"], "b--", label="no shield")
     ax[1].axhline(0.2, color="r", lw=0.8, label="d_min")
     ax[1].set_ylabel("min distance [m]")
-    ax[1].legend()
-    ax[2].step(on["t"], on["active"].astype(int), where="post")
+    ax[1].legend(fontsize=8)
+    ax[2].step(on["t"], on["active"].astype(int), where="post", label="as in the paper")
+    ax[2].step(runs["sampled"]["t"], runs["sampled"]["active"].astype(int) * 0.9, where="post", label="sampled (×0.9)")
     ax[2].set_ylabel("shield active")
     ax[2].set_xlabel("t [s]")
+    ax[2].legend(fontsize=8)
     args.out.mkdir(parents=True, exist_ok=True)
     png = args.out / "neutral_hold.png"
     fig.tight_layout()
     fig.savefig(png, dpi=120)
-    summary = dict(
-        seed=args.seed,
-        steps_inside_dmin_shielded=int(np.sum(on["dist"] < 0.2)),
-        steps_inside_dmin_unshielded=int(np.sum(off["dist"] < 0.2)),
-        collisions_shielded=int(on["collision"].sum()),
-        collisions_unshielded=int(off["collision"].sum()),
-        min_distance_shielded=float(on["dist"].min()),
-        min_distance_unshielded=float(off["dist"].min()),
-        shield_active_steps=int(on["active"].sum()),
-        png=str(png),
-    )
+    summary = dict(seed=args.seed, steps=args.steps, png=str(png))
+    for name, r in runs.items():
+        summary[name] = dict(
+            steps_inside_dmin=int(np.sum(r["dist"] < 0.2)),
+            contact_steps=int(r["collision"].sum()),
+            min_distance=float(r["dist"].min()),
+            shield_active_steps=int(r["active"].sum()),
+            max_joint_deviation=float(np.abs(r["dev"]).max()),
+        )
     print(json.dumps(summary, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

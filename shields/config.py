@@ -21,6 +21,10 @@ class ShieldParams:
         eta: margin ``η_R`` in [m²/s] (``> 0``): φ decreases at least this fast while positive.
         Q: weight of eq. (14), ``(nv,)`` diagonal or ``(nv, nv)``; ``None`` → identity.
         max_parts: human parts the QP rows are allocated for (fixed sparsity).
+        discretization: ``"sampled"`` (default; the next-sample set of
+            :func:`shields.safe_set.sampled_set_of_safe_control`, which keeps its promise on the
+            sampled loop) or ``"paper"`` (eq. 12–13 evaluated at the samples with the φ ≥ 0 switch
+            of eq. 13b, as the paper implements it; less conservative, no sampled guarantee).
     """
 
     d_min: float = 0.1
@@ -30,6 +34,7 @@ class ShieldParams:
     eta: float = 0.1
     Q: np.ndarray | None = None
     max_parts: int = 4
+    discretization: str = "sampled"
 
     def resolved(self) -> ShieldParams:
         """These parameters with ``D`` filled in and validated."""
@@ -41,6 +46,8 @@ class ShieldParams:
                 raise ShieldConfigError(f"{name} must be a positive finite number, got {value!r}")
         if not D > params.d_min**2:
             raise ShieldConfigError(f"D must exceed d_min² = {params.d_min**2:.4g} m², got D = {D!r}")
+        if params.discretization not in ("sampled", "paper"):
+            raise ShieldConfigError(f"discretization must be 'sampled' or 'paper', got {params.discretization!r}")
         if int(params.max_parts) < 1:
             raise ShieldConfigError(f"max_parts must be ≥ 1, got {params.max_parts!r}")
         return params

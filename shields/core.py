@@ -21,7 +21,7 @@ from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import clip_to_reachable
 from shields.projection import SafeProjection
-from shields.safe_set import Constraint, sampled_set_of_safe_control
+from shields.safe_set import Constraint, sampled_set_of_safe_control, set_of_safe_control
 from shields.safety_index import SafetyIndex, safety_index
 
 
@@ -134,10 +134,13 @@ class SafeSetAlgorithm:
         else:
             p = self.params
             phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
-            constraint = sampled_set_of_safe_control(
-                index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, p.D, np.clip(u_ref, lo, hi),
-                view.bounds.max_speed,
-            )
+            if p.discretization == "sampled":
+                constraint = sampled_set_of_safe_control(
+                    index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, p.D, np.clip(u_ref, lo, hi),
+                    view.bounds.max_speed,
+                )
+            else:  # the paper's continuous-time U_S at the sample, switch (13b) included
+                constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
             G, h = constraint
             if _feasible(u_ref, G, h, lo, hi):
                 u, status = u_ref.copy(), "inactive"

@@ -73,7 +73,7 @@ class PickPlace(Task):
         max_episode_steps=600,
         hand_regions=(
             HandRegion((0.7, 0.25, 0.25), (0.85, 0.5, 0.45)),
-            HandRegion((0.6, -0.6, 0.3), (1.0, 0.1, 0.8)),
+            HandRegion((0.75, -0.5, 0.3), (1.05, 0.15, 0.9)),
         ),
         suction=True,
         obstacles=(1,),
@@ -143,7 +143,7 @@ class PickPlace(Task):
             self.phase = Phase.RELEASE if self.in_box(world) else Phase.APPROACH
         elif p == Phase.APPROACH and near:
             self.phase = Phase.DESCEND
-        elif p == Phase.DESCEND and np.linalg.norm(tcp - goal) < 0.02:
+        elif p == Phase.DESCEND and np.linalg.norm(tcp - goal) < 0.025:
             self.phase = Phase.GRASP
         elif p == Phase.GRASP and world.grasped:
             self.phase = Phase.LIFT

@@ -1,0 +1,139 @@
+"""The rsis-gym demo: pick-and-place beside a moving human, with and without the SSA shield.
+
+Runs the pick-and-place reference controller (phase goals by IK, tracked in joint space; the
+RSIS parallel planner when ``--policy rsis``) on ``rsis/PickPlace-v0`` next to a scripted
+human whose right hand moves around the workspace, once unshielded and once under
+``shields.SafeSetShield``, over the same seeded episodes. Prints the comparison table and writes
+under ``--out`` (default ``results/demo``):
+
+* ``table.csv`` / ``summary.json`` — the numbers printed;
+* ``distance.png`` — minimum robot–hand distance over time, both runs of the first episode, with
+  d_min, and the shield's activity;
+* ``demo.mp4`` — the first episode rendered side by side (left unshielded, right shielded).
+
+    python scripts/demo.py [--episodes 5] [--human waypoints] [--policy expert|rsis] [--no-video]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+import rsis_gym  # noqa: E402, F401 - registers the envs
+from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
+from shields import SafeSetShield  # noqa: E402
+
+COLUMNS = ["success_rate", "contact_steps", "episodes_with_contact", "violation_steps", "min_distance",
+           "mean_time_to_success", "shield_activity", "compute_ms_per_step"]
+
+
+def make_policy(name: str, env: gym.Env):
+    """The reference controller by name."""
+    if name == "expert":
+        from planners.expert import PickPlaceExpert
+
+        return PickPlaceExpert(env)
+    if name == "rsis":
+        from planners import RSISPolicy
+
+        return RSISPolicy(env)
+    raise SystemExit(f"unknown --policy {name!r}; expected 'expert' or 'rsis'")
+
+
+def run(mode: str, args, render_first: bool):
+    """All episodes of one mode ("unshielded" / "shielded")."""
+    env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
+                   render_width=480, render_height=360)
+    if mode == "shielded":
+        env = SafeSetShield(env)
+    policy = make_policy(args.policy, env)
+    results = []
+    for i in tqdm(range(args.episodes), desc=f"{mode:10s}", leave=False):
+        results.append(run_episode(env, policy, seed=args.seed + i, render=render_first and i == 0))
+    env.close()
+    return results
+
+
+def plot(out: Path, runs: dict, d_min: float) -> None:
+    """Distance over time of the first episode of each run."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for mode, style in (("unshielded", "--"), ("shielded", "-")):
+        dist = runs[mode][0].distances
+        ax.plot(np.arange(len(dist)) * 0.05, dist, style, label=mode)
+    ax.axhline(d_min, color="r", lw=0.8, label="d_min")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("min distance robot–right hand [m]")
+    ax.set_title("rsis/PickPlace-v0, episode 1")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "distance.png", dpi=120)
+    plt.close(fig)
+
+
+def write_video(out: Path, runs: dict, fps: int) -> Path:
+    """Side-by-side video of the first episode: unshielded | shielded."""
+    import imageio.v2 as imageio
+
+    a, b = runs["unshielded"][0].frames, runs["shielded"][0].frames
+    n = max(len(a), len(b))
+    path = out / "demo.mp4"
+    with imageio.get_writer(path, fps=fps, macro_block_size=8) as writer:
+        for k in range(n):
+            left = a[min(k, len(a) - 1)]
+            right = b[min(k, len(b) - 1)]
+            writer.append_data(np.concatenate([left, right], axis=1))
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--human", default="waypoints", help="registered human agent (waypoints, approach, ...)")
+    parser.add_argument("--policy", default="expert", help="reference controller: expert or rsis")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("results/demo"))
+    parser.add_argument("--no-video", action="store_true", help="skip rendering")
+    parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    runs = {mode: run(mode, args, render_first=not args.no_video) for mode in ("unshielded", "shielded")}
+    summary = {mode: summarize(r) for mode, r in runs.items()}
+
+    print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} · {args.episodes} episodes (seeds "
+          f"{args.seed}–{args.seed + args.episodes - 1})")
+    print(f"{'':12s}" + "".join(f"{c:>22s}" for c in COLUMNS))
+    for mode, s in summary.items():
+        print(f"{mode:12s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]:22d}" for c in COLUMNS))
+    with open(args.out / "table.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["mode", *COLUMNS])
+        for mode, s in summary.items():
+            writer.writerow([mode, *(s[c] for c in COLUMNS)])
+    payload = {"policy": args.policy, "human": args.human, "seed": args.seed, **summary}
+    (args.out / "summary.json").write_text(json.dumps(payload, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(payload, indent=2))
+    d_min = gym.make("rsis/PickPlace-v0").unwrapped.d_min
+    plot(args.out, runs, d_min)
+    written = [args.out / "table.csv", args.out / "summary.json", args.out / "distance.png"]
+    if not args.no_video:
+        written.append(write_video(args.out, runs, fps=20))
+    print("\nwrote " + ", ".join(str(p) for p in written))
+
+
+if __name__ == "__main__":
+    main()
