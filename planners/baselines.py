@@ -20,9 +20,10 @@ A constraint evaluation and its Jacobian at the same point share one kinematics 
 from __future__ import annotations
 
 import time
+
 import numpy as np
 
-from planners.problem import Linearization, PlanResult, ProblemError, TrajectoryProblem
+from planners.problem import Linearization, PlanResult, ProblemError, SolverError, TrajectoryProblem
 
 
 class _LinearizationCache:
@@ -43,13 +44,13 @@ class _LinearizationCache:
             self._key = key
             self.time += self._lin.time
             self.evaluations += 1
+        assert self._lin is not None
         return self._lin
 
 
 def _result(problem: TrajectoryProblem, x: np.ndarray, solver: str, converged: bool, status: str,
             iterations: int, solve_time: float, convexify_time: float, tolerance: float) -> PlanResult:
-    lo, hi = problem.variable_bounds()
-    x = np.clip(np.asarray(x, dtype=float).reshape(-1), lo, hi)  # bounds are honoured up to round-off
+    x = np.asarray(x, dtype=float).reshape(-1)  # as returned: violations are reported, not clipped away
     viol = problem.max_violation(x)
     return PlanResult(
         trajectory=x.reshape(problem.reference.shape).copy(),
@@ -76,7 +77,7 @@ class SLSQP:
 
     name = "slsqp"
 
-    def __init__(self, ftol: float = 1e-8, max_iterations: int = 300, feasibility_tolerance: float = 1e-4):
+    def __init__(self, ftol: float = 1e-6, max_iterations: int = 300, feasibility_tolerance: float = 1e-4):
         self.ftol = float(ftol)
         self.max_iterations = int(max_iterations)
         self.feasibility_tolerance = float(feasibility_tolerance)
@@ -195,7 +196,10 @@ class IPOPT:
         lo, hi = problem.variable_bounds()
         x_init = problem.initial_guess() if x0 is None else np.clip(problem.vector(x0), lo, hi)
         t_start = time.perf_counter()
-        sol = solver(x0=x_init, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
+        try:
+            sol = solver(x0=x_init, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
+        except RuntimeError as err:  # e.g. an exception inside a callback
+            raise SolverError(f"IPOPT failed without a result: {err}") from err
         elapsed = time.perf_counter() - t_start
         stats = solver.stats()
         ok = bool(stats.get("success", False))

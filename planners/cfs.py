@@ -164,7 +164,9 @@ class CFS:
     def __init__(self, **options):
         unknown = set(options) - set(CFSOptions.__dataclass_fields__)
         if unknown:
-            raise ProblemError(f"unknown CFS option(s) {sorted(unknown)}; expected {sorted(CFSOptions.__dataclass_fields__)}")
+            raise ProblemError(
+                f"unknown CFS option(s) {sorted(unknown)}; expected {sorted(CFSOptions.__dataclass_fields__)}"
+            )
         self.options = CFSOptions(**options)
         self._workspace: _Workspace | None = None
 
@@ -216,7 +218,8 @@ class CFS:
         ws = self._workspace_for(problem)
         t_qp += time.perf_counter() - t0
         status, converged, iterations = "max_iterations", False, 0
-        for iterations in range(1, opt.max_iterations + 1):
+        while iterations < opt.max_iterations:
+            iterations += 1
             t0 = time.perf_counter()
             ws.set_convex_feasible_set(x, lin)
             t1 = time.perf_counter()
@@ -255,7 +258,8 @@ class CFS:
             viols.append(viol)
             if viol <= tol:
                 best = (x, cost, viol)
-                if alpha == 1.0 and (step <= opt.step_tolerance or abs(decrease) <= opt.cost_tolerance * (1 + abs(cost))):
+                small = step <= opt.step_tolerance or abs(decrease) <= opt.cost_tolerance * (1 + abs(cost))
+                if alpha == 1.0 and small:
                     status, converged = "converged", True
                     break
         if best is None:

@@ -2,14 +2,10 @@
 
 One object, :class:`TrajectoryProblem`, holds the discretised problem
 
-.. math::
-
-    \\min_θ\\; J(θ) = w_1 ‖θ − r‖²_S + w_2 ‖θ‖²_R                                       (22a)
-
-    \\text{s.t.}\\; θ^0 = r^0\\; (θ^h = r^h),\\; \\underline θ ≤ θ^q ≤ \\bar θ,\\;
-    |θ^{q+1} − θ^q| / t_s ≤ \\bar{\\dot θ}                                             (21b, 22b)
-
-    ‖p^q_r − p‖ ≥ d_{min} + \\text{margin}\\;\\; ∀ p ∈ C(θ^q), ∀ q                      (21c, 22c)
+    min_θ  J(θ) = w1 ‖θ − r‖²_S + w2 ‖θ‖²_R                                        (22a)
+    s.t.   θ^0 = r^0 (and optionally θ^h = r^h),  θ_min ≤ θ^q ≤ θ_max,
+           |θ^{q+1} − θ^q| / t_s ≤ θ̇_max                                          (21b, 22b)
+           ‖p^q_r − p‖ ≥ d_min + margin   for all p ∈ C(θ^q), all q                (21c, 22c)
 
 over the stacked joint trajectory ``θ = [θ^0; …; θ^h] ∈ R^{n(h+1)}`` with sampling time ``t_s``.
 ``‖θ‖²_R`` is the squared joint acceleration by finite differences,
@@ -326,10 +322,10 @@ class FrameHalfspace:
         self._model = model
         self._data = model.createData()
         self._frame = model.getFrameId(frame)
-        normal = _as_float_array(normal, "normal").reshape(-1)
-        if normal.shape != (3,) or not np.isfinite(normal).all() or np.linalg.norm(normal) == 0:
-            raise ProblemError(f"normal must be a finite non-zero (3,) vector, got {normal}")
-        self.normal = normal
+        n_vec = _as_float_array(normal, "normal").reshape(-1)
+        if n_vec.shape != (3,) or not np.isfinite(n_vec).all() or np.linalg.norm(n_vec) == 0:
+            raise ProblemError(f"normal must be a finite non-zero (3,) vector, got {n_vec}")
+        self.normal = n_vec
         self.offset = float(offset)
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -354,6 +350,8 @@ class TrajectoryProblem:
     """The discretised long-term planning problem (eq. 21/22); build once, hand to any solver.
 
     Decision variable: ``θ ∈ R^{n(h+1)}``, time-major (``θ[q n + j]`` is joint ``j`` at step ``q``).
+    The non-convex constraints apply at steps ``1…h``: ``θ^0 = r^0`` is the measured state, which
+    no plan can change (a start already inside ``d_min + margin`` is the shield's business).
 
     Attributes:
         robot: the robot model (limits Γ from ``robot.limits``).
@@ -616,7 +614,8 @@ def acceleration_operator(h: int, n: int, ts: float, include_start: bool = False
     return (sp.kron(d2, sp.eye(n)) / ts**2).tocsr()
 
 
-def _build_cost(ref: np.ndarray, ts: float, w1: float, w2: float, S: np.ndarray, v0: np.ndarray | None) -> QuadraticCost:
+def _build_cost(ref: np.ndarray, ts: float, w1: float, w2: float, S: np.ndarray,
+                v0: np.ndarray | None) -> QuadraticCost:
     h1, n = ref.shape
     r = ref.reshape(-1)
     s = S.reshape(-1)

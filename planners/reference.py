@@ -27,7 +27,7 @@ from rsis_gym.robot import RobotModel
 #: Tool frame whose position the pick-and-place goals refer to.
 TOOL_FRAME = "robot/tcp"
 #: Tool axis direction for picking and placing (the suction cup points down).
-TOOL_AXIS = (0.0, 0.0, -1.0)
+TOOL_AXIS = np.array([0.0, 0.0, -1.0])
 
 
 @dataclass(frozen=True, eq=False)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -44,6 +44,9 @@ class RSISOptions:
 
     Attributes:
         replan_period: long-term replanning period [s] (also on every phase change).
+        replan_deviation: also replan when a human part is this far from where the current plan's
+            prediction put it [m] (Fig. 5: the old plan is overwritten when it no longer fits);
+            ``inf`` disables the trigger.
         ts: planning sampling time ``t_s`` [s].
         speed: end-point speed for the reference duration [m/s] (Section VII-B).
         max_horizon: largest planning horizon ``h``.
@@ -55,10 +58,15 @@ class RSISOptions:
         model_delay: activate a plan only after its solve time has passed in simulated time;
             ``None`` → same as ``background``.
         parts: human parts the plan avoids (default: all perceived parts).
+        predictor: human predictor with ``update_from_view(view, robot)`` and
+            ``predict(horizon, dt) -> (horizon+1, n_parts, 3)`` (e.g.
+            ``planners.prediction.FeatureModelPredictor``); updated every control step and queried
+            at each replan. ``None`` → constant velocity from the current estimate (Section VII-B).
         cfs: :class:`planners.cfs.CFSOptions` fields.
     """
 
-    replan_period: float = 0.5
+    replan_period: float = 0.2
+    replan_deviation: float = 0.05
     ts: float = 0.1
     speed: float = 0.25
     max_horizon: int = 30
@@ -71,6 +79,7 @@ class RSISOptions:
     background: bool = False
     model_delay: bool | None = None
     parts: tuple[str, ...] | None = None
+    predictor: object | None = None
     cfs: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -80,8 +89,17 @@ class RSISOptions:
                 raise ProblemError(f"{name} must be a positive finite number, got {value!r}")
         if int(self.max_horizon) < 2:
             raise ProblemError(f"max_horizon must be ≥ 2, got {self.max_horizon!r}")
+        if not self.replan_deviation > 0:
+            raise ProblemError(f"replan_deviation must be a positive distance in metres, got {self.replan_deviation!r}")
         if not np.isfinite(self.margin) or self.margin < 0:
             raise ProblemError(f"margin must be a distance ≥ 0 in metres, got {self.margin!r}")
+        if self.predictor is not None and not all(
+            callable(getattr(self.predictor, m, None)) for m in ("update_from_view", "predict")
+        ):
+            raise ProblemError(
+                f"predictor must have update_from_view(view, robot) and predict(horizon, dt), "
+                f"got {type(self.predictor).__name__}"
+            )
 
 
 @dataclass(frozen=True)
@@ -106,7 +124,7 @@ class _Pending:
     wall_time: float
     phase: int
     future: Future | None = None
-    outcome: tuple[PlanResult | None, PhaseReference | None, str, float] | None = None
+    outcome: tuple[PlanResult | None, PhaseReference | None, HumanPrediction | None, str, float] | None = None
 
 
 class RSISPolicy:
@@ -155,6 +173,7 @@ class RSISPolicy:
     def _reset_state(self) -> None:
         self.plan = None
         self.reference = None
+        self.prediction: HumanPrediction | None = None
         self._plan_phase: int | None = None
         self._last_request = -np.inf
         self._pending: _Pending | None = None
@@ -167,6 +186,8 @@ class RSISPolicy:
             self._pending.future.result()  # let the worker finish; discard its plan
         self._reset_state()
         self.records = []
+        if self.options.predictor is not None and callable(getattr(self.options.predictor, "reset", None)):
+            self.options.predictor.reset()
 
     def close(self) -> None:
         """Stop the worker thread."""
@@ -177,19 +198,23 @@ class RSISPolicy:
     # --- the control step --------------------------------------------------------------------
     def predict(self, obs=None, state=None, episode_start=None, deterministic: bool = True):
         """SB3-style action: ``[u/ū (n), suction]`` for the current state of the bound env."""
-        from rsis_gym.tasks.pick_place import SUCTION
+        from rsis_gym.tasks.pick_place import SUCTION, Phase
 
         view = self.env.controller_view()
         t = float(view.time)
         if (episode_start is not None and np.any(episode_start)) or t < self._last_time:
             self.reset()
         self._last_time = t
+        predictor = self.options.predictor
+        if predictor is not None:
+            predictor.update_from_view(view, self.env.robot)  # main thread: the env's model
         task = self.env.core.task
         phase = int(task.phase)
         self._poll(t)
         if self._pending is None and (
             self.plan is None or phase != self._plan_phase
             or t - self._last_request >= self.options.replan_period - 1e-9
+            or self._deviation(view) > self.options.replan_deviation
         ):
             self._request(view, phase, np.array(task.goal, dtype=float))
             self._poll(t)
@@ -198,13 +223,18 @@ class RSISPolicy:
             joints = np.clip(-self.options.kd * view.dq / scale, -1.0, 1.0)
         else:
             joints = self.tracker.action(self.plan, t, view.q, view.dq, scale)
-        suction = 1.0 if SUCTION[phase] else -1.0
+        suction = 1.0 if SUCTION[Phase(phase)] else -1.0
         return np.append(joints, suction).astype(np.float32), state
 
     # --- long-term planning ------------------------------------------------------------------
     def _request(self, view: ControllerView, phase: int, goal: np.ndarray) -> None:
-        snapshot = (view.q.copy(), view.dq.copy(), view.human, view.bounds, view.payload, phase, goal,
-                    None if self._goal_seed is None else self._goal_seed.copy())
+        predicted = None
+        if self.options.predictor is not None:
+            predicted = np.array(self.options.predictor.predict(self.options.max_horizon, self.options.ts), dtype=float)
+        human = replace(view.human, position=np.array(view.human.position, dtype=float),
+                        velocity=np.array(view.human.velocity, dtype=float))  # the worker's own copy
+        snapshot = (view.q.copy(), view.dq.copy(), human, view.bounds, view.payload, phase, goal,
+                    None if self._goal_seed is None else self._goal_seed.copy(), predicted)
         pending = _Pending(float(view.time), time.perf_counter(), phase)
         if self._executor is not None:
             pending.future = self._executor.submit(self._solve, *snapshot)
@@ -213,22 +243,47 @@ class RSISPolicy:
         self._pending = pending
         self._last_request = float(view.time)
 
-    def _solve(self, q, dq, human, bounds, payload, phase, goal, seed):
-        """Reference + prediction + CFS; returns ``(result, reference, status, seconds)``."""
+    def _solve(self, q, dq, human, bounds, payload, phase, goal, seed, predicted):
+        """Reference + prediction + CFS; returns ``(result, reference, prediction, status, seconds)``."""
         t0 = time.perf_counter()
         opt = self.options
         try:
             ref = pick_place_reference(self.robot, q, phase, goal, opt.ts, opt.speed, opt.max_horizon, seed)
-            prediction = HumanPrediction.constant_velocity(human, ref.horizon, opt.ts, bounds, opt.parts)
+            prediction: HumanPrediction | None = None
+            if len(human.names) and (opt.parts is None or len(opt.parts)):  # else: no human, no collision rows
+                prediction = HumanPrediction.constant_velocity(human, ref.horizon, opt.ts, bounds, opt.parts)
+            if predicted is not None and prediction is not None:  # the predictor's trajectory, same parts and radii
+                keep = [human.names.index(n) for n in prediction.names]
+                n_parts = len(human.names)
+                if predicted.ndim != 3 or predicted.shape[0] < ref.horizon + 1 or predicted.shape[1] != n_parts:
+                    raise ProblemError(
+                        f"predictor must return ({ref.horizon + 1}+, {len(human.names)}, 3) positions, "
+                        f"got {predicted.shape}"
+                    )
+                prediction = HumanPrediction(predicted[: ref.horizon + 1, keep], prediction.radius, prediction.names)
             vmax = self.robot.limits.velocity
             problem = TrajectoryProblem(
                 self.robot, ref.trajectory, opt.ts, prediction, d_min=self.d_min, margin=opt.margin,
                 w1=opt.w1, w2=opt.w2, velocity0=np.clip(dq, -vmax, vmax), payload=payload,
             )
             result = self.cfs.solve(problem)
-            return result, ref, result.status, time.perf_counter() - t0
+            return result, ref, prediction, result.status, time.perf_counter() - t0
         except PlannerError as err:  # e.g. a NaN in the perceived human: keep the previous plan
-            return None, None, f"error: {err}", time.perf_counter() - t0
+            return None, None, None, f"error: {err}", time.perf_counter() - t0
+
+    def _deviation(self, view: ControllerView) -> float:
+        """Largest distance of a perceived human part from the active plan's prediction [m]."""
+        pred, plan = self.prediction, self.plan
+        if pred is None or plan is None:
+            return 0.0
+        s = min(max((float(view.time) - plan.start_time) / plan.ts, 0.0), pred.horizon)
+        k = min(int(s), pred.horizon - 1)
+        expected = pred.position[k] + (s - k) * (pred.position[k + 1] - pred.position[k])
+        idx = [view.human.names.index(n) for n in pred.names] if pred.names else slice(None)
+        actual = np.asarray(view.human.position, dtype=float)[idx]
+        if actual.shape != expected.shape:
+            return np.inf
+        return float(np.linalg.norm(actual - expected, axis=-1).max())
 
     def _poll(self, t: float) -> None:
         """Activate the pending plan if it is computed and (with delay) its solve time has passed."""
@@ -237,18 +292,20 @@ class RSISPolicy:
             return
         if pending.outcome is None:
             fut = pending.future
+            assert fut is not None  # no outcome yet: the worker has it
             if not fut.done():
                 if t - pending.request_time < time.perf_counter() - pending.wall_time:
                     return  # simulation slower than the wall clock: keep going on the old plan
                 fut.result()  # simulation ahead of the wall clock: wait for the planner
             pending.outcome = fut.result()
-        result, ref, status, seconds = pending.outcome
+        result, ref, prediction, status, seconds = pending.outcome
         if self._delay and t + 1e-9 < pending.request_time + seconds:
             return
         self._pending = None
-        if result is not None:
+        if result is not None and ref is not None:
             self.plan = Plan(pending.request_time, self.options.ts, result.trajectory)
             self.reference = ref
+            self.prediction = prediction
             self._goal_seed = ref.goal_q
         self._plan_phase = pending.phase
         self.records.append(PlanRecord(

@@ -18,7 +18,6 @@ import numpy as np
 
 from rsis_gym.core import RSISParallelEnv
 
-
 #: The core's own truncation is off in the Gymnasium views; the registered TimeLimit applies.
 _NO_LIMIT = 2**62
 

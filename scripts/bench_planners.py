@@ -6,31 +6,44 @@ across its path; d_min = 0.05 m plus a long-term margin of 0.05 m. Every solver 
 :class:`planners.TrajectoryProblem` (cost, bounds, velocity rows, collision constraints and their
 analytic gradients) and the same start (the colliding reference). For each horizon h (t_s = T/h;
 the paper used h ≤ 6 and reports CFS 0.341 s, SQP 3.726 s, ITP 2.384 s) it prints the median
-solve time, iterations, final cost, cost gap to CFS and max constraint violation, and CFS's split
-into convexification (constraint values + Jacobians + QP data) and QP (OSQP) time.
+solve time, iterations, final cost (median over the scenarios that solver ran), the largest cost
+gap to CFS on the same scenario, max constraint violation, how many solves converged (``ok``), and
+CFS's split into convexification (constraint values + Jacobians + QP data) and QP (OSQP) time.
+The cost target (within 5 %) is checked where both CFS and the other solver converged; a solver
+stopped by its iteration limit counts as not ``ok`` and its time is a lower bound.
 
 Solvers: ``cfs`` (OSQP, persistent workspace), ``slsqp`` (SciPy, BFGS), ``ipopt`` (CasADi,
 L-BFGS: the standard choice with first derivatives only) and ``ipopt-h`` (IPOPT with the exact
 cost Hessian and zero constraint curvature — the second-order information CFS uses). IPOPT's
 ``nlpsol`` construction time is *not* counted in its solve time (reported separately).
 
+For h > 20, SLSQP and IPOPT (L-BFGS) take 5–30 s per solve, so by default they run on only
+``--slow-trials`` of the scenarios (CFS and ``ipopt-h`` run on all; ratios use the same scenarios).
+
 Usage: ``python scripts/bench_planners.py --seed 0 --trials 5 --horizons 6 20 50 --json results/bench_planners.json``
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-import time
-from pathlib import Path
+import os
 
-import numpy as np
-from tqdm import tqdm
+# Single-threaded BLAS for every solver (like for like; a busy-waiting OpenBLAS pool on a shared
+# machine slows SLSQP's small dense solves several-fold). Must precede the NumPy import.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from planners import CFS, IPOPT, SLSQP, HumanPrediction, TrajectoryProblem
-from planners.ik import solve_ik
-from rsis_gym.robot import RobotModel
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from planners import CFS, IPOPT, SLSQP, HumanPrediction, TrajectoryProblem  # noqa: E402
+from planners.ik import solve_ik  # noqa: E402
+from rsis_gym.robot import RobotModel  # noqa: E402
 
 DURATION = 2.0  # T [s]
 D_MIN = 0.05
@@ -56,8 +69,9 @@ def make_problem(robot: RobotModel, h: int, rng: np.random.Generator) -> Traject
         pos = crossing + (t - k * ts)[:, None] * velocity
         pred = HumanPrediction(pos[:, None], np.array([HAND_RADIUS]), ("obstacle",))
         problem = TrajectoryProblem(robot, ref, ts, pred, d_min=D_MIN, margin=MARGIN, w1=1.0, w2=1e-3)
-        g = problem.linearize(problem.initial_guess()).values
-        if g.min() < -0.02 and g[0].min() > 0.05:  # the reference collides, the first step is clear
+        g = problem.linearize(problem.initial_guess()).values  # steps 1…h
+        # The reference collides in the middle; its start and end are clear.
+        if g.min() < -0.02 and g[0].min() > 0.05 and g[-1].min() > 0.05:
             return problem
     raise RuntimeError("could not draw a crossing scenario")
 
@@ -73,13 +87,15 @@ def solvers():
 
 def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
     times = np.array([r["time"] for r in rows])
-    gap = np.array([r["cost"] / c["cost"] - 1.0 for r, c in zip(rows, cfs_rows)])
+    gap = np.array([r["cost"] / cfs_rows[r["scenario"]]["cost"] - 1.0 for r in rows])
+    both = np.array([r["converged"] and cfs_rows[r["scenario"]]["converged"] for r in rows])
     out = {
         "time_median_s": float(np.median(times)),
         "time_max_s": float(times.max()),
         "iterations_median": float(np.median([r["iterations"] for r in rows])),
         "cost_median": float(np.median([r["cost"] for r in rows])),
         "cost_gap_to_cfs_max": float(np.abs(gap).max()),
+        "cost_gap_to_cfs_max_converged": float(np.abs(gap[both]).max()) if both.any() else None,
         "max_violation": float(max(r["violation"] for r in rows)),
         "converged": int(sum(r["converged"] for r in rows)),
         "trials": len(rows),
@@ -99,6 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--horizons", type=int, nargs="+", default=[6, 20, 50])
     ap.add_argument("--solvers", nargs="+", default=["cfs", "slsqp", "ipopt", "ipopt-h"],
                     choices=["cfs", "slsqp", "ipopt", "ipopt-h"])
+    ap.add_argument("--slow-trials", type=int, default=2,
+                    help="for h > 20, scenarios on which slsqp and ipopt (L-BFGS) run (they take 5-30 s per solve)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
     args = ap.parse_args(argv)
     if "cfs" not in args.solvers:
@@ -108,13 +126,19 @@ def main(argv=None) -> int:
     problems = {h: [make_problem(robot, h, rng) for _ in range(args.trials)] for h in args.horizons}
     results: dict[int, dict[str, list[dict]]] = {h: {s: [] for s in args.solvers} for h in args.horizons}
     t_start = time.perf_counter()
-    with tqdm(total=len(args.horizons) * args.trials * len(args.solvers), desc="solves", file=sys.stderr) as bar:
+    def runs(h, i, name):
+        return not (h > 20 and name in ("slsqp", "ipopt") and i >= args.slow_trials)
+
+    total = sum(runs(h, i, s) for h in args.horizons for i in range(args.trials) for s in args.solvers)
+    with tqdm(total=total, desc="solves", file=sys.stderr) as bar:
         for h in args.horizons:
             objs = solvers()  # one CFS per horizon: its OSQP workspace is reused across trials
-            for problem in problems[h]:
+            for i, problem in enumerate(problems[h]):
                 for name in args.solvers:
+                    if not runs(h, i, name):
+                        continue
                     res = objs[name].solve(problem)
-                    row = dict(time=res.solve_time, iterations=res.iterations, cost=res.cost,
+                    row = dict(scenario=i, time=res.solve_time, iterations=res.iterations, cost=res.cost,
                                violation=res.max_violation, converged=res.converged and res.feasible)
                     if name == "cfs":
                         row.update(convexify=res.convexify_time, qp=res.qp_time)
@@ -141,7 +165,7 @@ def main(argv=None) -> int:
                 line += f"   (nlpsol build {1e3 * r['setup_median_s']:.0f} ms, not counted)"
             print(line)
     ratios = {}
-    print("\nspeed-up of CFS (ratio of median solve times, and the smallest per-scenario ratio):")
+    print("\nspeed-up of CFS (ratio of median solve times on the same scenarios, and the smallest per-scenario ratio):")
     for h in args.horizons:
         ratios[h] = {}
         cfs_t = np.array([r["time"] for r in results[h]["cfs"]])
@@ -149,12 +173,15 @@ def main(argv=None) -> int:
             if s == "cfs":
                 continue
             t = np.array([r["time"] for r in results[h][s]])
-            ratios[h][s] = {"median_ratio": float(np.median(t) / np.median(cfs_t)), "min_ratio": float((t / cfs_t).min())}
-            print(f"  h = {h:>2}: {s:>8} / cfs = {ratios[h][s]['median_ratio']:7.1f}×  (min {ratios[h][s]['min_ratio']:.1f}×)")
+            same = cfs_t[[r["scenario"] for r in results[h][s]]]  # CFS on the same scenarios
+            ratios[h][s] = {"median_ratio": float(np.median(t) / np.median(same)), "min_ratio": float((t / same).min())}
+            r = ratios[h][s]
+            print(f"  h = {h:>2}: {s:>8} / cfs = {r['median_ratio']:7.1f}×  (min {r['min_ratio']:.1f}×)")
     checks = {}
     for h in args.horizons:
         r = ratios[h]
-        same = all(table[h][s]["cost_gap_to_cfs_max"] <= 0.05 for s in args.solvers)
+        gaps = [table[h][s]["cost_gap_to_cfs_max_converged"] for s in args.solvers]
+        same = all(g is None or g <= 0.05 for g in gaps)  # where both converged
         feas = all(table[h][s]["max_violation"] <= 1e-4 for s in args.solvers)
         checks[h] = {
             "cfs_10x_slsqp": bool(r.get("slsqp", {}).get("median_ratio", np.inf) >= 10),

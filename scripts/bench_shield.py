@@ -15,10 +15,9 @@ import json
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 from scipy.optimize import minimize
-
-import gymnasium as gym
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401 - registers the envs

@@ -1,15 +1,20 @@
 """The rsis-gym demo: pick-and-place beside a moving human, with and without the SSA shield.
 
 Runs the pick-and-place reference controller (phase goals by IK, tracked in joint space; the
-RSIS parallel planner when ``--policy rsis``) on ``rsis/PickPlace-v0`` next to a scripted
-human whose right hand moves around the workspace, once unshielded and once under
-``shields.SafeSetShield``, over the same seeded episodes. Prints the comparison table and writes
-under ``--out`` (default ``results/demo``):
+RSIS parallel planner, CFS + tracking, with ``--policy rsis``) on ``rsis/PickPlace-v0`` next to
+a scripted human whose right hand moves around the workspace, over the same seeded episodes:
+
+* ``unshielded`` — the reference controller alone;
+* ``ssa`` — under ``shields.SafeSetShield`` with its defaults, which pass the paper's
+  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.6, D = (d_min + 0.05)²);
+* ``ssa-tuned`` — k_φ = 0.15, D = (d_min + 0.05)²: much less conservative and contact-free in
+  the stress tests, but it fails that condition (``check=False``), so it carries no guarantee.
+
+Prints the comparison table and writes under ``--out`` (default ``results/demo``):
 
 * ``table.csv`` / ``summary.json`` — the numbers printed;
-* ``distance.png`` — minimum robot–hand distance over time, both runs of the first episode, with
-  d_min, and the shield's activity;
-* ``demo.mp4`` — the first episode rendered side by side (left unshielded, right shielded).
+* ``distance.png`` — minimum robot–hand distance over time in the first episode, every mode;
+* ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above).
 
     python scripts/demo.py [--episodes 5] [--human waypoints] [--policy expert|rsis] [--no-video]
 """
@@ -50,12 +55,15 @@ def make_policy(name: str, env: gym.Env):
     raise SystemExit(f"unknown --policy {name!r}; expected 'expert' or 'rsis'")
 
 
+MODES = {"unshielded": None, "ssa": {}, "ssa-tuned": {"k_phi": 0.15, "D_offset": 0.05, "check": False}}
+
+
 def run(mode: str, args, render_first: bool):
-    """All episodes of one mode ("unshielded" / "shielded")."""
+    """All episodes of one mode (a key of :data:`MODES`)."""
     env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
-                   render_width=480, render_height=360)
-    if mode == "shielded":
-        env = SafeSetShield(env)
+                   render_width=400, render_height=320)
+    if MODES[mode] is not None:
+        env = SafeSetShield(env, **MODES[mode])
     policy = make_policy(args.policy, env)
     results = []
     for i in tqdm(range(args.episodes), desc=f"{mode:10s}", leave=False):
@@ -69,7 +77,7 @@ def plot(out: Path, runs: dict, d_min: float) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for mode, style in (("unshielded", "--"), ("shielded", "-")):
+    for mode, style in zip(runs, ("--", "-", "-")):
         dist = runs[mode][0].distances
         ax.plot(np.arange(len(dist)) * 0.05, dist, style, label=mode)
     ax.axhline(d_min, color="r", lw=0.8, label="d_min")
@@ -84,24 +92,22 @@ def plot(out: Path, runs: dict, d_min: float) -> None:
 
 
 def write_video(out: Path, runs: dict, fps: int) -> Path:
-    """Side-by-side video of the first episode: unshielded | shielded."""
+    """Side-by-side video of the first episode of every mode (each holds its last frame)."""
     import imageio.v2 as imageio
 
-    a, b = runs["unshielded"][0].frames, runs["shielded"][0].frames
-    n = max(len(a), len(b))
+    clips = [r[0].frames for r in runs.values()]
+    n = max(len(c) for c in clips)
     path = out / "demo.mp4"
     with imageio.get_writer(path, fps=fps, macro_block_size=8) as writer:
         for k in range(n):
-            left = a[min(k, len(a) - 1)]
-            right = b[min(k, len(b) - 1)]
-            writer.append_data(np.concatenate([left, right], axis=1))
+            writer.append_data(np.concatenate([c[min(k, len(c) - 1)] for c in clips], axis=1))
     return path
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
-    parser.add_argument("--human", default="waypoints", help="registered human agent (waypoints, approach, ...)")
+    parser.add_argument("--human", default="approach", help="registered human agent (approach, waypoints, ...)")
     parser.add_argument("--policy", default="expert", help="reference controller: expert or rsis")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/demo"))
@@ -110,7 +116,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
-    runs = {mode: run(mode, args, render_first=not args.no_video) for mode in ("unshielded", "shielded")}
+    runs = {mode: run(mode, args, render_first=not args.no_video) for mode in MODES}
     summary = {mode: summarize(r) for mode, r in runs.items()}
 
     print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} · {args.episodes} episodes (seeds "

@@ -49,7 +49,6 @@ def build(args):
     env_id = {v: k for k, v in rsis_gym.ENV_IDS.items()}[args.task]
     human = TeleopHuman(step=args.step, level=args.level)
     env = gym.make(env_id, human=human, max_episode_steps=args.steps)  # one long episode
-    core = env.unwrapped.core
     if not args.no_shield:
         from shields import SafeSetShield
 

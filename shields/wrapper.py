@@ -15,8 +15,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from shields.config import ShieldParams
 from shields.core import SafeSetAlgorithm, ShieldDiagnostics
-from shields.exceptions import ShieldInputError
+from shields.exceptions import ShieldConfigError, ShieldInputError
+from shields.feasibility import check_feasibility
 
 
 class SafeSetShield(gym.Wrapper):
@@ -26,13 +28,17 @@ class SafeSetShield(gym.Wrapper):
         env: an rsis env (its ``unwrapped`` has ``robot``, ``controller_view()``,
             ``action_scale`` and ``d_min``).
         d_min: required distance [m]; ``None`` → ``env.unwrapped.d_min``.
+        check: verify the paper's feasibility condition (Section IV-B, :func:`check_feasibility`)
+            for these parameters under the env's human bounds and control period, and refuse
+            infeasible ones. ``False`` accepts them (the shield then has no such guarantee).
         **params: other :class:`shields.ShieldParams` fields (``D``, ``k_phi``, ``eta``, ``Q``…).
 
     Raises:
         TypeError: ``env`` is not an rsis env.
+        ShieldConfigError: ``check`` and the parameters fail the feasibility condition.
     """
 
-    def __init__(self, env: gym.Env, d_min: float | None = None, **params):
+    def __init__(self, env: gym.Env, d_min: float | None = None, check: bool = True, **params):
         super().__init__(env)
         base = env.unwrapped
         missing = [a for a in ("controller_view", "robot", "action_scale") if not hasattr(base, a)]
@@ -46,6 +52,9 @@ class SafeSetShield(gym.Wrapper):
             if d_min is None:
                 raise TypeError(f"{type(base).__name__} has no d_min; pass d_min= to SafeSetShield")
         self.algorithm = SafeSetAlgorithm(base.robot, d_min=float(d_min), **params)
+        bounds = getattr(getattr(base, "core", None), "bounds", None)
+        if check and bounds is not None:
+            _checked(base.robot, bounds, float(base.control_dt), self.algorithm.params)
         self._nq = base.robot.nq
         self._scale = np.asarray(base.action_scale, dtype=float)[: self._nq]
         self.last_diagnostics: ShieldDiagnostics | None = None
@@ -79,3 +88,17 @@ class SafeSetShield(gym.Wrapper):
             shield_time=diag.time,
         )
         return obs, reward, terminated, truncated, info
+
+
+_CHECKED: dict = {}
+
+
+def _checked(robot, bounds, control_dt: float, params: ShieldParams) -> None:
+    """:func:`check_feasibility` once per (robot, bounds, period, parameters) in this process."""
+    key = (robot.name, bounds, control_dt, params.D, params.k_phi, params.eta, params.d_min)
+    if key not in _CHECKED:
+        try:
+            check_feasibility(robot, bounds, control_dt, params, samples=200)
+        except ShieldConfigError as err:  # keep the message, add how to override
+            raise ShieldConfigError(f"{err} (pass check=False to SafeSetShield to use them anyway)") from None
+        _CHECKED[key] = True

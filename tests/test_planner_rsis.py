@@ -65,6 +65,54 @@ def test_rsis_policy_rejects_other_envs_and_options():
         RSISPolicy(env, cfs={"tolerance": 1.0})
 
 
+class StubPredictor:
+    """Predicts the hands stay where they are; optionally returns NaN (a broken predictor)."""
+
+    def __init__(self, nan=False):
+        self.nan, self.updates, self.last = nan, 0, None
+
+    def reset(self):
+        self.last = None
+
+    def update_from_view(self, view, robot):
+        self.updates += 1
+        self.last = np.asarray(view.human.position, dtype=float)
+
+    def predict(self, horizon, dt):
+        out = np.repeat(self.last[None], horizon + 1, axis=0)
+        if self.nan:
+            out[1, 0, 0] = np.nan
+        return out
+
+
+def test_rsis_policy_uses_a_predictor_and_survives_a_broken_one():
+    env = gym.make("rsis/PickPlace-v0", human="waypoints")
+    stub = StubPredictor()
+    policy = RSISPolicy(env, predictor=stub)
+    run_episode(env, policy, seed=0, max_steps=20)
+    assert stub.updates == 20
+    assert np.allclose(policy.prediction.position[1:], policy.prediction.position[0])  # static, as predicted
+    broken = RSISPolicy(env, predictor=StubPredictor(nan=True))
+    run_episode(env, broken, seed=0, max_steps=10)
+    assert broken.plan is None and broken.records  # NaN never reaches a plan ...
+    assert all(r.status.startswith("error: ") and "NaN" in r.status for r in broken.records)  # ... and is reported
+    with pytest.raises(ProblemError, match="predictor must have update_from_view"):
+        RSISPolicy(env, predictor=object())
+
+
+def test_rsis_policy_runs_under_the_shield():
+    import shields
+
+    env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+    policy = RSISPolicy(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        action, _ = policy.predict(obs)
+        obs, _, _, _, info = env.step(action)
+        assert {"shield_active", "shield_status"} <= set(info)
+    assert policy.records
+
+
 @pytest.mark.slow
 def test_rsis_under_the_shield_is_safe_and_completes_the_task():
     """RSIS (CFS + SSA) with a scripted moving human: contacts, success, task time, shield use."""

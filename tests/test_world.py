@@ -71,7 +71,6 @@ def test_collision_flag_catches_contacts_between_samples():
     env.reset(seed=0)
     for _ in range(200):
         *_, term, trunc, info = env.step(env.action_space.sample())
-        u = env.unwrapped
         if _robot_human_contacts(env):
             assert info["collision"]
         if term or trunc:
