@@ -59,7 +59,7 @@ class HumanAgent:
         err = goal - position
         # Desired velocity toward the goal, capped; then a velocity-tracking acceleration.
         v_des = err * (self.kp / self.kd)
-        norm = np.linalg.norm(v_des, axis=-1, keepdims=True)
+        norm = np.sqrt((v_des * v_des).sum(axis=-1, keepdims=True))
         v_des *= np.minimum(1.0, vmax / np.maximum(norm, 1e-9))
         acc = self.kd * (v_des - velocity)
         return normalise(acc, spec.bounds.max_acceleration)
@@ -67,6 +67,6 @@ class HumanAgent:
 
 def normalise(acc: np.ndarray, max_acceleration: float) -> np.ndarray:
     """Accelerations [m/s²] → the normalised action, norm-clipped so it is feasible."""
-    norm = np.linalg.norm(acc, axis=-1, keepdims=True)
-    acc = acc * np.minimum(1.0, max_acceleration / np.maximum(norm, 1e-12))
-    return (acc / max_acceleration).astype(np.float32).ravel()
+    norm = np.sqrt((acc * acc).sum(axis=-1, keepdims=True))
+    scale = np.minimum(1.0 / max_acceleration, 1.0 / np.maximum(norm, 1e-12))
+    return (acc * scale).astype(np.float32).ravel()

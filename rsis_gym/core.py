@@ -196,7 +196,7 @@ class RSISParallelEnv(ParallelEnv):
         self._steps = 0
         self._estimate = self.perception.reset(self.world.hands.position, self.world.hands.velocity, self.np_random)
         info = self._info()
-        return self._observations(), {a: dict(info) for a in self.agents}
+        return self._observations(), {a: info for a in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]):
         """Apply both agents' actions for one control period."""
@@ -238,7 +238,7 @@ class RSISParallelEnv(ParallelEnv):
             {"robot": r_robot, "human": r_human},
             {a: terminated for a in agents},
             {a: truncated for a in agents},
-            {a: dict(info) for a in agents},
+            {a: info for a in agents},  # one dict, shared by the agents
         )
 
     def render(self):

@@ -47,7 +47,9 @@ def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
     env.reset(seed=seed)
     snapshots = []
     for _ in range(20):
-        env.step(env.action_space.sample())
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
         snap = mujoco.MjData(model)
         mujoco.mj_copyData(snap, model, u.data)
         snapshots.append(snap)

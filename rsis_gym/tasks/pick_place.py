@@ -38,7 +38,6 @@ TRAY_HALF = 0.08  # inner half size of the target box [m]
 TRAY_FLOOR = 0.005  # half thickness of the box floor [m]
 HOVER = 0.12  # height above objects for the approach / transfer goals [m]
 REACHED = 0.03  # tool-tip goal tolerance [m]
-_TOP = np.array([0.0, 0.0, HALF])  # workpiece centre → top face
 _PLACE = np.array([0.0, 0.0, TRAY_FLOOR + 2 * HALF + 0.005])  # box floor centre → tool tip at placing
 _HOVER = np.array([0.0, 0.0, HOVER])
 
@@ -104,6 +103,11 @@ class PickPlace(Task):
         inside = np.all(np.abs(rel[:2]) < TRAY_HALF - HALF + 0.01)
         return bool(inside and -0.01 < rel[2] < TRAY_FLOOR + 2 * HALF + 0.03)
 
+    def lowered(self, world: World) -> bool:
+        """In the box and within 2 cm of resting on its floor (time to release)."""
+        rel = self.workpiece_position(world) - self.target_position(world)
+        return self.in_box(world) and rel[2] < TRAY_FLOOR + HALF + 0.02
+
     def resting_in_box(self, world: World) -> bool:
         """Released, inside the box and moving with it (relative speed < 5 cm/s)."""
         if world.grasped or not self.in_box(world):
@@ -118,7 +122,7 @@ class PickPlace(Task):
         if phase == Phase.RETREAT:
             return self.home
         if phase <= Phase.LIFT:
-            goal = world.data.xpos[world.workpiece] + _TOP
+            goal = world.workpiece_top()  # the face the suction cup grips (the workpiece may be tipped)
             return goal + _HOVER if phase in (Phase.APPROACH, Phase.LIFT) else goal
         goal = world.data.xpos[world.target] + _PLACE
         return goal + _HOVER if phase == Phase.TRANSFER else goal
@@ -151,7 +155,7 @@ class PickPlace(Task):
             self.phase = Phase.TRANSFER
         elif p == Phase.TRANSFER and near:
             self.phase = Phase.LOWER
-        elif p == Phase.LOWER and self.in_box(world):
+        elif p == Phase.LOWER and self.lowered(world):
             self.phase = Phase.RELEASE
         elif p == Phase.RELEASE and self.resting_in_box(world):
             self.phase = Phase.RETREAT
