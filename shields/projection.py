@@ -85,7 +85,7 @@ class SafeProjection:
         # Primary QP: A = [G; I] with G dense (fixed pattern).
         pattern = np.vstack([np.ones((m, nv)), np.eye(nv)])
         A = sp.csc_matrix(pattern)
-        self._rows, self._cols = _csc_coords(A)
+        self._flat = _csc_flat_index(A)
         self._A_val = pattern.copy()
         self._l = np.full(m + nv, -_INF)
         self._u = np.full(m + nv, _INF)
@@ -98,7 +98,7 @@ class SafeProjection:
             [[np.ones((m, nv)), -np.eye(m)], [np.zeros((m, nv)), np.eye(m)], [np.eye(nv), np.zeros((nv, m))]]
         )
         A2 = sp.csc_matrix(pattern2)
-        self._rows2, self._cols2 = _csc_coords(A2)
+        self._flat2 = _csc_flat_index(A2)
         self._A2_val = pattern2.copy()
         self._l2 = np.concatenate([np.full(m, -_INF), np.zeros(m), np.zeros(nv)])
         self._u2 = np.full(2 * m + nv, _INF)
@@ -143,7 +143,7 @@ class SafeProjection:
         self._u[k:m] = _INF
         self._l[m:] = lo
         self._u[m:] = hi
-        self._qp.update(q=q, Ax=A[self._rows, self._cols], l=self._l, u=self._u)
+        self._qp.update(q=q, Ax=A.take(self._flat), l=self._l, u=self._u)
         res = self._qp.solve(raise_error=False)
         status = res.info.status
         if res.info.status_val == _SOLVED and res.x is not None and np.all(np.isfinite(res.x)):
@@ -163,14 +163,14 @@ class SafeProjection:
         self._u2[k:m] = _INF
         self._l2[2 * m :] = lo
         self._u2[2 * m :] = hi
-        self._slack.update(q=self._q2, Ax=A[self._rows2, self._cols2], l=self._l2, u=self._u2)
+        self._slack.update(q=self._q2, Ax=A.take(self._flat2), l=self._l2, u=self._u2)
         res = self._slack.solve(raise_error=False)
         if res.info.status_val == _SOLVED and res.x is not None and np.all(np.isfinite(res.x[:nv])):
             return np.clip(res.x[:nv], lo, hi)
         return np.clip(np.nan_to_num(brake), lo, hi)
 
 
-def _csc_coords(A: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column of every stored entry of ``A`` in CSC data order."""
+def _csc_flat_index(A: sp.csc_matrix) -> np.ndarray:
+    """Index into the row-major dense matrix of every stored entry of ``A``, in CSC data order."""
     cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
-    return A.indices.copy(), cols
+    return A.indices * A.shape[1] + cols
