@@ -35,6 +35,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) scripts/bench_env.py
 	$(PY) scripts/bench_shield.py
+	$(PY) scripts/bench_planners.py
 
 clean:
 	rm -rf .venv results .pytest_cache build *.egg-info
