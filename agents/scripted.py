@@ -41,7 +41,7 @@ class WaypointHuman(HumanAgent):
         self._wait = np.zeros(2)
 
     def _sample(self, i: int) -> np.ndarray:
-        return self.spec.regions[i].sample(self.rng)
+        return self._require_spec().regions[int(i)].sample(self.rng)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """PD toward each hand's waypoint; a new waypoint after the pause."""
@@ -53,7 +53,7 @@ class WaypointHuman(HumanAgent):
         for i in np.flatnonzero(reached):
             self._wait[i] += spec.control_dt
             if self._wait[i] >= self.pause:
-                self._goals[i] = self._sample(i)
+                self._goals[i] = self._sample(int(i))
                 self._wait[i] = 0.0
         return self.toward(pos, vel, self._goals, self.speed * spec.bounds.max_speed)
 
@@ -64,7 +64,7 @@ class RandomHuman(HumanAgent):
     def __init__(self, tau: float = 0.5, scale: float = 1.0):
         super().__init__()
         self.tau, self.scale = tau, scale
-        self._a = None
+        self._a: np.ndarray | None = None
 
     def reset(self, seed: int | None = None) -> None:
         """Restart the random process from the seed."""

@@ -41,6 +41,7 @@ from rsis_gym.tasks import TASKS, Task
 from rsis_gym.world import HAND_NAMES, World
 
 HUMAN_REWARDS = ("cooperative", "indifferent", "adversarial")
+RENDER_MODES = ("rgb_array", "human")
 OPTIONS = ("control_dt", "d_min", "human_bounds", "perception", "human_reward", "max_episode_steps",
            "render_mode", "terminate_on_collision", "render_width", "render_height", "human_substeps")
 
@@ -100,7 +101,7 @@ class RSISParallelEnv(ParallelEnv):
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
     """
 
-    metadata = {"name": "rsis_v0", "render_modes": ["rgb_array", "human"], "render_fps": 20, "is_parallelizable": True}
+    metadata = {"name": "rsis_v0", "render_modes": list(RENDER_MODES), "render_fps": 20, "is_parallelizable": True}
 
     def __init__(self, task: str = "planar_reach", **options: Any):
         check_options(options)
@@ -131,9 +132,9 @@ class RSISParallelEnv(ParallelEnv):
         self.max_episode_steps = int(options.get("max_episode_steps", cfg.max_episode_steps))
         self.terminate_on_collision = bool(options.get("terminate_on_collision", False))
         self.render_mode = options.get("render_mode")
-        if self.render_mode not in (None, *self.metadata["render_modes"]):
+        if self.render_mode not in (None, *RENDER_MODES):
             raise RSISOptionError(
-                f"unknown render_mode {self.render_mode!r}; expected None or one of {self.metadata['render_modes']}"
+                f"unknown render_mode {self.render_mode!r}; expected None or one of {list(RENDER_MODES)}"
             )
         self._render_size = (int(options.get("render_height", 480)), int(options.get("render_width", 640)))
 
@@ -289,7 +290,7 @@ class RSISParallelEnv(ParallelEnv):
         ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``); the robot
         observation carries all perceived hands.
         """
-        est = self._estimate
+        est = self._require_estimate()
         if len(self._obstacles) != len(est.names):  # the shield avoids the obstacle hands only
             i = self._obstacles
             est = HumanEstimate(tuple(est.names[k] for k in i), est.position[i], est.velocity[i], est.radius[i],
@@ -305,6 +306,11 @@ class RSISParallelEnv(ParallelEnv):
         )
 
     # --- internals ------------------------------------------------------------------------------
+    def _require_estimate(self) -> HumanEstimate:
+        if self._estimate is None:
+            raise RuntimeError("the env has not been reset; call reset() first")
+        return self._estimate
+
     def _check_action(self, agent: str, action) -> np.ndarray:
         space = self._act_spaces[agent]
         a = np.asarray(action, dtype=np.float64)
@@ -327,7 +333,7 @@ class RSISParallelEnv(ParallelEnv):
         return info
 
     def _observations(self) -> dict[str, np.ndarray]:
-        world, est = self.world, self._estimate
+        world, est = self.world, self._require_estimate()
         q, dq, tcp = world.q, world.dq, world.tcp
         task_obs = self.task.observation(world, est)
         robot = np.concatenate([q, dq, tcp, est.position.ravel(), est.velocity.ravel(), task_obs])

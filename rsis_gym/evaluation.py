@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -31,8 +32,9 @@ class ZeroPolicy:
     """Zero joint acceleration (the robot coasts), suction off."""
 
     def __init__(self, env: gym.Env):
-        self.action = np.zeros(env.action_space.shape, dtype=np.float32)
-        if env.unwrapped.core.has_suction:
+        base: Any = env.unwrapped
+        self.action = np.zeros(env.action_space.shape or (), dtype=np.float32)
+        if base.core.has_suction:
             self.action[-1] = -1.0
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -65,6 +65,7 @@ class SafeSetAlgorithm:
     def __init__(self, robot: RobotModel, d_min: float = 0.1, **params):
         self.robot = robot
         self.params: ShieldParams = default_params(robot.name, d_min=d_min, **params)
+        self._D = float(self.params.D)  # type: ignore[arg-type]  # resolved: never None
         moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
         self._capsules = np.array(moving, dtype=int)
         self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
@@ -92,7 +93,7 @@ class SafeSetAlgorithm:
             return None
         if not reachable.all():
             caps, a_seg, b_seg = caps[reachable], a_seg[reachable], b_seg[reachable]
-        return safety_index(kin, caps, human, p.D, p.k_phi, (a_seg, b_seg))
+        return safety_index(kin, caps, human, self._D, p.k_phi, (a_seg, b_seg))
 
     def _box_only(self, u_ref, lo, hi, brake):
         if _feasible(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi):
@@ -136,7 +137,7 @@ class SafeSetAlgorithm:
             phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
             if p.discretization == "sampled":
                 constraint = sampled_set_of_safe_control(
-                    index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, p.D, np.clip(u_ref, lo, hi),
+                    index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, self._D, np.clip(u_ref, lo, hi),
                     view.bounds.max_speed,
                 )
             else:  # the paper's continuous-time U_S at the sample, switch (13b) included

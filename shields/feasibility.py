@@ -97,7 +97,8 @@ def check_feasibility(
     moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
     tip = int(moving[-1])
     lo, hi = robot.limits.lower, robot.limits.upper
-    d = np.sqrt(p.D + p.k_phi * v_max)
+    D = float(p.D if p.D is not None else 0.0)  # resolved() filled it in
+    d = np.sqrt(D + p.k_phi * v_max)
     worst_c, worst_s, worst_q = -np.inf, -np.inf, robot.neutral.copy()
     n_checked = n_excluded = 0
     zeros = np.zeros(robot.nq)
@@ -118,7 +119,7 @@ def check_feasibility(
         index = _tip_index(kin, tip, n, b, d, v_max, part_radius, p)
         L, S = set_of_safe_control(index, p.k_phi, p.eta, a_max, switch=False)
         # Sampled loop: the next-sample row must be satisfiable inside Ω from the level set φ = 0.
-        Ls, Ss = sampled_set_of_safe_control(index, p.k_phi, p.eta, a_max, control_dt, p.D, zeros, v_max)
+        Ls, Ss = sampled_set_of_safe_control(index, p.k_phi, p.eta, a_max, control_dt, D, zeros, v_max)
         best = -np.abs(L[0]) @ ubar  # min over the box of L u
         cont = best - S[0]  # min φ̇ + η_R
         samp = -np.abs(Ls[0]) @ ubar - Ss[0]

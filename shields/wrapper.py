@@ -12,6 +12,8 @@ Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max Ï† [mÂ
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
@@ -40,7 +42,7 @@ class SafeSetShield(gym.Wrapper):
 
     def __init__(self, env: gym.Env, d_min: float | None = None, check: bool = True, **params):
         super().__init__(env)
-        base = env.unwrapped
+        base: Any = env.unwrapped
         missing = [a for a in ("controller_view", "robot", "action_scale") if not hasattr(base, a)]
         if missing:
             raise TypeError(
