@@ -18,8 +18,8 @@ class IKError(RuntimeError):
 
 
 def solve_ik(robot: RobotModel, position: np.ndarray, q0: np.ndarray, frame: str = "robot/tcp",
-             axis: np.ndarray | tuple[float, float, float] | None = (0.0, 0.0, -1.0), iterations: int = 200, tolerance: float = 1e-4,
-             damping: float = 1e-3, raise_on_failure: bool = True) -> np.ndarray:
+             axis: np.ndarray | tuple[float, float, float] | None = (0.0, 0.0, -1.0), iterations: int = 200,
+             tolerance: float = 1e-4, damping: float = 1e-3, raise_on_failure: bool = True) -> np.ndarray:
     """Joint positions that put ``frame`` at ``position`` with its x axis along ``axis``.
 
     Args:
