@@ -13,8 +13,9 @@ not allowed to get close to the robot base"):
   (|a| = a_max) still stops before the boundary, x ≤ √(2 a_max s') with s' the remaining
   distance. Solving that for x gives the cap x* used below; from any state with
   v_n ≤ √(2 a_max s), full braking satisfies the cap, so the rule is invariant (exact for the
-  planar faces of the box, first-order for the curved cylinder). A last projection onto the
-  allowed region catches the remainder.
+  planar faces of the box, first-order for the curved cylinder). A last projection of the
+  position onto the allowed region catches the remainder; the velocity is never changed by more
+  than the acceleration bound allows, so any residual outward velocity is braked away.
 """
 
 from __future__ import annotations
@@ -95,15 +96,9 @@ class HandDynamics:
             a = _fit_norm(a, fixed, amax)
         v1 = _clip_norm([v[i] + a[i] * dt for i in range(3)], b.max_speed)
         p1 = [p[i] + 0.5 * (v[i] + v1[i]) * dt for i in range(3)]
-        proj = self._project(list(p1))
-        if proj != p1:
-            # Remove the velocity component along the boundary's outward normal.
-            n = [p1[i] - proj[i] for i in range(3)]
-            norm = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
-            if norm > 0:
-                out = max(sum(v1[i] * n[i] for i in range(3)) / norm, 0.0)
-                v1 = [v1[i] - out * n[i] / norm for i in range(3)]
-        return proj, v1
+        # Position stays in the allowed region; the velocity keeps obeying the acceleration bound
+        # (a residual outward velocity is braked away at a_max over the next steps, not zeroed).
+        return self._project(list(p1)), v1
 
     def project(self, p: np.ndarray) -> np.ndarray:
         """Closest allowed positions ``(n, 3)``: inside the workspace box, outside the keep-out cylinder."""

@@ -37,27 +37,8 @@ def test_parallel_api_with_human_actions(name, task, model_dir):
     assert all(space.contains(a.astype(np.float32)) for a in env.actions)
 
 
-def _on_cylinder(position, bounds, tol=1e-6):
-    return np.abs(np.hypot(position[:, 0], position[:, 1]) - bounds.keep_out_radius) < tol
-
-
-def _on_boundary(position, bounds, planar, tol=1e-6):
-    """Per hand: on a face of the workspace box or on the keep-out cylinder."""
-    low, high = np.asarray(bounds.workspace_low), np.asarray(bounds.workspace_high)
-    face = (np.abs(position - low) < tol) | (np.abs(position - high) < tol)
-    if planar:
-        face[:, 2] = False
-    return face.any(axis=1) | _on_cylinder(position, bounds, tol)
-
-
-def _check_hands(position, velocity, prev_velocity, bounds, dt, planar, strict=False):
-    """Speed and keep-out always; workspace and acceleration bound with the world's known exceptions.
-
-    Known world issues (rsis_gym/human.py; ``strict=True`` checks them, see the xfail test): the
-    last-resort projection onto the allowed region removes the outward velocity at once (a jump
-    beyond ``max_acceleration · dt``, away from the boundary), and where a box face meets the
-    keep-out cylinder the projection can push a hand out of the box by a few mm.
-    """
+def _check_hands(position, velocity, prev_velocity, bounds, dt, planar):
+    """Speed, keep-out, workspace box and acceleration bound, every step."""
     speed = np.linalg.norm(velocity, axis=1)
     assert np.all(speed <= bounds.max_speed + 1e-9), speed
     r = np.hypot(position[:, 0], position[:, 1])
@@ -69,12 +50,8 @@ def _check_hands(position, velocity, prev_velocity, bounds, dt, planar, strict=F
     outside = ((position < low - 1e-9) | (position > high + 1e-9)).any(axis=1)
     acc = np.linalg.norm(velocity - prev_velocity, axis=1) / dt
     over = acc > bounds.max_acceleration * (1 + 1e-6) + 1e-9
-    if strict:
-        assert not outside.any(), position
-        assert not over.any(), acc
-    else:
-        assert np.all(_on_cylinder(position, bounds)[outside]), position
-        assert np.all(_on_boundary(position, bounds, planar)[over]), (acc, position)
+    assert not outside.any(), position
+    assert not over.any(), acc
 
 
 def _teleop_with_keys():
@@ -119,9 +96,6 @@ def test_human_never_breaks_the_bounds(name, task, model_dir):
     assert np.abs(actions).max() > 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="world issue (rsis_gym/human.py, not agents): the final projection onto the "
-                   "allowed region makes velocity jumps beyond max_acceleration·dt and, at a box face next to the "
-                   "keep-out cylinder, lets a hand leave the workspace box by mm")
 @pytest.mark.parametrize("task", ["neutral_hold", "planar_reach"])
 def test_world_keeps_every_bound_strictly(task):
     env = gym.make(ENV_IDS[task], human="random")
@@ -132,7 +106,7 @@ def test_world_keeps_every_bound_strictly(task):
         prev = hands.velocity.copy()
         _, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape, np.float32))
         _check_hands(hands.position, hands.velocity, prev, core.bounds, core.control_dt,
-                     core.task.config.planar, strict=True)
+                     core.task.config.planar)
         if term or trunc:
             env.reset()
 
