@@ -6,7 +6,7 @@ a scripted human whose right hand moves around the workspace, over the same seed
 
 * ``unshielded`` — the reference controller alone;
 * ``ssa`` — under ``shields.SafeSetShield`` with its defaults, which pass the paper's
-  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.6, D = (d_min + 0.05)²);
+  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.8, D = (d_min + 0.1)²);
 * ``ssa-tuned`` — k_φ = 0.15, D = (d_min + 0.05)²: much less conservative and contact-free in
   the stress tests, but it fails that condition (``check=False``), so it carries no guarantee.
 

@@ -56,7 +56,7 @@ class ShieldParams:
 #: Per-robot defaults; ``d_min`` is normally taken from the env (``env.unwrapped.d_min``).
 DEFAULTS: dict[str, dict] = {
     "planar2link": dict(D_offset=0.2, k_phi=0.7, eta=0.1),
-    "lrmate200id7l": dict(D_offset=0.05, k_phi=0.6, eta=0.1),
+    "lrmate200id7l": dict(D_offset=0.1, k_phi=0.8, eta=0.1),
 }
 
 
