@@ -3,17 +3,19 @@
 Robot input is joint acceleration, u = θ̈ (paper Section III-B, ẋ_R = f + g u). Each control
 period the world realises it with real MuJoCo dynamics:
 
-* a feed-forward torque τ = M(θ) u + bias (and the load of a carried workpiece) from
-  ``mj_inverse`` at the start of the period, applied through ``qfrc_applied``;
+* a free-space computed-torque feed-forward τ = M(θ) u + bias(θ, θ̇) (MuJoCo's mass matrix and
+  bias forces of the last physics step), applied through ``qfrc_applied`` and held over the
+  period;
 * plus a stiff velocity servo whose reference velocity integrates u inside MuJoCo (an
   ``integrator`` actuator state reset to θ̇ every period), which removes the drift of the held
-  torque as the configuration changes over the period.
+  torque as the configuration changes and absorbs the load of a carried workpiece.
 
-So the realised acceleration is u up to contacts (e.g. a hand pushing the arm) and joint-range
-limits, which stay physical. Human hands are mocap bodies moved by :class:`HandDynamics`; their
-poses are refreshed ``human_substeps`` times per control period. The world measures contacts
-itself (``collision``: any robot-geom/human-geom contact after any physics chunk) and distances
-from geom poses (robot capsules vs hand spheres, radii subtracted).
+So the realised acceleration is u (within 0.3 % in the tests) up to contacts (a hand or the
+table pushing the arm) and joint-range limits, which stay physical. Human hands are mocap bodies
+moved by :class:`HandDynamics`; their poses are refreshed ``human_substeps`` times per control
+period. After every physics chunk the world reads MuJoCo's contacts: ``collision`` is a
+robot–obstacle-hand contact, ``robot_env_contact`` any other robot contact. Distances come from
+geom poses (robot capsules vs hand spheres, radii subtracted).
 """
 
 from __future__ import annotations
