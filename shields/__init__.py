@@ -1,7 +1,8 @@
 """Short-term, safety-oriented control: the Safe Set Algorithm of Liu & Tomizuka (Section IV).
 
 Modules, one idea each: :mod:`~shields.safety_index` (φ), :mod:`~shields.safe_set` (U_S,
-eq. 12–13), :mod:`~shields.joint_limits` (Γ), :mod:`~shields.projection` (eq. 14, OSQP),
+eq. 12–13, and its sampled-time form), :mod:`~shields.keep_out` (parts no hand can reach),
+:mod:`~shields.joint_limits` (Γ), :mod:`~shields.projection` (eq. 14, OSQP),
 :mod:`~shields.feasibility` (Section IV-B condition), :mod:`~shields.core` (the pure algorithm),
 :mod:`~shields.wrapper` (the Gymnasium wrapper).
 """

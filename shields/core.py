@@ -1,8 +1,9 @@
 """The Safe Set Algorithm as a pure function of the controller's view (no Gymnasium).
 
 ``SafeSetAlgorithm.filter(view, u_ref)`` evaluates the safety index of every moving robot
-capsule against every perceived human part (:mod:`shields.safety_index`), builds the sampled
-set of safe control (:mod:`shields.safe_set`) and the joint-limit interval
+capsule part a hand can reach (:mod:`shields.keep_out`) against every perceived obstacle hand
+(:mod:`shields.safety_index`), builds the sampled set of safe control (:mod:`shields.safe_set`)
+and the joint-limit interval
 (:mod:`shields.joint_limits`), and projects ``u_ref`` onto ``Ω ∩ U_S`` (eq. 14,
 :mod:`shields.projection`) only if ``u_ref`` is not already safe.
 """
