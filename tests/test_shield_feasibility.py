@@ -46,3 +46,34 @@ def test_report_without_raising():
 def test_bad_parameters_raise(kwargs, match):
     with pytest.raises(ShieldConfigError, match=match):
         SafeSetAlgorithm(RobotModel.load("planar2link"), d_min=0.1, **kwargs)
+
+
+def test_shield_wrapper_refuses_infeasible_parameters():
+    import gymnasium as gym
+
+    import rsis_gym  # noqa: F401
+    from shields import SafeSetShield
+
+    with pytest.raises(ShieldConfigError, match="check=False"):
+        SafeSetShield(gym.make("rsis/NeutralHold-v0"), k_phi=0.05)
+    env = SafeSetShield(gym.make("rsis/NeutralHold-v0"), k_phi=0.05, check=False)  # the user's call
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+
+
+def test_unknown_discretization():
+    with pytest.raises(ShieldConfigError, match="discretization"):
+        SafeSetAlgorithm(RobotModel.load("planar2link"), d_min=0.1, discretization="euler")
+
+
+def test_paper_discretization_drops_rows_with_negative_phi():
+    from rsis_gym.state import ControllerView, HumanEstimate
+
+    robot = RobotModel.load("planar2link")
+    far = HumanEstimate(("h",), np.array([[0.0, 2.5, 0.0]]), np.zeros((1, 3)), np.array([0.05]), np.zeros(1))
+    view = ControllerView(np.zeros(2), np.zeros(2), far, HumanBounds(max_speed=1.0, max_acceleration=4.0,
+                                                                   keep_out_radius=0.6), 0.05)
+    u_ref = np.array([15.0, 15.0])
+    u, diag = SafeSetAlgorithm(robot, d_min=0.1, discretization="paper").filter(view, u_ref)
+    assert diag.phi < 0 and diag.status == "inactive"
+    np.testing.assert_array_equal(u, u_ref)
