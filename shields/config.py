@@ -33,7 +33,7 @@ class ShieldParams:
     k_phi: float = 1.0
     eta: float = 0.1
     Q: np.ndarray | None = None
-    max_parts: int = 4
+    max_parts: int = 2
     discretization: str = "sampled"
 
     def resolved(self) -> ShieldParams:

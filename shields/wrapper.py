@@ -53,6 +53,9 @@ class SafeSetShield(gym.Wrapper):
             d_min = getattr(base, "d_min", None)
             if d_min is None:
                 raise TypeError(f"{type(base).__name__} has no d_min; pass d_min= to SafeSetShield")
+        if "max_parts" not in params and hasattr(base, "core"):
+            # Allocate QP rows for the hands this env's shield avoids (fixed sparsity, smallest QP).
+            params["max_parts"] = len(base.core.world.obstacles)
         self.algorithm = SafeSetAlgorithm(base.robot, d_min=float(d_min), **params)
         bounds = getattr(getattr(base, "core", None), "bounds", None)
         if check and bounds is not None:

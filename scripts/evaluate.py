@@ -1,0 +1,258 @@
+r"""Evaluate policies × shields × humans on an rsis env over seeded episodes; print and save a table.
+
+Policies (``--policies``, comma-separated): ``rsis`` (the CFS + SSA parallel planner,
+:class:`planners.RSISPolicy`, pick-and-place only), ``expert`` (the task's scripted reference:
+:class:`planners.expert.PickPlaceExpert` on pick-and-place, :class:`planners.expert.NeutralPD` on
+neutral hold), ``neutral-pd``, ``random``, ``zero``, or ``sb3:PATH`` (a stable-baselines3 model
+saved by ``scripts/train.py`` or any SB3 ``save``; PPO, SAC, TD3, A2C and DDPG are tried in turn).
+Shields (``--shields``): ``none`` and/or ``ssa`` (:class:`shields.SafeSetShield` with its
+defaults). Humans (``--humans``): registered human agent names (``agents.HUMANS``).
+
+Every configuration runs ``--episodes`` episodes with reset seeds ``--seed``, ``--seed`` + 1, …
+(the same seeds for every configuration) through :func:`rsis_gym.evaluation.run_episode`; the
+counts come from the step infos (:func:`rsis_gym.evaluation.summarize`): success rate, contact
+steps and episodes with contact, steps inside ``d_min``, the minimum robot–hand distance, mean time
+to success, the fraction of steps the shield changed the action, and policy + shield compute time
+per step. Writes ``table.csv``, ``summary.json`` (rows and per-episode results) and
+``min_distance.png`` (per-episode minimum distance of each configuration) to ``--out``.
+
+Usage::
+
+    python scripts/evaluate.py --env rsis/PickPlace-v0 --policies expert,zero --shields none,ssa \
+        --humans waypoints,approach --episodes 20 --seed 0 --json results/eval.json
+    python scripts/evaluate.py --env rsis/PlanarReach-v0 --policies sb3:runs/ppo/model.zip,random \
+        --shields ssa,none --episodes 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import rsis_gym  # noqa: F401  (registers the envs)
+from rsis_gym.evaluation import RandomPolicy, ZeroPolicy, run_episode, summarize
+
+POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH")
+SHIELDS = ("none", "ssa")
+SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+#: Table columns: (key in the row, header, format).
+COLUMNS = (
+    ("policy", "policy", "{}"),
+    ("shield", "shield", "{}"),
+    ("human", "human", "{}"),
+    ("episodes", "episodes", "{}"),
+    ("success_rate", "success", "{:.2f}"),
+    ("contact_steps", "contact steps", "{}"),
+    ("episodes_with_contact", "episodes w/ contact", "{}"),
+    ("violation_steps", "steps < d_min", "{}"),
+    ("min_distance", "min distance [m]", "{:+.3f}"),
+    ("mean_time_to_success", "time to success [s]", "{:.2f}"),
+    ("shield_activity", "shield active", "{:.2f}"),
+    ("compute_ms_per_step", "compute [ms/step]", "{:.2f}"),
+)
+
+
+class PolicySpecError(ValueError):
+    """A ``--policies`` entry that names no policy, or one that does not fit the env."""
+
+
+def load_sb3(path: str | Path):
+    """Load an SB3 model from ``path``, trying the algorithms of :data:`SB3_ALGOS` in turn."""
+    import stable_baselines3
+
+    path = Path(path)
+    if not path.is_file() and path.with_suffix(".zip").is_file():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved SB3 model at {path}")
+    errors = []
+    for name in SB3_ALGOS:
+        try:
+            return getattr(stable_baselines3, name).load(str(path), device="cpu")
+        except Exception as exc:  # noqa: BLE001 - the next algorithm may fit
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    raise PolicySpecError(f"{path} loads as none of {SB3_ALGOS}:\n  " + "\n  ".join(errors))
+
+
+def make_policy(spec: str, env: gym.Env, models: dict | None = None):
+    """The policy named by ``spec`` (see :data:`POLICIES`) bound to ``env``; SB3 models cached in ``models``."""
+    from planners.expert import NeutralPD, PickPlaceExpert
+
+    task = env.unwrapped.core.task_name
+    if spec.startswith("sb3:"):
+        models = {} if models is None else models
+        path = spec[4:]
+        if path not in models:
+            models[path] = load_sb3(path)
+        model = models[path]
+        if model.observation_space.shape != env.observation_space.shape or \
+                model.action_space.shape != env.action_space.shape:
+            raise PolicySpecError(
+                f"{path} observes {model.observation_space.shape} and acts {model.action_space.shape}; the env "
+                f"observes {env.observation_space.shape} and acts {env.action_space.shape} (task {task!r})"
+            )
+        return model
+    if spec == "rsis":
+        from planners import RSISPolicy
+
+        return RSISPolicy(env)
+    if spec == "expert":
+        if task == "pick_place":
+            return PickPlaceExpert(env)
+        if task == "neutral_hold":
+            return NeutralPD(env)
+        raise PolicySpecError(f"no expert policy for task {task!r} (pick_place and neutral_hold have one)")
+    if spec == "neutral-pd":
+        return NeutralPD(env)
+    if spec == "random":
+        return RandomPolicy(env)
+    if spec == "zero":
+        return ZeroPolicy(env)
+    raise PolicySpecError(f"unknown policy {spec!r}; expected one of {POLICIES}")
+
+
+def make_env(env_id: str, shield: str, human: str) -> gym.Env:
+    """``gym.make(env_id, human=human)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``."""
+    if shield not in SHIELDS:
+        raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
+    env = gym.make(env_id, human=human)
+    if shield == "ssa":
+        from shields import SafeSetShield
+
+        env = SafeSetShield(env)
+    return env
+
+
+def evaluate(env_id: str, policies, shields, humans, episodes: int, seed: int, progress: bool = True):
+    """Run the grid; returns ``(rows, results)``: one summary row and one list of episode results per config."""
+    models: dict = {}
+    rows, results = [], []
+    for human in humans:
+        for spec in policies:
+            for shield in shields:
+                env = make_env(env_id, shield, human)
+                policy = make_policy(spec, env, models)
+                desc = f"{spec} / {shield} / {human}"
+                eps = [run_episode(env, policy, seed + i)
+                       for i in tqdm(range(episodes), desc=desc, leave=False, disable=not progress)]
+                if callable(getattr(policy, "close", None)):
+                    policy.close()
+                env.close()
+                rows.append({"policy": spec, "shield": shield, "human": human, **summarize(eps)})
+                results.append(eps)
+    return rows, results
+
+
+def format_table(rows) -> str:
+    """The rows as a Markdown table."""
+    lines = ["| " + " | ".join(h for _, h, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for row in rows:
+        cells = []
+        for key, _, fmt in COLUMNS:
+            value = row[key]
+            cells.append("–" if isinstance(value, float) and np.isnan(value) else fmt.format(value))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_min_distance(rows, results, d_min: float, path: Path) -> None:
+    """Box + strip plot of the per-episode minimum distance of every configuration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = [[r.min_distance for r in eps] for eps in results]
+    labels = [f"{r['policy']}\n{r['shield']}\n{r['human']}" for r in rows]
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(rows) + 1.5), 4.0))
+    ax.boxplot(data, showfliers=False)
+    rng = np.random.default_rng(0)
+    for i, values in enumerate(data, start=1):
+        ax.plot(i + rng.uniform(-0.15, 0.15, len(values)), values, ".", alpha=0.6)
+    ax.set_xticks(range(1, len(rows) + 1), labels, fontsize=8)
+    ax.axhline(d_min, color="tab:red", ls="--", lw=1, label=f"d_min = {d_min} m")
+    ax.axhline(0.0, color="k", lw=0.8, label="contact")
+    ax.set_ylabel("episode minimum robot–hand distance [m]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _list(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--env", default="rsis/PickPlace-v0", help="a registered rsis robot env id")
+    ap.add_argument("--policies", default="expert", help=f"comma-separated, from {POLICIES}")
+    ap.add_argument("--shields", default="none,ssa", help=f"comma-separated, from {SHIELDS}")
+    ap.add_argument("--humans", default="waypoints", help="comma-separated human agent names")
+    ap.add_argument("--episodes", type=int, default=20, help="episodes per configuration")
+    ap.add_argument("--seed", type=int, default=0, help="first reset seed (episodes use seed, seed+1, …)")
+    ap.add_argument("--out", type=Path, default=Path("results") / "evaluate", help="output directory")
+    ap.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (SB3 policies)")
+    return ap
+
+
+def main(argv=None) -> dict:
+    """Run the grid, print the table, write CSV / JSON / PNG; returns the summary."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    policies, shields, humans = _list(args.policies), _list(args.shields), _list(args.humans)
+    if args.episodes <= 0:
+        ap.error(f"--episodes must be positive, got {args.episodes}")
+    if args.env not in gym.registry:
+        ap.error(f"unknown env id {args.env!r}; rsis envs: {sorted(k for k in gym.registry if k.startswith('rsis/'))}")
+    for s in shields:
+        if s not in SHIELDS:
+            ap.error(f"--shields entries must be in {SHIELDS}, got {s!r}")
+    for p in policies:
+        if p not in POLICIES and not p.startswith("sb3:"):
+            ap.error(f"--policies entries must be in {POLICIES}, got {p!r}")
+    if any(p.startswith("sb3:") for p in policies):
+        import torch
+
+        torch.set_num_threads(args.threads)
+
+    rows, results = evaluate(args.env, policies, shields, humans, args.episodes, args.seed, not args.no_progress)
+    d_min = float(gym.make(args.env).unwrapped.d_min)
+    print(f"{args.env}: {args.episodes} episodes per configuration, seeds {args.seed}…{args.seed + args.episodes - 1}, "
+          f"d_min = {d_min} m")
+    print(format_table(rows))
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / "table.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = {
+        "env": args.env, "episodes": args.episodes, "seed": args.seed, "d_min": d_min, "rows": rows,
+        "episode_results": [{"policy": r["policy"], "shield": r["shield"], "human": r["human"],
+                             "episodes": [e.summary() for e in eps]} for r, eps in zip(rows, results, strict=True)],
+    }
+    text = json.dumps(summary, indent=2)
+    (args.out / "summary.json").write_text(text)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text)
+    if not args.no_plot:
+        plot_min_distance(rows, results, d_min, args.out / "min_distance.png")
+    print(f"wrote {args.out / 'table.csv'}, {args.out / 'summary.json'}"
+          + ("" if args.no_plot else f", {args.out / 'min_distance.png'}"))
+    return summary
+
+
+if __name__ == "__main__":
+    main()
