@@ -87,7 +87,8 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
     if callable(getattr(policy, "reset", None)):
         policy.reset()
     result = EpisodeResult(seed=seed)
-    dt = env.unwrapped.control_dt
+    base: Any = env.unwrapped
+    dt = base.control_dt
     start, compute = True, 0.0
     state = None
     while True:

@@ -30,6 +30,7 @@ import argparse
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -84,7 +85,8 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
     """The policy named by ``spec`` (see :data:`POLICIES`) bound to ``env``; SB3 models cached in ``models``."""
     from planners.expert import NeutralPD, PickPlaceExpert
 
-    task = env.unwrapped.core.task_name
+    base: Any = env.unwrapped
+    task = base.core.task_name
     if spec.startswith("sb3:"):
         models = {} if models is None else models
         path = spec[4:]
@@ -161,6 +163,14 @@ def format_table(rows) -> str:
     return "\n".join(lines)
 
 
+def _short(spec: str) -> str:
+    """A policy label for plots: ``sb3:<run dir>/<file>`` shortened to its last two path parts."""
+    if not spec.startswith("sb3:"):
+        return spec
+    path = Path(spec[4:])
+    return f"sb3:{path.parent.name}/{path.stem}"
+
+
 def plot_min_distance(rows, results, d_min: float, path: Path) -> None:
     """Box + strip plot of the per-episode minimum distance of every configuration."""
     import matplotlib
@@ -169,7 +179,7 @@ def plot_min_distance(rows, results, d_min: float, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     data = [[r.min_distance for r in eps] for eps in results]
-    labels = [f"{r['policy']}\n{r['shield']}\n{r['human']}" for r in rows]
+    labels = [f"{_short(r['policy'])}\n{r['shield']}\n{r['human']}" for r in rows]
     fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(rows) + 1.5), 4.0))
     ax.boxplot(data, showfliers=False)
     rng = np.random.default_rng(0)
@@ -183,6 +193,17 @@ def plot_min_distance(rows, results, d_min: float, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _json_safe(value):
+    """``value`` with non-finite floats (no success → no time to success) as ``None``, for strict JSON."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
 
 
 def _list(text: str) -> list[str]:
@@ -227,7 +248,8 @@ def main(argv=None) -> dict:
         torch.set_num_threads(args.threads)
 
     rows, results = evaluate(args.env, policies, shields, humans, args.episodes, args.seed, not args.no_progress)
-    d_min = float(gym.make(args.env).unwrapped.d_min)
+    probe: Any = gym.make(args.env).unwrapped
+    d_min = float(probe.d_min)
     print(f"{args.env}: {args.episodes} episodes per configuration, seeds {args.seed}…{args.seed + args.episodes - 1}, "
           f"d_min = {d_min} m")
     print(format_table(rows))
@@ -242,7 +264,7 @@ def main(argv=None) -> dict:
         "episode_results": [{"policy": r["policy"], "shield": r["shield"], "human": r["human"],
                              "episodes": [e.summary() for e in eps]} for r, eps in zip(rows, results, strict=True)],
     }
-    text = json.dumps(summary, indent=2)
+    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False)
     (args.out / "summary.json").write_text(text)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

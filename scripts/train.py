@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", choices=ALGOS, default="ppo")
     ap.add_argument("--env", default="rsis/PlanarReach-v0", help="a registered rsis robot env id")
-    ap.add_argument("--human", default=None, help="human agent name (agents.HUMANS); default: the env's")
+    ap.add_argument("--human", default="waypoints", help="human agent name (agents.HUMANS)")
     ap.add_argument("--shield", choices=SHIELDS, default="ssa", help="wrap the env in SafeSetShield or not")
     ap.add_argument("--timesteps", type=int, default=200_000, help="total environment steps")
     ap.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
@@ -166,6 +166,7 @@ def main(argv=None) -> dict:
     env = make_training_env(args.env, args.shield, args.human, args.n_envs, args.seed, out / "monitor")
     tb = None if args.no_tensorboard else str(out / "tb")
     common = dict(learning_rate=args.learning_rate, seed=args.seed, device="cpu", verbose=0, tensorboard_log=tb)
+    model: PPO | SAC
     if args.algo == "ppo":
         model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size or 64, **common)
     else:

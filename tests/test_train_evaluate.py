@@ -1,0 +1,175 @@
+"""scripts/train.py and scripts/evaluate.py: shielded training end to end, and a table that counts right."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+from stable_baselines3 import PPO, SAC  # noqa: E402
+
+import rsis_gym  # noqa: E402,F401
+from shields import SafeSetShield  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = "rsis/PlanarReach-v0"
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def train():
+    return _script("train")
+
+
+@pytest.fixture(scope="module")
+def evaluate():
+    return _script("evaluate")
+
+
+@pytest.fixture(scope="module")
+def trained(train, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo_ssa")
+    summary = train.main(["--algo", "ppo", "--env", ENV, "--shield", "ssa", "--timesteps", "1024", "--n-steps", "256",
+                          "--batch-size", "64", "--checkpoint-freq", "512", "--out", str(out), "--no-progress",
+                          "--json", str(out / "copy.json")])
+    return out, summary
+
+
+def test_shielded_ppo_trains_saves_and_counts_from_the_infos(trained):
+    out, summary = trained
+    assert (out / "model.zip").is_file()
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_1024_steps.zip", "ppo_512_steps.zip"]
+    assert any((out / "tb").rglob("events.out.tfevents.*"))
+    assert json.loads((out / "copy.json").read_text()) == json.loads((out / "summary.json").read_text())
+    counts = summary["training"]
+    assert summary["timesteps"] == counts["steps"] == 1024
+    assert counts["shield_interventions"] > 0  # a fresh policy's actions get projected
+    assert 0 <= counts["contact_episodes"] <= counts["episodes"]
+    # The callback's episode and success counts agree with SB3's Monitor CSV (is_success column).
+    with open(out / "monitor" / "0.monitor.csv") as f:
+        f.readline()  # the JSON header line
+        episodes = list(csv.DictReader(f))
+    assert len(episodes) == counts["episodes"] > 0
+    assert sum(row["is_success"] == "True" for row in episodes) == counts["successes"]
+
+
+def test_saved_model_loads_and_evaluates(trained, evaluate, tmp_path):
+    out, _ = trained
+    model = evaluate.load_sb3(out / "model")  # suffix optional
+    assert isinstance(model, PPO)
+    summary = evaluate.main(["--env", ENV, "--policies", f"sb3:{out / 'model.zip'}", "--shields", "ssa,none",
+                             "--episodes", "2", "--out", str(tmp_path), "--no-progress", "--json",
+                             str(tmp_path / "e.json")])
+    assert [(r["shield"], r["episodes"]) for r in summary["rows"]] == [("ssa", 2), ("none", 2)]
+    assert (tmp_path / "min_distance.png").stat().st_size > 0
+    assert json.loads((tmp_path / "e.json").read_text())["rows"][0]["policy"] == f"sb3:{out / 'model.zip'}"
+
+
+def test_sac_trains_and_is_detected_on_load(train, evaluate, tmp_path):
+    train.main(["--algo", "sac", "--env", ENV, "--shield", "none", "--timesteps", "150", "--batch-size", "32",
+                "--out", str(tmp_path), "--no-progress", "--no-tensorboard", "--checkpoint-freq", "0"])
+    assert isinstance(evaluate.load_sb3(tmp_path / "model.zip"), SAC)
+
+
+def _independent_count(policy_name, shield, seeds, model=None):
+    """Step the env by hand and count from the raw infos (no rsis_gym.evaluation code)."""
+    env = gym.make(ENV, human="waypoints")
+    if shield == "ssa":
+        env = SafeSetShield(env)
+    rows = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        contacts = violations = active = steps = 0
+        dmin = np.inf
+        while True:
+            if policy_name == "random":
+                action = env.action_space.sample()
+            elif policy_name == "zero":
+                action = np.zeros(env.action_space.shape, np.float32)
+            else:
+                action, _ = model.predict(obs, deterministic=True)
+            obs, _, term, trunc, info = env.step(action)
+            steps += 1
+            contacts += info["collision"]
+            violations += info["violation"]
+            active += info.get("shield_active", False)
+            dmin = min(dmin, info["min_distance"])
+            if term or trunc:
+                break
+        rows.append(dict(success=info["is_success"], contacts=contacts, violations=violations, active=active,
+                         steps=steps, dmin=dmin))
+    return {
+        "success_rate": sum(r["success"] for r in rows) / len(rows),
+        "contact_steps": sum(r["contacts"] for r in rows),
+        "episodes_with_contact": sum(r["contacts"] > 0 for r in rows),
+        "violation_steps": sum(r["violations"] for r in rows),
+        "min_distance": min(r["dmin"] for r in rows),
+        "shield_activity": sum(r["active"] for r in rows) / sum(r["steps"] for r in rows),
+    }
+
+
+def test_table_equals_an_independent_count_of_the_raw_episodes(trained, evaluate, tmp_path):
+    out, _ = trained
+    sb3 = f"sb3:{out / 'model.zip'}"
+    seed, episodes = 3, 4
+    summary = evaluate.main(["--env", ENV, "--policies", f"zero,random,{sb3}", "--shields", "none,ssa",
+                             "--humans", "waypoints", "--episodes", str(episodes), "--seed", str(seed),
+                             "--out", str(tmp_path), "--no-progress", "--no-plot"])
+    with open(tmp_path / "table.csv") as f:
+        csv_rows = list(csv.DictReader(f))
+    model = PPO.load(str(out / "model.zip"), device="cpu")
+    seeds = range(seed, seed + episodes)
+    assert len(summary["rows"]) == len(csv_rows) == 6
+    for row, csv_row in zip(summary["rows"], csv_rows, strict=True):
+        name = "sb3" if row["policy"] == sb3 else row["policy"]
+        expected = _independent_count(name, row["shield"], seeds, model)
+        for key, value in expected.items():
+            assert row[key] == pytest.approx(value), (row["policy"], row["shield"], key)
+            assert float(csv_row[key]) == pytest.approx(value, rel=1e-9)
+    # summary.json is strict JSON: an episode without success has time_to_success null, not NaN.
+    written = json.loads((tmp_path / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert written["rows"][0]["policy"] == "zero" and written["rows"][0]["mean_time_to_success"] is None
+    # Not a vacuous check: unshielded runs made contact, and the shield acted.
+    assert sum(r["contact_steps"] for r in summary["rows"] if r["shield"] == "none") > 0
+    assert all(r["shield_activity"] > 0 for r in summary["rows"] if r["shield"] == "ssa")
+
+
+def test_evaluate_rejects_bad_specs(evaluate, tmp_path):
+    env = gym.make(ENV)
+    with pytest.raises(evaluate.PolicySpecError, match="no expert policy for task 'planar_reach'"):
+        evaluate.make_policy("expert", env)
+    with pytest.raises(evaluate.PolicySpecError, match="unknown policy 'smart'"):
+        evaluate.make_policy("smart", env)
+    with pytest.raises(FileNotFoundError, match="no saved SB3 model"):
+        evaluate.make_policy(f"sb3:{tmp_path / 'missing.zip'}", env)
+    with pytest.raises(SystemExit):
+        evaluate.main(["--shields", "wall", "--no-progress"])
+
+
+def test_evaluate_rejects_a_model_for_another_env(trained, evaluate):
+    out, _ = trained
+    env = gym.make("rsis/NeutralHold-v0")
+    with pytest.raises(evaluate.PolicySpecError, match=r"the env observes"):
+        evaluate.make_policy(f"sb3:{out / 'model.zip'}", env)
+
+
+def test_train_rejects_bad_arguments(train, tmp_path):
+    with pytest.raises(SystemExit):
+        train.main(["--env", "rsis/Nope-v0", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        train.main(["--timesteps", "0", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="unknown shield 'wall'"):
+        train.make_env(ENV, shield="wall")
