@@ -41,7 +41,32 @@ def resolve_human(human: Any, env: RSISParallelEnv):
     return human
 
 
-class RobotEnv(gym.Env):
+class _CoreView:
+    """What controllers, wrappers and users read through ``env.unwrapped`` of either view."""
+
+    core: RSISParallelEnv
+    robot = property(lambda self: self.core.robot)
+    control_dt = property(lambda self: self.core.control_dt)
+    d_min = property(lambda self: self.core.d_min)
+    action_scale = property(lambda self: self.core.action_scale)
+    model = property(lambda self: self.core.model)
+    data = property(lambda self: self.core.data)
+    task = property(lambda self: self.core.task)
+
+    def controller_view(self):
+        """The robot controller's inputs (joint state, perceived obstacle hands, bounds)."""
+        return self.core.controller_view()
+
+    def render(self):
+        """A frame (``"rgb_array"``) or a viewer sync (``"human"``)."""
+        return self.core.render()
+
+    def close(self):
+        """Release rendering resources."""
+        self.core.close()
+
+
+class RobotEnv(_CoreView, gym.Env):
     """The robot's view of an rsis task; the human is an agent object.
 
     Action: ``Box(−1, 1, (n,))`` joint accelerations scaled by ``action_scale`` (= ū, the Ω box),
@@ -76,19 +101,6 @@ class RobotEnv(gym.Env):
         self.human_action_space = self.core.action_space("human")
         self._human_obs: np.ndarray | None = None
 
-    # Attributes controllers and wrappers read through env.unwrapped.
-    robot = property(lambda self: self.core.robot)
-    control_dt = property(lambda self: self.core.control_dt)
-    d_min = property(lambda self: self.core.d_min)
-    action_scale = property(lambda self: self.core.action_scale)
-    model = property(lambda self: self.core.model)
-    data = property(lambda self: self.core.data)
-    task = property(lambda self: self.core.task)
-
-    def controller_view(self):
-        """The robot controller's inputs (joint state, perceived human, bounds)."""
-        return self.core.controller_view()
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset world and human agent; the seed determines both."""
         super().reset(seed=seed)
@@ -105,16 +117,9 @@ class RobotEnv(gym.Env):
         self._human_obs = obs["human"]
         return obs["robot"], rewards["robot"], terms["robot"], truncs["robot"], infos["robot"]
 
-    def render(self):
-        """A frame (``"rgb_array"``) or a viewer sync (``"human"``)."""
-        return self.core.render()
-
-    def close(self):
-        """Release rendering resources."""
-        self.core.close()
 
 
-class HumanEnv(gym.Env):
+class HumanEnv(_CoreView, gym.Env):
     """The human's view: the learner drives the hands, a fixed policy drives the robot.
 
     Args:
@@ -148,18 +153,6 @@ class HumanEnv(gym.Env):
         self.action_space = self.core.action_space("human")
         self._robot_obs: np.ndarray | None = None
 
-    robot = property(lambda self: self.core.robot)
-    control_dt = property(lambda self: self.core.control_dt)
-    d_min = property(lambda self: self.core.d_min)
-    action_scale = property(lambda self: self.core.action_scale)
-    model = property(lambda self: self.core.model)
-    data = property(lambda self: self.core.data)
-    task = property(lambda self: self.core.task)
-
-    def controller_view(self):
-        """The robot controller's inputs (joint state, perceived obstacle hands, bounds)."""
-        return self.core.controller_view()
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the world; the seed determines the episode."""
         super().reset(seed=seed)
@@ -188,11 +181,3 @@ class HumanEnv(gym.Env):
         obs, rewards, terms, truncs, infos = self.core.step({"robot": self._robot_action(), "human": action})
         self._robot_obs = obs["robot"]
         return obs["human"], rewards["human"], terms["human"], truncs["human"], infos["human"]
-
-    def render(self):
-        """A frame (``"rgb_array"``) or a viewer sync (``"human"``)."""
-        return self.core.render()
-
-    def close(self):
-        """Release rendering resources."""
-        self.core.close()
