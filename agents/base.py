@@ -7,12 +7,14 @@ read the observation through ``spec.layout`` (slices by name), given by the env 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from rsis_gym.core import HumanSpec
 
 
-class HumanAgent:
+class HumanAgent(ABC):
     """Common machinery of scripted humans: binding, seeding, observation parsing, PD to a goal."""
 
     #: Proportional and derivative gains of :meth:`toward` [1/s², 1/s].
@@ -31,9 +33,9 @@ class HumanAgent:
         """Start a new episode; the seed determines the agent's randomness."""
         self.rng = np.random.default_rng(seed)
 
+    @abstractmethod
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Normalised hand accelerations, shape ``(3 * n_hands,)``."""
-        raise NotImplementedError
 
     # --- helpers ------------------------------------------------------------------------------
     def _require_spec(self) -> HumanSpec:

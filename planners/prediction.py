@@ -33,6 +33,7 @@ its own kinematics (:func:`robot_segments`).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -204,7 +205,7 @@ def robot_segments(robot, q: np.ndarray, dq: np.ndarray | None = None, payload=N
 
 # ---------------------------------------------------------------------------------------------
 # Predictors
-class HumanPredictor:
+class HumanPredictor(ABC):
     """Common machinery: measurement bookkeeping, error statistics, uncertainty, estimates.
 
     Subclasses implement :meth:`_next_velocity` (the model's v_{k+1} from state k) and may
@@ -279,10 +280,11 @@ class HumanPredictor:
         self.update(view.human, segments)
 
     # --- model hooks ----------------------------------------------------------------------------
+    @abstractmethod
     def _next_velocity(self, p: np.ndarray, v: np.ndarray, ctx: FeatureContext, dt: float | None = None) -> np.ndarray:
-        raise NotImplementedError
+        """The model's velocity at the next sample for parts at ``p`` with velocity ``v``."""
 
-    def _learn(self, p: np.ndarray, v: np.ndarray, ctx: FeatureContext, v_next: np.ndarray) -> None:
+    def _learn(self, p: np.ndarray, v: np.ndarray, ctx: FeatureContext, v_next: np.ndarray) -> None:  # noqa: B027 - optional hook
         """Adapt the model to the transition (p, v) → v_next (default: nothing to learn)."""
 
     def _worst_case(self, t: float) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,7 +70,7 @@ def sample_hands(world: World, regions, rng: np.random.Generator, q: np.ndarray,
     return hands
 
 
-class Task:
+class Task(ABC):
     """A task: initial state, task observation, robot reward, success and termination.
 
     Subclasses set ``name`` and ``config`` and implement the hooks below. The human reward is
@@ -82,24 +83,24 @@ class Task:
     #: Length of :meth:`observation`.
     obs_size: int = 0
 
+    @abstractmethod
     def reset(self, world: World, rng: np.random.Generator) -> None:
         """Sample the initial state and put ``world`` there."""
-        raise NotImplementedError
 
+    @abstractmethod
     def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
         """Task part of the robot observation (uses the *perceived* human)."""
-        raise NotImplementedError
 
-    def update(self, world: World) -> None:
+    def update(self, world: World) -> None:  # noqa: B027 - optional hook, default no-op
         """Advance task-internal state (e.g. the pick-and-place phase) after a physics step."""
 
+    @abstractmethod
     def reward(self, world: World, collision: bool) -> float:
         """Robot reward of the last step."""
-        raise NotImplementedError
 
+    @abstractmethod
     def success(self, world: World) -> bool:
         """``is_success``: the task is accomplished in the current state."""
-        raise NotImplementedError
 
     def terminated(self, world: World) -> bool:
         """Whether the episode ends (default: on success)."""
