@@ -5,17 +5,6 @@ import pytest
 
 from planners import CFS, IPOPT, SLSQP, FrameHalfspace, HumanPrediction, ProblemError, TrajectoryProblem
 from planners.reference import linear_reference
-from rsis_gym.robot import RobotModel
-
-
-@pytest.fixture(scope="module")
-def planar():
-    return RobotModel.load("planar2link")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return RobotModel.load("lrmate200id7l")
 
 
 def fig7(planar):

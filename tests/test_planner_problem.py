@@ -11,20 +11,11 @@ from planners import (
     TrajectoryProblem,
 )
 from planners.problem import acceleration_operator
-from rsis_gym.robot import RobotModel
 from rsis_gym.state import HumanBounds, HumanEstimate, Payload
 
 SQ2 = np.sqrt(2.0) / 2.0
 
 
-@pytest.fixture(scope="module")
-def planar():
-    return RobotModel.load("planar2link")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return RobotModel.load("lrmate200id7l")
 
 
 def fig7_problem(robot, reference, **kw):

@@ -4,13 +4,7 @@ import numpy as np
 import pytest
 
 from planners import Plan, ProblemError, TrajectoryTracker, linear_reference, pick_place_reference
-from rsis_gym.robot import RobotModel
 from rsis_gym.tasks.pick_place import SUCTION, Phase
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return RobotModel.load("lrmate200id7l")
 
 
 def test_linear_reference_horizon_is_T_over_ts():

@@ -14,9 +14,6 @@ from shields.safety_index import safety_index
 D, K, ETA, AMAX = 0.09, 1.0, 0.1, 4.0
 
 
-@pytest.fixture(scope="module")
-def planar():
-    return RobotModel.load("planar2link")
 
 
 def _hand(p, v, r=0.05):
