@@ -1,5 +1,5 @@
 # Targets people and CI both call. Without an active virtual environment, a local .venv is
-# created and the project installed into it (editable, with the rl, bench and dev extras).
+# created and the project installed into it (editable, with the rl, bench, dev and ray extras).
 PYTHON ?= python3
 ifdef VIRTUAL_ENV
   VENV := $(VIRTUAL_ENV)
@@ -14,7 +14,7 @@ STAMP := $(VENV)/.rsis-installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install -e '.[rl,bench,dev]'
+	$(PY) -m pip install -e '.[rl,bench,dev,ray]'
 	@touch $(STAMP)
 
 install: $(STAMP)

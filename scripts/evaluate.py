@@ -16,12 +16,25 @@ to success, the fraction of steps the shield changed the action, and policy + sh
 per step. Writes ``table.csv``, ``summary.json`` (rows and per-episode results) and
 ``min_distance.png`` (per-episode minimum distance of each configuration) to ``--out``.
 
+Every episode is one unit of work, :func:`run_configured_episode`: it builds its own env, shield and
+policy from an :class:`EpisodeConfig` (env id, policy spec, shield name, human name, seed, env
+keyword arguments) and returns the :class:`rsis_gym.evaluation.EpisodeResult`. Locally the episodes
+run one after another; with ``--ray [ADDRESS]`` each becomes a Ray task (``pip install
+'rsis-gym[ray]'``), on a local Ray of ``--ray-workers`` CPUs (default: all) when no address is
+given, else on the cluster at ``ADDRESS`` (``auto``, ``HEAD:6379``, or ``ray://HEAD:10001`` through
+Ray Client; every node needs rsis-gym installed and any ``sb3:`` model file at the same path). The
+results are aggregated the same way, so table, CSV and JSON equal the local run's for the same
+seeds but for the compute-time fields (:data:`TIMING_FIELDS`). ``--max-episode-steps`` caps the
+episodes (``gym.make``'s ``max_episode_steps``).
+
 Usage::
 
     python scripts/evaluate.py --env rsis/PickPlace-v0 --policies expert,zero --shields none,ssa \
         --humans waypoints,approach --episodes 20 --seed 0 --json results/eval.json
     python scripts/evaluate.py --env rsis/PlanarReach-v0 --policies sb3:runs/ppo/model.zip,random \
         --shields ssa,none --episodes 50
+    python scripts/evaluate.py --env rsis/PickPlace-v0 --policies expert --shields none,ssa --episodes 100 \
+        --ray                    # a local Ray on all cores; --ray auto (or an address) for a cluster
 """
 
 from __future__ import annotations
@@ -29,19 +42,26 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
-from rsis_gym.evaluation import RandomPolicy, ZeroPolicy, run_episode, summarize
+from rsis_gym.evaluation import EpisodeResult, RandomPolicy, ZeroPolicy, run_episode, summarize
 
 POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH")
 SHIELDS = ("none", "ssa")
 SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+#: Fields that measure wall time, so differ between runs (local or Ray) of the same seeds.
+TIMING_FIELDS = ("compute_time", "compute_ms_per_step")
+RAY_MISSING = "--ray needs Ray, an optional extra: pip install 'rsis-gym[ray]'"
 #: Table columns: (key in the row, header, format).
 COLUMNS = (
     ("policy", "policy", "{}"),
@@ -119,11 +139,11 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
     raise PolicySpecError(f"unknown policy {spec!r}; expected one of {POLICIES}")
 
 
-def make_env(env_id: str, shield: str, human: str) -> gym.Env:
-    """``gym.make(env_id, human=human)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``."""
+def make_env(env_id: str, shield: str, human: str, **env_kwargs) -> gym.Env:
+    """``gym.make(env_id, human=human, **env_kwargs)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``."""
     if shield not in SHIELDS:
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
-    env = gym.make(env_id, human=human)
+    env = gym.make(env_id, human=human, **env_kwargs)
     if shield == "ssa":
         from shields import SafeSetShield
 
@@ -131,23 +151,136 @@ def make_env(env_id: str, shield: str, human: str) -> gym.Env:
     return env
 
 
-def evaluate(env_id: str, policies, shields, humans, episodes: int, seed: int, progress: bool = True):
-    """Run the grid; returns ``(rows, results)``: one summary row and one list of episode results per config."""
+class EpisodeConfig(NamedTuple):
+    """One episode of the grid, as plain picklable data (what a Ray task receives).
+
+    A named tuple, not a dataclass: the script may be loaded by path, outside ``sys.modules``.
+
+    Attributes:
+        env_id: a registered rsis robot env id.
+        policy: a policy spec (see :data:`POLICIES`).
+        shield: ``"none"`` or ``"ssa"``.
+        human: a registered human agent name.
+        seed: the reset seed.
+        env_kwargs: further keyword arguments of ``gym.make`` (e.g. ``max_episode_steps``), or ``None``.
+    """
+
+    env_id: str
+    policy: str
+    shield: str
+    human: str
+    seed: int
+    env_kwargs: dict | None = None
+
+
+#: SB3 models loaded by :func:`run_configured_episode` in this process (a Ray worker) when no cache is passed.
+_PROCESS_MODELS: dict = {}
+
+
+def run_configured_episode(config: EpisodeConfig, models: dict | None = None) -> EpisodeResult:
+    """Build env, shield and policy from ``config`` and run its episode: the unit of work, local or a Ray task.
+
+    Args:
+        config: the episode.
+        models: SB3 models by path, filled as they load; ``None`` uses a cache of this process.
+
+    Returns:
+        What :func:`rsis_gym.evaluation.run_episode` returns for the episode.
+    """
+    import rsis_gym  # noqa: F401, F811  (registers the envs in a Ray worker, which may get this module by value)
+
+    env = make_env(config.env_id, config.shield, config.human, **(config.env_kwargs or {}))
+    try:
+        policy = make_policy(config.policy, env, _PROCESS_MODELS if models is None else models)
+        try:
+            return run_episode(env, policy, config.seed)
+        finally:
+            if callable(getattr(policy, "close", None)):
+                policy.close()
+    finally:
+        env.close()
+
+
+def grid(env_id: str, policies, shields, humans, episodes: int, seed: int,
+         env_kwargs: dict | None = None) -> list[tuple[dict, list[EpisodeConfig]]]:
+    """The configurations in table order (humans, then policies, then shields), each with its episodes."""
+    kwargs = dict(env_kwargs or {})
+    return [({"policy": spec, "shield": shield, "human": human},
+             [EpisodeConfig(env_id, spec, shield, human, seed + i, dict(kwargs)) for i in range(episodes)])
+            for human in humans for spec in policies for shield in shields]
+
+
+def run_local(configs: Sequence[EpisodeConfig], progress: bool = True) -> list[EpisodeResult]:
+    """Run the episodes one after another in this process (SB3 models loaded once per call)."""
     models: dict = {}
+    results = []
+    with tqdm(total=len(configs), desc="episodes", leave=False, disable=not progress) as bar:
+        for config in configs:
+            bar.set_postfix_str(f"{config.policy} / {config.shield} / {config.human}")
+            results.append(run_configured_episode(config, models))
+            bar.update()
+    return results
+
+
+def run_ray(configs: Sequence[EpisodeConfig], progress: bool = True) -> list[EpisodeResult]:
+    """Run every episode as a Ray task on the connected cluster; results in the order of ``configs``."""
+    ray = import_ray()
+    task = ray.remote(num_cpus=1)(run_configured_episode)
+    refs = [task.remote(config) for config in configs]
+    order = {ref: i for i, ref in enumerate(refs)}
+    results: list[Any] = [None] * len(refs)
+    pending = list(refs)
+    with tqdm(total=len(refs), desc="episodes (ray)", leave=False, disable=not progress) as bar:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                results[order[ref]] = ray.get(ref)
+                bar.update()
+    return results
+
+
+def import_ray():
+    """The ``ray`` module, or an :class:`ImportError` saying how to install it."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(RAY_MISSING) from exc
+    return ray
+
+
+@contextmanager
+def ray_session(address: str = "local", workers: int | None = None) -> Iterator[Any]:
+    """Connect to the Ray cluster at ``address``, or start a local Ray of ``workers`` CPUs (``"local"``); quiet.
+
+    Shut down on exit. A local Ray does not send usage statistics unless ``RAY_USAGE_STATS_ENABLED`` says so.
+    """
+    ray = import_ray()
+    quiet: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
+    if address == "local":
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False, **quiet)
+    else:
+        ray.init(address=address, **quiet)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def evaluate(env_id: str, policies, shields, humans, episodes: int, seed: int, progress: bool = True,
+             env_kwargs: dict | None = None, runner: Callable[..., list[EpisodeResult]] = run_local):
+    """Run the grid; returns ``(rows, results)``: one summary row and one list of episode results per config.
+
+    ``runner`` runs a list of :class:`EpisodeConfig` (:func:`run_local`, or :func:`run_ray` inside
+    :func:`ray_session`); the aggregation is the same either way.
+    """
+    cells = grid(env_id, policies, shields, humans, episodes, seed, env_kwargs)
+    flat = runner([config for _, configs in cells for config in configs], progress)
     rows, results = [], []
-    for human in humans:
-        for spec in policies:
-            for shield in shields:
-                env = make_env(env_id, shield, human)
-                policy = make_policy(spec, env, models)
-                desc = f"{spec} / {shield} / {human}"
-                eps = [run_episode(env, policy, seed + i)
-                       for i in tqdm(range(episodes), desc=desc, leave=False, disable=not progress)]
-                if callable(getattr(policy, "close", None)):
-                    policy.close()
-                env.close()
-                rows.append({"policy": spec, "shield": shield, "human": human, **summarize(eps)})
-                results.append(eps)
+    for i, (labels, _) in enumerate(cells):
+        eps = flat[i * episodes:(i + 1) * episodes]
+        rows.append({**labels, **summarize(eps)})
+        results.append(eps)
     return rows, results
 
 
@@ -223,7 +356,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", type=Path, default=None, help="also write the summary here")
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (SB3 policies)")
+    ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (SB3 policies, local runs)")
+    ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                    help="run the episodes as Ray tasks: on a local Ray without ADDRESS, else on that cluster")
+    ap.add_argument("--ray-workers", type=int, default=None,
+                    help="CPUs of the local Ray (default: os.cpu_count())")
     return ap
 
 
@@ -242,12 +380,27 @@ def main(argv=None) -> dict:
     for p in policies:
         if p not in POLICIES and not p.startswith("sb3:"):
             ap.error(f"--policies entries must be in {POLICIES}, got {p!r}")
+    if args.max_episode_steps is not None and args.max_episode_steps <= 0:
+        ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
+    if args.ray_workers is not None and (args.ray != "local" or args.ray_workers <= 0):
+        ap.error("--ray-workers sizes a local Ray: a positive count, with --ray and no address")
+    if args.ray is not None:
+        try:
+            import_ray()
+        except ImportError as exc:
+            ap.error(str(exc))
     if any(p.startswith("sb3:") for p in policies):
         import torch
 
         torch.set_num_threads(args.threads)
 
-    rows, results = evaluate(args.env, policies, shields, humans, args.episodes, args.seed, not args.no_progress)
+    env_kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
+    run = (policies, shields, humans, args.episodes, args.seed, not args.no_progress, env_kwargs)
+    if args.ray is None:
+        rows, results = evaluate(args.env, *run)
+    else:
+        with ray_session(args.ray, args.ray_workers):
+            rows, results = evaluate(args.env, *run, runner=run_ray)
     probe: Any = gym.make(args.env).unwrapped
     d_min = float(probe.d_min)
     print(f"{args.env}: {args.episodes} episodes per configuration, seeds {args.seed}…{args.seed + args.episodes - 1}, "
