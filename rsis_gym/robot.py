@@ -85,6 +85,9 @@ class Kinematics:
 
     Attributes:
         support: (n_capsules, nv) array, 1 where a dof moves the capsule (read-only).
+        jacobians: (12, nv) Pinocchio's ``data.J`` stacked on ``data.dJ``: column ``j`` is joint
+            ``j``'s unit twist in the world frame at the world origin (rows 0–2 linear, 3–5
+            angular) and rows 6–11 its time derivative; mask with ``support`` per capsule.
     """
 
     def __init__(self, robot: RobotModel, q: np.ndarray, dq: np.ndarray, payload: Payload | None = None):
@@ -94,9 +97,8 @@ class Kinematics:
         self.payload = payload
         data = robot._data
         pin.computeJointJacobiansTimeVariation(robot.pin_model, data, q, dq)
-        # Copies, since robot._data is reused by the next call. Rows 0-2: linear part of J (at the
-        # world origin), 3-5: angular part, 6-11: the same rows of J̇.
-        self._JdJ = np.concatenate((data.J, data.dJ))
+        # A copy, since robot._data is reused by the next call.
+        self.jacobians = np.concatenate((data.J, data.dJ))
         table = robot._capsule_table(payload)
         self.support = table.support
         placements = data.oMi.tolist()
@@ -117,14 +119,14 @@ class Kinematics:
 
         Only the dofs that move the capsule count (the support mask).
         """
-        return ((self.support * self.dq) @ self._JdJ.T).reshape(-1, 4, 3)
+        return ((self.support * self.dq) @ self.jacobians.T).reshape(-1, 4, 3)
 
     def point_jacobian(self, capsule: np.ndarray, point: np.ndarray) -> np.ndarray:
         """``J_c`` (…, 3, nv) of points ``point`` (…, 3, world) fixed on the links of ``capsule`` (…)."""
         # v_p = v_O + ω × p  ⇒  J_p = J_lin − [p]× J_ang, masked to the capsule's chain.
         point = np.asarray(point, dtype=float)
         neg_skew = (point @ _NEG_SKEW).reshape(-1, 3)  # rows of −[p]×, stacked
-        jacobian = (neg_skew @ self._JdJ[3:6]).reshape(point.shape[:-1] + (3, -1)) + self._JdJ[:3]
+        jacobian = (neg_skew @ self.jacobians[3:6]).reshape(point.shape[:-1] + (3, -1)) + self.jacobians[:3]
         return jacobian * self.support[capsule][..., None, :]
 
     def point_drift(self, capsule: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -134,25 +136,6 @@ class Kinematics:
         turn = _cross(twists[..., 1::2, :], np.asarray(point, dtype=float)[..., None, :])  # ω × p, α × p
         velocity = twists[..., 0, :] + turn[..., 0, :]
         return twists[..., 2, :] + turn[..., 1, :] + _cross(twists[..., 1, :], velocity)
-
-    def normal_terms(self, capsule: np.ndarray, point: np.ndarray, normal: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Projections on directions ``n`` (P, 3) of the points ``c`` (P, 3) fixed on ``capsule`` (P,).
-
-        What a distance-based safety index needs, without forming ``J_c`` (P, 3, nv):
-
-        Returns:
-            ``(nᵀJ_c (P, nv), nᵀH_c (P,), ċ (P, 3))`` with ``H_c = J̇_c θ̇`` and ``ċ = J_c θ̇``.
-        """
-        # nᵀ J_p = nᵀ J_lin + (p × n)ᵀ J_ang (from J_p = J_lin − [p]× J_ang).
-        p_x_n = _cross(point, normal)
-        n_jac = (np.concatenate((normal, p_x_n), axis=1) @ self._JdJ[:6]) * self.support[capsule]
-        twists = self._twists[capsule]  # (P, 4, 3): v_O, ω, a_O, α
-        omega = twists[:, 1]
-        velocity = twists[:, 0] + _cross(omega, point)
-        # nᵀH = n·a_O + n·(α × p) + n·(ω × ṗ) = n·a_O + α·(p × n) + ω·(ṗ × n).
-        n_drift = ((normal * twists[:, 2]) + (p_x_n * twists[:, 3]) + (omega * _cross(velocity, normal))).sum(axis=1)
-        return n_jac, n_drift, velocity
 
     def point_velocity(self, capsule: np.ndarray, point: np.ndarray) -> np.ndarray:
         """``ċ = J_c θ̇`` (…, 3)."""

@@ -2,8 +2,11 @@
 
 The states are those of shielded NeutralHold rollouts (6-DOF arm, two hands, the "approach"
 human lunging at the arm, a random reference policy) at the steps where the shield is active,
-so the numbers are for the case that matters. In the same run: the same projection solved by
-SciPy SLSQP (baseline), and env steps/s shielded vs unshielded.
+so the numbers are for the case that matters. Build and solve times are the shield's own stage
+timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
+indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the OSQP
+projection, fallback included). In the same run: the same projection solved by SciPy SLSQP
+(baseline), and env steps/s shielded vs unshielded.
 
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
 """
@@ -23,8 +26,6 @@ from tqdm import tqdm
 import rsis_gym  # noqa: F401 - registers the envs
 from shields import SafeSetShield
 from shields.joint_limits import joint_limit_interval
-from shields.safe_set import sampled_set_of_safe_control
-from shields.safety_index import safety_index
 
 
 def _active_states(n: int, seed: int):
@@ -65,23 +66,20 @@ def main(argv=None):
     args = ap.parse_args(argv)
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
-    p = shield.params
-    caps = shield._capsules
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
     for view, u_ref in tqdm(states, desc="timing", leave=False):
+        # The shield's own stage timers (ShieldDiagnostics.build_time / solve_time), called in
+        # rollout order so OSQP warm-starts as it does in an env.
+        u, diag = shield.filter(view, u_ref)
+        t_build.append(diag.build_time), t_solve.append(diag.solve_time), t_total.append(diag.time)
+        statuses.append(diag.status)
         t0 = time.perf_counter()
-        kin = robot.kinematics(view.q, view.dq)
-        t1 = time.perf_counter()
-        idx = safety_index(kin, caps, view.human, p.D, p.k_phi)
+        robot.kinematics(view.q, view.dq)
+        t_kin.append(time.perf_counter() - t0)
+        if diag.constraint is None:
+            continue
+        G, h = diag.constraint
         lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
-        G, h = sampled_set_of_safe_control(
-            idx, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt, p.D, np.clip(u_ref, lo, hi)
-        )
-        t2 = time.perf_counter()
-        res = shield._projection.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))
-        t3 = time.perf_counter()
-        t_kin.append(t1 - t0), t_build.append(t2 - t1), t_solve.append(t3 - t2)
-        statuses.append(res.status)
         t4 = time.perf_counter()
         sl = minimize(
             lambda u: 0.5 * np.sum((u - u_ref) ** 2), np.clip(u_ref, lo, hi), jac=lambda u: u - u_ref,
@@ -90,11 +88,8 @@ def main(argv=None):
             options=dict(ftol=1e-9, maxiter=200),
         )
         t_slsqp.append(time.perf_counter() - t4)
-        if res.status == "solved" and sl.success:
-            diffs.append(np.linalg.norm(sl.x - res.u))
-        t5 = time.perf_counter()
-        shield.filter(view, u_ref)
-        t_total.append(time.perf_counter() - t5)
+        if diag.status == "solved" and sl.success:
+            diffs.append(np.linalg.norm(sl.x - u))
 
     def stat(x):
         x = np.asarray(x) * 1e6
@@ -103,10 +98,13 @@ def main(argv=None):
     out = dict(
         robot=robot.name, hands=2, steps=args.steps, seed=args.seed,
         kinematics=stat(t_kin), build_U_S=stat(t_build), solve_osqp=stat(t_solve),
+        solve_osqp_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
+        solve_osqp_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
         build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(t_slsqp),
         filter_total=stat(t_total),
         slsqp_over_osqp_median=float(np.median(t_slsqp) / np.median(t_solve)),
         solved_fraction=statuses.count("solved") / len(statuses),
+        fallback_fraction=statuses.count("fallback") / len(statuses),
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )
     if args.env_steps:

@@ -17,6 +17,7 @@ import numpy as np
 
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import ControllerView
+from shields._jit import kernel
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
@@ -38,6 +39,9 @@ class ShieldDiagnostics:
         status: ``"inactive"``, ``"solved"`` or ``"fallback"``.
         time: wall time of ``filter`` [s].
         constraint: the ``Constraint(L, S)`` of the step (``None`` without human parts).
+        build_time: part of ``time`` spent building ``Ω ∩ U_S`` (input checks, kinematics, safety
+            indices, rows, joint-limit interval) [s].
+        solve_time: part of ``time`` spent checking ``u_ref`` and projecting (eq. 14) [s].
     """
 
     active: bool
@@ -47,6 +51,8 @@ class ShieldDiagnostics:
     status: str
     time: float
     constraint: Constraint | None = None
+    build_time: float = 0.0
+    solve_time: float = 0.0
 
 
 class SafeSetAlgorithm:
@@ -72,6 +78,7 @@ class SafeSetAlgorithm:
         self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
         max_rows = (len(moving) + 1) * int(self.params.max_parts)
         self._projection = SafeProjection(robot.nq, max_rows, self.params.Q)
+        self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
 
     #: Extra clearance [m] when clipping capsules to the part hands can reach
     #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.
@@ -80,7 +87,7 @@ class SafeSetAlgorithm:
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
         """Safety indices of the pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
         human = view.human
-        if not (np.all(np.isfinite(human.position)) and np.all(np.isfinite(human.velocity))):
+        if not (np.isfinite(human.position).all() and np.isfinite(human.velocity).all()):
             raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
         kin = self.robot.kinematics(q, dq, view.payload)
         caps = self._capsules if view.payload is None else self._capsules_payload
@@ -95,12 +102,6 @@ class SafeSetAlgorithm:
         if not reachable.all():
             caps, a_seg, b_seg = caps[reachable], a_seg[reachable], b_seg[reachable]
         return safety_index(kin, caps, human, self._D, p.k_phi, (a_seg, b_seg))
-
-    def _box_only(self, u_ref, lo, hi, brake):
-        if _feasible(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi):
-            return u_ref.copy(), "inactive"
-        u, status, _ = self._projection.solve(u_ref, np.zeros((0, self.robot.nq)), np.zeros(0), lo, hi, brake)
-        return u, status
 
     def filter(self, view: ControllerView, u_ref: np.ndarray) -> tuple[np.ndarray, ShieldDiagnostics]:
         """Safe joint acceleration closest to ``u_ref`` (eq. 14) and diagnostics.
@@ -122,17 +123,15 @@ class SafeSetAlgorithm:
             raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
         limits = self.robot.limits
         lo, hi = joint_limit_interval(q, dq, limits, dt)
-        human = view.human
-        n_parts = len(human.radius)
+        n_parts = len(view.human.radius)
         if n_parts > self.params.max_parts:
             raise ShieldInputError(
                 f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
             )
         constraint, phi_max, d_min_seen = None, -np.inf, np.inf
-        brake = np.clip(-dq / dt, -limits.acceleration, limits.acceleration)
         index = self._index(view, q, dq) if n_parts else None
-        if index is None:  # no human part, or none can reach the robot
-            u, status = self._box_only(u_ref, lo, hi, brake)
+        if index is None:  # no human part, or none can reach the robot: Ω ∩ Γ only
+            G, h = self._no_rows, self._no_bound
         else:
             p = self.params
             phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
@@ -144,24 +143,39 @@ class SafeSetAlgorithm:
             else:  # the paper's continuous-time U_S at the sample, switch (13b) included
                 constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
             G, h = constraint
-            if _feasible(u_ref, G, h, lo, hi):
-                u, status = u_ref.copy(), "inactive"
-            else:
-                u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
-        correction = float(np.linalg.norm(u - u_ref))
+        t1 = time.perf_counter()
+        if _inside(u_ref, G, h, lo, hi, 1e-9):
+            u, status = u_ref.copy(), "inactive"
+        else:
+            brake = np.clip(-dq / dt, -limits.acceleration, limits.acceleration)
+            u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
+        t2 = time.perf_counter()
         return u, ShieldDiagnostics(
             active=status != "inactive",
             phi=phi_max,
             min_distance=d_min_seen,
-            correction=correction,
+            correction=float(np.sqrt(np.dot(u - u_ref, u - u_ref))),
             status=status,
-            time=time.perf_counter() - t0,
+            time=t2 - t0,
             constraint=constraint,
+            build_time=t1 - t0,
+            solve_time=t2 - t1,
         )
 
 
-def _feasible(u, G, h, lo, hi, tol=1e-9) -> bool:
-    return bool(np.all(G @ u <= h + tol) and np.all(u >= lo - tol) and np.all(u <= hi + tol))
+@kernel
+def _inside(u, G, h, lo, hi, tol):  # pragma: no cover - compiled
+    """``u ∈ {G u ≤ h} ∩ [lo, hi]`` within ``tol``."""
+    for j in range(u.shape[0]):
+        if u[j] < lo[j] - tol or u[j] > hi[j] + tol:
+            return False
+    for i in range(G.shape[0]):
+        acc = 0.0
+        for j in range(G.shape[1]):
+            acc += G[i, j] * u[j]
+        if acc > h[i] + tol:
+            return False
+    return True
 
 
 def _check_vector(name: str, x, n: int) -> np.ndarray:
@@ -171,6 +185,6 @@ def _check_vector(name: str, x, n: int) -> np.ndarray:
         raise ShieldInputError(f"{name} must be a numeric array of shape ({n},), got {type(x).__name__}") from err
     if arr.shape != (n,):
         raise ShieldInputError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ShieldInputError(f"{name} must be finite, got {arr}")
     return arr

@@ -21,26 +21,47 @@ from __future__ import annotations
 import numpy as np
 
 from rsis_gym.robot import JointLimits
+from shields._jit import kernel
 
-_MIRROR = np.array([[1.0], [-1.0]])  # rows: the joint, and the joint mirrored (lower limit as upper)
 
-
-def _upper_bound(q, dq, q_max, u_bar, dt):
-    """Largest ``u`` satisfying conditions 2–3 for the upper limit ``q_max`` (vectorised)."""
+@kernel
+def _upper_bound(q: float, dq: float, q_max: float, u_bar: float, dt: float) -> float:
+    """Largest ``u`` satisfying conditions 2–3 for the upper limit ``q_max`` (one joint)."""
     # 2. end-state viability in terms of the end velocity w = dq + u dt:
     #    w dt/2 + w|w|/(2ū) ≤ r := q_max − q − dq dt/2 (left side increasing in w).
     r = q_max - q - 0.5 * dq * dt
     half = 0.5 * dt
-    w_pos = u_bar * (-half + np.sqrt(half**2 + 2.0 * np.maximum(r, 0.0) / u_bar))
-    w_neg = u_bar * (half - np.sqrt(half**2 + 2.0 * np.maximum(-r, 0.0) / u_bar))
-    w = np.where(r >= 0.0, w_pos, w_neg)
+    if r >= 0.0:
+        w = u_bar * (-half + np.sqrt(half * half + 2.0 * r / u_bar))
+    else:
+        w = u_bar * (half - np.sqrt(half * half - 2.0 * r / u_bar))
     u_b = (w - dq) / dt
     # 3. interior maximum for dq > 0 braking within the period: needs u ≤ −dq²/(2Δ) whenever
     #    the end-viable interval [−dq/dt, u_b] is empty, i.e. dq dt > 2Δ.
     gap = q_max - q
-    interior = (dq > 0.0) & (dq * dt > 2.0 * gap)
-    u_int = -(dq**2) / (2.0 * np.maximum(gap, 1e-12))
-    return np.where(interior, np.minimum(u_b, u_int), u_b)
+    if dq > 0.0 and dq * dt > 2.0 * gap:
+        return min(u_b, -(dq * dq) / (2.0 * max(gap, 1e-12)))
+    return u_b
+
+
+@kernel
+def _interval(q, dq, lower, upper, velocity, u_bar, dt):  # pragma: no cover - compiled
+    n = q.shape[0]
+    lo, hi = np.empty(n), np.empty(n)
+    for i in range(n):
+        # The lower limit is the upper limit of the mirrored joint.
+        hi_pos = _upper_bound(q[i], dq[i], upper[i], u_bar[i], dt)
+        lo_pos = -_upper_bound(-q[i], -dq[i], -lower[i], u_bar[i], dt)
+        h = min(min(u_bar[i], hi_pos), (velocity[i] - dq[i]) / dt)
+        l_ = max(max(-u_bar[i], lo_pos), (-velocity[i] - dq[i]) / dt)
+        if l_ > h:
+            # Non-viable (beyond a limit, too fast to stop in time, or on the viability boundary
+            # up to round-off): the bound on the side the joint moves toward wins — position and
+            # velocity — braked as hard as Ω allows.
+            brake = min(max(h if dq[i] > 0.0 else l_, -u_bar[i]), u_bar[i])
+            l_ = h = brake
+        lo[i], hi[i] = l_, h
+    return lo, hi
 
 
 def joint_limit_interval(
@@ -55,23 +76,12 @@ def joint_limit_interval(
         dt: control period ``t_s`` [s].
 
     Returns:
-        ``(lo, hi)`` with ``lo ≤ hi``; where the constraints conflict (non-viable state, or the
-        viability boundary up to round-off) both equal the position-limit bound of the limit the
-        joint moves toward, clipped to Ω (hardest allowed braking).
+        ``(lo, hi)`` with ``lo ≤ hi``; where the constraints conflict (non-viable state, e.g. a
+        joint faster than its limit after a jolt, or the viability boundary up to round-off) both
+        equal the bound — position and velocity — on the side the joint moves toward, clipped to
+        Ω (hardest allowed braking).
     """
-    u_bar = limits.acceleration
-    # Both limits in one pass: the lower limit is the upper limit of the mirrored joint.
-    bounds = np.stack((limits.upper, -limits.lower))
-    pos = _upper_bound(_MIRROR * q, _MIRROR * dq, bounds, u_bar, dt)
-    hi_pos, lo_pos = pos[0], -pos[1]
-    hi = np.minimum(np.minimum(u_bar, hi_pos), (limits.velocity - dq) / dt)
-    lo = np.maximum(np.maximum(-u_bar, lo_pos), (-limits.velocity - dq) / dt)
-    bad = lo > hi
-    if np.any(bad):
-        # Non-viable (or on the viability boundary up to round-off): the position limit the joint
-        # moves toward wins, braked as hard as Ω allows.
-        brake = np.clip(np.where(dq > 0.0, hi_pos, lo_pos), -u_bar, u_bar)
-        lo = np.where(bad, brake, lo)
-        hi = np.where(bad, brake, hi)
-    return lo, hi
-
+    return _interval(
+        np.asarray(q, dtype=float), np.asarray(dq, dtype=float), limits.lower, limits.upper, limits.velocity,
+        limits.acceleration, float(dt),
+    )

@@ -18,9 +18,9 @@ cylinder's height are kept whole.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from shields._jit import kernel
 
 
 def clip_to_reachable(a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray, keep_out_radius: float,
@@ -38,30 +38,37 @@ def clip_to_reachable(a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray, 
     Returns:
         ``(a', b', reachable)``: clipped end points and a mask of capsules that need a row.
     """
-    r_safe = keep_out_radius - capsule_radius - clearance  # points inside r_safe are unreachable
-    ra = np.hypot(a[:, 0], a[:, 1])
-    rb = np.hypot(b[:, 0], b[:, 1])
-    low = np.maximum(a[:, 2], b[:, 2]) + capsule_radius <= keep_out_height  # entirely below the top
-    in_a = (ra < r_safe) & low
-    in_b = (rb < r_safe) & low
-    reachable = ~(in_a & in_b)
-    one = np.flatnonzero(in_a ^ in_b)
-    if not len(one):
-        return a, b, reachable
+    return _clip(np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(capsule_radius, dtype=float),
+                 float(keep_out_radius), float(keep_out_height), float(clearance))
+
+
+@kernel
+def _clip(a, b, capsule_radius, keep_out_radius, keep_out_height, clearance):  # pragma: no cover - compiled
+    n = a.shape[0]
     a2, b2 = a.copy(), b.copy()
-    for k in one.tolist():  # at most a few capsules: scalar arithmetic is cheapest
-        # Crossing of |xy(t)| = r_safe with xy(t) = a_xy + t (b_xy − a_xy), t ∈ [0, 1]: the larger
-        # root when a is inside (leaving), the smaller when b is inside (entering).
-        ox, oy = a[k, 0], a[k, 1]
-        dx, dy = b[k, 0] - ox, b[k, 1] - oy
-        qa = dx * dx + dy * dy
-        qb = 2.0 * (ox * dx + oy * dy)
-        qc = ox * ox + oy * oy - r_safe[k] ** 2
-        root = math.sqrt(max(qb * qb - 4.0 * qa * qc, 0.0))
-        t = ((-qb + root) if in_a[k] else (-qb - root)) / max(2.0 * qa, 1e-12)
-        cut = a[k] + min(max(t, 0.0), 1.0) * (b[k] - a[k])
-        if in_a[k]:
-            a2[k] = cut
-        else:
-            b2[k] = cut
+    reachable = np.ones(n, dtype=np.bool_)
+    for k in range(n):
+        r_safe = keep_out_radius - capsule_radius[k] - clearance  # points inside r_safe are unreachable
+        low = max(a[k, 2], b[k, 2]) + capsule_radius[k] <= keep_out_height  # entirely below the top
+        in_a = low and np.hypot(a[k, 0], a[k, 1]) < r_safe
+        in_b = low and np.hypot(b[k, 0], b[k, 1]) < r_safe
+        if in_a and in_b:
+            reachable[k] = False
+        elif in_a or in_b:
+            # Crossing of |xy(t)| = r_safe with xy(t) = a_xy + t (b_xy − a_xy), t ∈ [0, 1]: the
+            # larger root when a is inside (leaving), the smaller when b is inside (entering).
+            ox, oy = a[k, 0], a[k, 1]
+            dx, dy = b[k, 0] - ox, b[k, 1] - oy
+            qa = dx * dx + dy * dy
+            qb = 2.0 * (ox * dx + oy * dy)
+            qc = ox * ox + oy * oy - r_safe * r_safe
+            root = np.sqrt(max(qb * qb - 4.0 * qa * qc, 0.0))
+            t = ((-qb + root) if in_a else (-qb - root)) / max(2.0 * qa, 1e-12)
+            t = min(max(t, 0.0), 1.0)
+            for i in range(3):
+                cut = a[k, i] + t * (b[k, i] - a[k, i])
+                if in_a:
+                    a2[k, i] = cut
+                else:
+                    b2[k, i] = cut
     return a2, b2, reachable

@@ -51,6 +51,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from shields._jit import kernel
 from shields.safety_index import SafetyIndex
 
 
@@ -98,14 +99,16 @@ def set_of_safe_control(
     return Constraint(safe_direction(index, k_phi), S)
 
 
-def human_worst_approach(w: np.ndarray, a_max: float, v_max: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+@kernel
+def human_worst_approach(w: float, a_max: float, v_max: float, dt: float) -> tuple[float, float]:
     """Largest approach displacement ``Δ_h`` and final approach speed ``w₁`` over one period.
 
-    The part accelerates toward the robot at ``a_max`` from approach speed ``w`` until ``v_max``.
+    The part accelerates toward the robot at ``a_max`` from approach speed ``w`` until ``v_max``
+    (``v_max = ∞`` allowed).
     """
-    w = np.minimum(w, v_max)
-    tau = np.clip((v_max - w) / a_max, 0.0, dt)  # time to reach v_max
-    cruise = np.where(tau < dt, np.minimum(v_max, 1e9) * (dt - tau), 0.0)  # at v_max (none if v_max = ∞)
+    w = min(w, v_max)
+    tau = min(max((v_max - w) / a_max, 0.0), dt)  # time to reach v_max
+    cruise = min(v_max, 1e9) * (dt - tau) if tau < dt else 0.0  # at v_max
     return w * tau + 0.5 * a_max * tau * tau + cruise, w + a_max * tau
 
 
@@ -134,13 +137,30 @@ def sampled_set_of_safe_control(
     Returns:
         ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ −η_R t_s`` under the model.
     """
-    nJ = index.n_jacobian  # (P, nv): nᵀ J_c
-    beta0 = nJ @ u_lin + index.n_drift
-    travel, w1 = human_worst_approach(index.approach, max_acceleration, max_speed, dt)
-    r_dot = index.d_dot + index.approach
-    d1 = index.d + r_dot * dt + 0.5 * beta0 * dt * dt - travel
-    phi1 = D - d1 * np.abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
-    slope = -(np.abs(d1) * dt * dt + k_phi * dt)
-    G = slope[:, None] * nJ
-    h = -eta * dt - phi1 + G @ u_lin
+    G, h = _sampled_rows(
+        index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, np.asarray(u_lin, dtype=float),
+        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D),
+    )
     return Constraint(G, h)
+
+
+@kernel
+def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D):  # pragma: no cover
+    """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc)."""
+    P, nv = nJ.shape
+    G = np.empty((P, nv))
+    h = np.empty(P)
+    for i in range(P):
+        nJu = 0.0
+        for j in range(nv):
+            nJu += nJ[i, j] * u_lin[j]
+        beta0 = nJu + n_drift[i]  # nᵀ(J_c u_lin + H_c)
+        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt)
+        r_dot = d_dot[i] + approach[i]
+        d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel
+        phi1 = D - d1 * abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
+        slope = -(abs(d1) * dt * dt + k_phi * dt)
+        for j in range(nv):
+            G[i, j] = slope * nJ[i, j]
+        h[i] = -eta * dt - phi1 + slope * nJu
+    return G, h

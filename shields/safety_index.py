@@ -14,7 +14,7 @@ For a pair with closest point ``c`` on the capsule axis and human-part centre ``
 Why ``φ ≤ ε`` everywhere implies ``d ≥ d_min`` when ``ε < D − d_min²``: at ``d = d_min``,
 ``k_φ ḋ = D − d_min² − φ ≥ D − d_min² − ε > 0``, so ``d`` cannot cross ``d_min`` downwards.
 
-Everything is one array expression over all pairs; no Python loop over pairs.
+All pairs are evaluated in one compiled loop (:mod:`shields._jit`).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 
 from rsis_gym.robot import Kinematics
 from rsis_gym.state import HumanEstimate
+from shields._jit import kernel
 
 _RHO_FLOOR = 1e-9
 
@@ -82,29 +83,80 @@ def safety_index(
     caps = kin.capsules
     n_parts = len(human.radius)
     cap, part = pairs(capsules, n_parts)
-    p = human.position[part]
     if segments is None:
-        a = caps.a[cap]
-        ab = caps.b[cap] - a
+        a, b = caps.a[capsules], caps.b[capsules]
     else:
-        seg = np.repeat(np.arange(len(capsules)), n_parts)
-        a = segments[0][seg]
-        ab = segments[1][seg] - a
-    t = ((p - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-12)
-    t = np.minimum(np.maximum(t, 0.0), 1.0)
-    c = a + t[:, None] * ab  # closest point on the capsule axis (the paper's c)
-    diff = c - p
-    rho = np.maximum(np.sqrt((diff * diff).sum(axis=1)), _RHO_FLOOR)
-    normal = diff / rho[:, None]
-    uncertainty = human.uncertainty if len(human.uncertainty) == n_parts else np.zeros(n_parts)
-    d = rho - (caps.radius[cap] + (human.radius + uncertainty)[part])
-    n_jacobian, n_drift, velocity = kin.normal_terms(cap, c, normal)
-    v_part = human.velocity[part]
-    v_rel = velocity - v_part
-    d_dot = (normal * v_rel).sum(axis=1)
-    phi = D - d * np.abs(d) - k_phi * d_dot
-    approach = (normal * v_part).sum(axis=1)
+        a, b = segments
+    uncertainty = human.uncertainty if len(human.uncertainty) == n_parts else 0.0
+    phi, d, d_dot, rho, normal, v_rel, approach, n_jacobian, n_drift = _pair_kernel(
+        np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), caps.radius[capsules],
+        kin.support[capsules], kin.jacobians, kin.dq, np.ascontiguousarray(human.position, dtype=float),
+        np.ascontiguousarray(human.velocity, dtype=float), np.asarray(human.radius + uncertainty, dtype=float),
+        float(D), float(k_phi),
+    )
     return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jacobian, n_drift, cap, part)
+
+
+@kernel
+def _pair_kernel(a, b, cap_radius, support, JdJ, dq, hp, hv, hr, D, k_phi):  # pragma: no cover - compiled
+    """All pairs in one compiled loop; the formulas of the module docstring, term by term.
+
+    Per capsule ``c`` the twists ``J θ̇ = (v_O, ω)`` and ``J̇ θ̇ = (a_O, α)`` at the world origin
+    (masked to the capsule's chain); per pair the closest axis point ``x``, ``n = (x − p_r)/ρ``,
+    ``nᵀJ_x = nᵀJ_lin + (x × n)ᵀJ_ang``, ``ẋ = v_O + ω × x`` and
+    ``nᵀH_x = n·a_O + α·(x × n) + ω·(ẋ × n)``.
+    """
+    C, H, nv = a.shape[0], hp.shape[0], dq.shape[0]
+    P = C * H
+    phi, d, d_dot, rho = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+    normal, v_rel = np.empty((P, 3)), np.empty((P, 3))
+    approach, n_drift = np.empty(P), np.empty(P)
+    n_jac = np.empty((P, nv))
+    tw = np.empty(12)
+    x, n, pxn, vel = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for c in range(C):
+        for r in range(12):
+            acc = 0.0
+            for j in range(nv):
+                acc += JdJ[r, j] * support[c, j] * dq[j]
+            tw[r] = acc  # 0-2 v_O, 3-5 ω, 6-8 a_O, 9-11 α
+        ab0, ab1, ab2 = b[c, 0] - a[c, 0], b[c, 1] - a[c, 1], b[c, 2] - a[c, 2]
+        ab2sum = max(ab0 * ab0 + ab1 * ab1 + ab2 * ab2, 1e-12)
+        for h in range(H):
+            i = c * H + h
+            t = ((hp[h, 0] - a[c, 0]) * ab0 + (hp[h, 1] - a[c, 1]) * ab1 + (hp[h, 2] - a[c, 2]) * ab2) / ab2sum
+            t = min(max(t, 0.0), 1.0)
+            x[0], x[1], x[2] = a[c, 0] + t * ab0, a[c, 1] + t * ab1, a[c, 2] + t * ab2
+            e0, e1, e2 = x[0] - hp[h, 0], x[1] - hp[h, 1], x[2] - hp[h, 2]
+            r_ = max(np.sqrt(e0 * e0 + e1 * e1 + e2 * e2), _RHO_FLOOR)
+            n[0], n[1], n[2] = e0 / r_, e1 / r_, e2 / r_
+            pxn[0] = x[1] * n[2] - x[2] * n[1]
+            pxn[1] = x[2] * n[0] - x[0] * n[2]
+            pxn[2] = x[0] * n[1] - x[1] * n[0]
+            for j in range(nv):
+                acc = 0.0
+                for k in range(3):
+                    acc += n[k] * JdJ[k, j] + pxn[k] * JdJ[3 + k, j]
+                n_jac[i, j] = acc * support[c, j]
+            vel[0] = tw[0] + tw[4] * x[2] - tw[5] * x[1]
+            vel[1] = tw[1] + tw[5] * x[0] - tw[3] * x[2]
+            vel[2] = tw[2] + tw[3] * x[1] - tw[4] * x[0]
+            # ω · (ẋ × n)
+            w_vn = (tw[3] * (vel[1] * n[2] - vel[2] * n[1]) + tw[4] * (vel[2] * n[0] - vel[0] * n[2])
+                    + tw[5] * (vel[0] * n[1] - vel[1] * n[0]))
+            n_drift[i] = n[0] * tw[6] + n[1] * tw[7] + n[2] * tw[8] + pxn[0] * tw[9] + pxn[1] * tw[10] \
+                + pxn[2] * tw[11] + w_vn
+            dd = 0.0
+            ap = 0.0
+            for k in range(3):
+                v_rel[i, k] = vel[k] - hv[h, k]
+                normal[i, k] = n[k]
+                dd += n[k] * v_rel[i, k]
+                ap += n[k] * hv[h, k]
+            dist = r_ - cap_radius[c] - hr[h]
+            rho[i], d[i], d_dot[i], approach[i] = r_, dist, dd, ap
+            phi[i] = D - dist * abs(dist) - k_phi * dd
+    return phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift
 
 
 @functools.lru_cache(maxsize=64)

@@ -38,6 +38,79 @@ def test_infeasible_qp_falls_back_without_nan():
     assert np.all(np.isfinite(res.u)) and np.all(np.abs(res.u) <= 2)
 
 
+def _violation(G, h, u):
+    return float(np.sum(np.maximum(G @ u - h, 0.0) ** 2))
+
+
+def _least_violation(G, h, lo, hi, starts):
+    """min over the box of ‖(G u − h)⁺‖² (convex and C¹), by L-BFGS-B from several starts."""
+    from scipy.optimize import minimize
+
+    def f(u):
+        r = np.maximum(G @ u - h, 0.0)
+        return r @ r, 2.0 * G.T @ r
+
+    return min(minimize(f, np.clip(x0, lo, hi), jac=True, bounds=list(zip(lo, hi)), method="L-BFGS-B",
+                        options=dict(ftol=1e-15, gtol=1e-12, maxiter=2000)).fun for x0 in starts)
+
+
+def test_fallback_reaches_the_least_violation_on_shield_states():
+    # Fallback states of the 6-DOF shield (two hands lunging at the arm, random reference): the
+    # fallback's violation ‖(G u − h)⁺‖² is the smallest the box allows: to 1 % on at least 95 %
+    # of the states, to 20 % on all (measured: 1 state in 158 at +12 %, where the finite slack
+    # weight trades violation for distance to u_ref; braking instead is off by orders of magnitude).
+    import gymnasium as gym
+
+    import agents
+    from shields import SafeSetShield
+    from shields.joint_limits import joint_limit_interval
+
+    env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=agents.make_human(
+        "approach", hand="both", approach_time=1.0, retreat_time=1.0)))
+    robot, scale = env.algorithm.robot, env.unwrapped.action_scale
+    problems = []
+    for episode in range(20):
+        env.reset(seed=episode)
+        env.action_space.seed(episode)
+        for _ in range(200):
+            view, action = env.unwrapped.controller_view(), env.action_space.sample()
+            _, diag = env.algorithm.filter(view, action * scale)
+            if diag.status == "fallback":
+                lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+                problems.append((action * scale, *diag.constraint, lo, hi))
+            *_, term, trunc, _ = env.step(action)
+            if term or trunc:
+                break
+        if len(problems) >= 60:
+            break
+    assert len(problems) >= 30
+    proj = SafeProjection(robot.nq, env.algorithm._projection.m)
+    ratios = []
+    for u_ref, G, h, lo, hi in problems:
+        res = proj.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))
+        assert res.status == "fallback" and np.all(res.u >= lo) and np.all(res.u <= hi)
+        best = _least_violation(G, h, lo, hi, [res.u, u_ref, np.zeros(robot.nq), lo, hi])
+        ratios.append((_violation(G, h, res.u) + 1e-12) / (best + 1e-12))
+    ratios = np.array(ratios)
+    assert np.mean(ratios <= 1.01) >= 0.95 and ratios.max() <= 1.2
+
+
+def test_fallback_is_never_worse_than_braking():
+    # Badly scaled random infeasible problems (where ADMM may stop at max_iter): the fallback is
+    # finite, in the box, and violates U_S at most as much as braking does.
+    rng = np.random.default_rng(3)
+    proj = SafeProjection(4, 6)
+    lo, hi = -np.ones(4), np.ones(4)
+    for _ in range(50):
+        G = rng.normal(size=(5, 4))
+        h = rng.normal(size=5) - 2.5
+        brake = rng.uniform(-1, 1, 4)
+        res = proj.solve(rng.uniform(-2, 2, 4), G, h, lo, hi, brake)
+        assert res.status == "fallback"
+        assert np.all(np.isfinite(res.u)) and np.all(res.u >= lo) and np.all(res.u <= hi)
+        assert _violation(G, h, res.u) <= _violation(G, h, brake) + 1e-12
+
+
 def _view(robot, p, v=(0.0, 0.0, 0.0), dt=0.05):
     human = HumanEstimate(("h",), np.array([p], float), np.array([v], float), np.array([0.05]), np.zeros(1))
     return ControllerView(np.zeros(robot.nq), np.zeros(robot.nq), human, HumanBounds(max_speed=1.0, max_acceleration=4.0), dt)
