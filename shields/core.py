@@ -103,15 +103,23 @@ class SafeSetAlgorithm:
             caps, a_seg, b_seg = caps[reachable], a_seg[reachable], b_seg[reachable]
         return safety_index(kin, caps, human, self._D, p.k_phi, (a_seg, b_seg))
 
-    def filter(self, view: ControllerView, u_ref: np.ndarray) -> tuple[np.ndarray, ShieldDiagnostics]:
+    def filter(
+        self, view: ControllerView, u_ref: np.ndarray, velocity_set: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, ShieldDiagnostics]:
         """Safe joint acceleration closest to ``u_ref`` (eq. 14) and diagnostics.
 
         Args:
             view: the controller's view (robot state, perceived humans, bounds, period).
             u_ref: reference joint acceleration [rad/s²], ``(nq,)``.
+            velocity_set: optional uncertainty set ``Γ̇_H`` of the parts' velocities at the next
+                sample from a predictor, as balls: centres ``(n_parts, 3)`` [m/s] and radii
+                ``(n_parts,)`` [m/s] (e.g. ``planners.prediction.HumanPredictor.velocity_set()``).
+                It caps the worst-case approach speed within the bounds
+                (:mod:`shields.safe_set`); sampled discretisation only.
 
         Raises:
-            ShieldInputError: ``u_ref`` or the state has the wrong shape or is not finite.
+            ShieldInputError: ``u_ref``, the state or ``velocity_set`` has the wrong shape or is
+                not finite, or ``velocity_set`` is given with ``discretization="paper"``.
         """
         t0 = time.perf_counter()
         nq = self.robot.nq
@@ -136,10 +144,13 @@ class SafeSetAlgorithm:
             p = self.params
             phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
             if p.discretization == "sampled":
+                cap = None if velocity_set is None else _approach_cap(index, velocity_set, n_parts)
                 constraint = sampled_set_of_safe_control(
                     index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, self._D, np.clip(u_ref, lo, hi),
-                    view.bounds.max_speed,
+                    view.bounds.max_speed, cap,
                 )
+            elif velocity_set is not None:
+                raise ShieldInputError("velocity_set needs discretization='sampled'")
             else:  # the paper's continuous-time U_S at the sample, switch (13b) included
                 constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
             G, h = constraint
@@ -161,6 +172,22 @@ class SafeSetAlgorithm:
             build_time=t1 - t0,
             solve_time=t2 - t1,
         )
+
+
+def _approach_cap(index: SafetyIndex, velocity_set, n_parts: int) -> np.ndarray:
+    """``w_cap = nᵀv̂ + r`` per pair: the fastest approach the velocity balls allow at the next sample."""
+    try:
+        centre = np.asarray(velocity_set[0], dtype=float)
+        radius = np.asarray(velocity_set[1], dtype=float)
+    except (TypeError, ValueError, IndexError) as err:
+        raise ShieldInputError("velocity_set must be (centres (n_parts, 3), radii (n_parts,))") from err
+    if centre.shape != (n_parts, 3) or radius.shape != (n_parts,):
+        raise ShieldInputError(
+            f"velocity_set must be centres ({n_parts}, 3) and radii ({n_parts},), got {centre.shape} and {radius.shape}"
+        )
+    if not np.isfinite(centre).all() or np.isnan(radius).any() or (radius < 0).any():
+        raise ShieldInputError("velocity_set centres must be finite and radii ≥ 0 (inf allowed)")
+    return (index.normal * centre[index.part]).sum(axis=1) + radius[index.part]
 
 
 @kernel

@@ -19,7 +19,7 @@ constrains the *next sample* φ_{k+1}, predicted along the pair's normal ``n`` o
 with the robot point's acceleration held, ``β(u) = nᵀ(J_c u + H_c)``, and the human part doing
 its worst within its bounds: approaching along ``n`` at full acceleration ``a_max`` until its
 approach speed ``w = nᵀṗ_r`` reaches ``v_max``. With ``Δ_h`` the part's approach displacement
-over the period and ``w₁`` its final approach speed (closed forms below),
+over the period and ``w₁`` its final approach speed (:func:`human_worst_approach`),
 
     d₁(β) = d + ṙ t_s + ½ β t_s² − Δ_h,   ḋ₁(β) = ṙ + β t_s − w₁,   (ṙ = nᵀċ = ḋ + w)
     φ₁(β) = D − d₁|d₁| − k_φ ḋ₁,
@@ -43,6 +43,16 @@ one row per pair (fixed sparsity) without a switch. What the prediction neglects
 of ``β`` as the arm moves during one period, and the curvature of ``d`` (``(vᵀv − ḋ²)/ρ ≥ 0``,
 which only helps) — is second order in ``t_s`` and covered by the gap ``D − d_min²``; the
 closed-loop tests check the promise on the real (MuJoCo) sampled system.
+
+A predictor's uncertainty set (eq. 13 takes the worst case over ``ẋ_H ∈ Γ̇_H``, "obtained by
+estimating the mean squared error in the learning model"): a ball ``‖ṗ_r,k+1 − v̂‖ ≤ r`` per
+part for the velocity at the next sample caps the part's approach speed at the end of the
+period by ``w_cap = nᵀv̂ + r``, and, with the acceleration bound, at every ``τ`` of the period
+by ``w_cap + a_max (t_s − τ)``. The worst approach profile is then
+``min(w + a_max τ, v_max, w_cap + a_max (t_s − τ))``, whose integral is ``Δ_h`` and whose end
+value is ``w₁`` (:func:`human_worst_approach`). Without a predictor ``w_cap = ∞`` and this is
+the bounds' worst case above; with one, the rows are only as conservative as the prediction is
+uncertain — and only as safe as the ball is right.
 """
 
 from __future__ import annotations
@@ -100,16 +110,32 @@ def set_of_safe_control(
 
 
 @kernel
-def human_worst_approach(w: float, a_max: float, v_max: float, dt: float) -> tuple[float, float]:
+def human_worst_approach(w: float, a_max: float, v_max: float, dt: float,
+                         w_cap: float = np.inf) -> tuple[float, float]:
     """Largest approach displacement ``Δ_h`` and final approach speed ``w₁`` over one period.
 
-    The part accelerates toward the robot at ``a_max`` from approach speed ``w`` until ``v_max``
-    (``v_max = ∞`` allowed).
+    The part approaches the robot at most as fast as ``min(w + a_max τ, v_max, w_cap + a_max
+    (dt − τ))`` at time ``τ`` of the period: accelerating from the approach speed ``w`` at
+    ``a_max`` up to ``v_max``, and able to end the period at approach speed at most ``w_cap``
+    (a predictor's uncertainty set; ``∞`` for none). ``v_max = ∞`` is allowed. The profile is the
+    minimum of three lines, so the trapezoid rule over its kinks integrates it exactly.
     """
     w = min(w, v_max)
-    tau = min(max((v_max - w) / a_max, 0.0), dt)  # time to reach v_max
-    cruise = min(v_max, 1e9) * (dt - tau) if tau < dt else 0.0  # at v_max
-    return w * tau + 0.5 * a_max * tau * tau + cruise, w + a_max * tau
+    w_cap = max(w_cap, w - a_max * dt)  # no prediction can demand more than braking at a_max
+    knots = np.empty(5)
+    knots[0], knots[1], n = 0.0, dt, 2
+    for t in ((v_max - w) / a_max, (w_cap + a_max * dt - w) / (2.0 * a_max), (w_cap + a_max * dt - v_max) / a_max):
+        if 0.0 < t < dt:  # False for nan/inf (unbounded speed or no prediction)
+            knots[n] = t
+            n += 1
+    knots = np.sort(knots[:n])
+    travel, prev = 0.0, min(w, v_max, w_cap + a_max * dt)
+    for k in range(1, n):
+        t = knots[k]
+        value = min(w + a_max * t, v_max, w_cap + a_max * (dt - t))
+        travel += 0.5 * (prev + value) * (t - knots[k - 1])
+        prev = value
+    return travel, prev
 
 
 def sampled_set_of_safe_control(
@@ -121,6 +147,7 @@ def sampled_set_of_safe_control(
     D: float,
     u_lin: np.ndarray,
     max_speed: float = np.inf,
+    approach_cap: np.ndarray | None = None,
 ) -> Constraint:
     """Sampled-time ``U_S``: one always-present row per pair bounding the next-sample φ (module doc).
 
@@ -133,19 +160,22 @@ def sampled_set_of_safe_control(
         D: index constant ``D`` in [m²].
         u_lin: ``(nv,)`` linearisation input (e.g. the clipped reference) [rad/s²].
         max_speed: human bound ``v_max`` in [m/s].
+        approach_cap: ``(P,)`` largest approach speed ``w_cap`` [m/s] of each pair's part at the
+            next sample, from a predictor's uncertainty set (module doc); ``None``: no cap.
 
     Returns:
         ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ −η_R t_s`` under the model.
     """
+    cap = np.full(len(index.d), np.inf) if approach_cap is None else np.asarray(approach_cap, dtype=float)
     G, h = _sampled_rows(
         index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, np.asarray(u_lin, dtype=float),
-        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D),
+        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D), cap,
     )
     return Constraint(G, h)
 
 
 @kernel
-def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D):  # pragma: no cover
+def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap):  # pragma: no cover
     """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc)."""
     P, nv = nJ.shape
     G = np.empty((P, nv))
@@ -155,7 +185,7 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_m
         for j in range(nv):
             nJu += nJ[i, j] * u_lin[j]
         beta0 = nJu + n_drift[i]  # nᵀ(J_c u_lin + H_c)
-        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt)
+        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt, cap[i])
         r_dot = d_dot[i] + approach[i]
         d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel
         phi1 = D - d1 * abs(d1) - k_phi * (r_dot + beta0 * dt - w1)

@@ -5,6 +5,12 @@ the *perceived* humans), scales the joint part of the action to ``u = a · ū``,
 :class:`shields.SafeSetAlgorithm`, scales back and steps the env. Extra action entries (the
 pick-and-place suction command) pass through unchanged.
 
+With a ``predictor`` (any object with ``reset()``, ``update_from_view(view, robot)`` and
+``velocity_set()``, e.g. :class:`planners.prediction.ConstantVelocityPredictor` or
+:class:`planners.prediction.FeatureModelPredictor`), the shield takes the worst case over the
+predictor's uncertainty set ``Γ̇_H`` within the bounds (paper eq. 13) instead of over the bounds
+alone: less conservative while the prediction is confident, and only as safe as its set is right.
+
 Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max φ [m²]),
 ``shield_correction`` (‖u − u_ref‖ [rad/s²]), ``shield_status`` (``"inactive"``, ``"solved"``,
 ``"fallback"``), ``shield_time`` (s).
@@ -33,14 +39,19 @@ class SafeSetShield(gym.Wrapper):
         check: verify the paper's feasibility condition (Section IV-B, :func:`check_feasibility`)
             for these parameters under the env's human bounds and control period, and refuse
             infeasible ones. ``False`` accepts them (the shield then has no such guarantee).
+        predictor: optional human predictor whose ``velocity_set()`` bounds the humans' next
+            velocities (module doc); updated from the controller's view every step, reset with
+            the env. Its period ``dt`` must equal the env's control period.
         **params: other :class:`shields.ShieldParams` fields (``D``, ``k_phi``, ``eta``, ``Q``…).
 
     Raises:
-        TypeError: ``env`` is not an rsis env.
-        ShieldConfigError: ``check`` and the parameters fail the feasibility condition.
+        TypeError: ``env`` is not an rsis env, or ``predictor`` lacks the methods above.
+        ShieldConfigError: ``check`` and the parameters fail the feasibility condition, or the
+            predictor's period differs from the env's.
     """
 
-    def __init__(self, env: gym.Env, d_min: float | None = None, check: bool = True, **params):
+    def __init__(self, env: gym.Env, d_min: float | None = None, check: bool = True, predictor: Any = None,
+                 **params):
         super().__init__(env)
         base: Any = env.unwrapped
         missing = [a for a in ("controller_view", "robot", "action_scale") if not hasattr(base, a)]
@@ -60,9 +71,26 @@ class SafeSetShield(gym.Wrapper):
         bounds = getattr(getattr(base, "core", None), "bounds", None)
         if check and bounds is not None:
             _checked(base.robot, bounds, float(base.control_dt), self.algorithm.params)
+        if predictor is not None:
+            needed = ("reset", "update_from_view", "velocity_set")
+            missing = [m for m in needed if not callable(getattr(predictor, m, None))]
+            if missing:
+                raise TypeError(f"predictor must have reset(), update_from_view() and velocity_set(); lacks {missing}")
+            dt = getattr(predictor, "dt", None)
+            if dt is not None and not np.isclose(float(dt), float(base.control_dt)):
+                raise ShieldConfigError(
+                    f"predictor.dt = {dt} s must equal the env's control period {base.control_dt} s"
+                )
+        self.predictor = predictor
         self._nq = base.robot.nq
         self._scale = np.asarray(base.action_scale, dtype=float)[: self._nq]
         self.last_diagnostics: ShieldDiagnostics | None = None
+
+    def reset(self, **kwargs):
+        """Reset the env (and the predictor's measurements)."""
+        if self.predictor is not None:
+            self.predictor.reset()
+        return self.env.reset(**kwargs)
 
     def step(self, action):
         """Filter ``action`` and step the env; adds the ``shield_*`` info keys."""
@@ -78,7 +106,12 @@ class SafeSetShield(gym.Wrapper):
         if not np.all(np.isfinite(a)):
             raise ShieldInputError(f"action of shape {shape} must be finite, got {a}")
         u_ref = np.clip(a[: self._nq], -1.0, 1.0) * self._scale
-        u, diag = self.algorithm.filter(self.env.unwrapped.controller_view(), u_ref)
+        view = self.env.unwrapped.controller_view()
+        velocity_set = None
+        if self.predictor is not None:
+            self.predictor.update_from_view(view, self.algorithm.robot)
+            velocity_set = self.predictor.velocity_set()
+        u, diag = self.algorithm.filter(view, u_ref, velocity_set)
         safe = a.copy()
         safe[: self._nq] = u / self._scale
         safe = np.clip(safe, -1.0, 1.0).astype(self.action_space.dtype)
