@@ -4,7 +4,9 @@ NeutralHold env with the paper's ``t_s = 0.1`` s and ``d_min = 0.2`` m; the huma
 waits, goes for the arm at full speed, stays there and leaves (as in Fig. 10); the reference
 policy is a PD stabiliser to the neutral pose (the paper's "stabilizing controller"). Runs the
 same seeded episode unshielded, with the SSA as the paper implements it (eq. 12–14 at the
-samples, switch 13b) and with the default sampled-time SSA, and writes a three-panel PNG like
+samples, switch 13b), with the default sampled-time SSA (worst case over the human bounds) and
+with the sampled SSA over a constant-velocity predictor's uncertainty set (eq. 13's Γ̇_H,
+``SafeSetShield(predictor=...)``), and writes a three-panel PNG like
 Fig. 10 (joint deviation from neutral; minimum distance, shielded solid, unshielded dashed;
 shield activity) to ``--out``; prints steps inside d_min for each.
 """
@@ -28,18 +30,21 @@ def pd_action(env, kp=20.0, kd=8.0):
     return np.clip(u / env.unwrapped.action_scale, -1, 1).astype(np.float32)
 
 
-def rollout(shield, seed, steps):
+def rollout(shield, seed, steps, predicted=False):
     import gymnasium as gym
 
     import agents
     import rsis_gym  # noqa: F401
+    from planners.prediction import ConstantVelocityPredictor
     from shields import SafeSetShield
 
     human = agents.make_human("approach", hand="right", delay=2.0, approach_time=7.0, retreat_time=6.0,
                               repeat=False)
     env = gym.make("rsis/NeutralHold-v0", human=human, control_dt=0.1, d_min=0.2, max_episode_steps=steps)
     if shield is not None:
-        env = SafeSetShield(env, discretization=shield)
+        base = env.unwrapped
+        predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds) if predicted else None
+        env = SafeSetShield(env, discretization=shield, predictor=predictor)
     env.reset(seed=seed)
     rec = dict(t=[], dev=[], dist=[], active=[], collision=[])
     for k in range(steps):
@@ -64,20 +69,24 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import matplotlib.pyplot as plt
 
-    runs = {name: rollout(shield, args.seed, args.steps)
-            for name, shield in (("unshielded", None), ("paper", "paper"), ("sampled", "sampled"))}
+    modes = (("unshielded", None, False), ("paper", "paper", False), ("sampled", "sampled", False),
+             ("sampled-cv", "sampled", True))
+    runs = {name: rollout(shield, args.seed, args.steps, predicted) for name, shield, predicted in modes}
     off, on = runs["unshielded"], runs["paper"]
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     ax[0].plot(on["t"], on["dev"])
     ax[0].set_ylabel("θ − θ_neutral [rad]\n(SSA as in the paper)")
     ax[1].plot(on["t"], on["dist"], "b-", label="SSA as in the paper")
     ax[1].plot(runs["sampled"]["t"], runs["sampled"]["dist"], "g-", label="SSA sampled (default)")
+    ax[1].plot(runs["sampled-cv"]["t"], runs["sampled-cv"]["dist"], "m-", label="SSA sampled, CV predictor")
     ax[1].plot(off["t"], off["dist"], "b--", label="no shield")
     ax[1].axhline(0.2, color="r", lw=0.8, label="d_min")
     ax[1].set_ylabel("min distance [m]")
     ax[1].legend(fontsize=8)
     ax[2].step(on["t"], on["active"].astype(int), where="post", label="as in the paper")
     ax[2].step(runs["sampled"]["t"], runs["sampled"]["active"].astype(int) * 0.9, where="post", label="sampled (×0.9)")
+    ax[2].step(runs["sampled-cv"]["t"], runs["sampled-cv"]["active"].astype(int) * 0.8, where="post",
+               label="sampled, CV predictor (×0.8)")
     ax[2].set_ylabel("shield active")
     ax[2].set_xlabel("t [s]")
     ax[2].legend(fontsize=8)
