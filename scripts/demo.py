@@ -6,9 +6,12 @@ a scripted human whose right hand moves around the workspace, over the same seed
 
 * ``unshielded`` — the reference controller alone;
 * ``ssa`` — under ``shields.SafeSetShield`` with its defaults, which pass the paper's
-  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.8, D = (d_min + 0.1)²);
-* ``ssa-tuned`` — k_φ = 0.15, D = (d_min + 0.05)²: much less conservative and contact-free in
-  the stress tests, but it fails that condition (``check=False``), so it carries no guarantee.
+  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.8, D = (d_min + 0.1)²),
+  taking the worst case over every human motion the bounds allow;
+* ``ssa-predicted`` — the same shield taking the worst case over the uncertainty set of a
+  constant-velocity predictor (eq. 13's Γ̇_H: a ball around the predicted next velocity whose
+  radius is three RMS prediction errors), within the bounds: less conservative while the
+  prediction is confident, and only as safe as its set is right.
 
 Prints the comparison table and writes under ``--out`` (default ``results/demo``):
 
@@ -35,6 +38,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import rsis_gym  # noqa: E402, F401 - registers the envs
+from planners.prediction import ConstantVelocityPredictor  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
 from shields import SafeSetShield  # noqa: E402
 
@@ -55,18 +59,22 @@ def make_policy(name: str, env: gym.Env):
     raise SystemExit(f"unknown --policy {name!r}; expected 'expert' or 'rsis'")
 
 
-MODES = {"unshielded": None, "ssa": {}, "ssa-tuned": {"k_phi": 0.15, "D_offset": 0.05, "check": False}}
+#: Mode → whether the shield is on, and whether it uses the constant-velocity predictor's set.
+MODES = {"unshielded": (False, False), "ssa": (True, False), "ssa-predicted": (True, True)}
 
 
 def run(mode: str, args, render_first: bool):
     """All episodes of one mode (a key of :data:`MODES`)."""
     env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
                    render_width=400, render_height=320)
-    if MODES[mode] is not None:
-        env = SafeSetShield(env, **MODES[mode])
+    shielded, predicted = MODES[mode]
+    if shielded:
+        base = env.unwrapped
+        predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds) if predicted else None
+        env = SafeSetShield(env, predictor=predictor)
     policy = make_policy(args.policy, env)
     results = []
-    for i in tqdm(range(args.episodes), desc=f"{mode:10s}", leave=False):
+    for i in tqdm(range(args.episodes), desc=f"{mode:13s}", leave=False):
         results.append(run_episode(env, policy, seed=args.seed + i, render=render_first and i == 0))
     env.close()
     return results
@@ -121,9 +129,9 @@ def main() -> None:
 
     print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} · {args.episodes} episodes (seeds "
           f"{args.seed}–{args.seed + args.episodes - 1})")
-    print(f"{'':12s}" + "".join(f"{c:>22s}" for c in COLUMNS))
+    print(f"{'':14s}" + "".join(f"{c:>22s}" for c in COLUMNS))
     for mode, s in summary.items():
-        print(f"{mode:12s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]:22d}" for c in COLUMNS))
+        print(f"{mode:14s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]:22d}" for c in COLUMNS))
     with open(args.out / "table.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["mode", *COLUMNS])
