@@ -19,13 +19,17 @@ Status handling (a shield that returns an unsolved iterate is a safety bug):
    which is always feasible. With ``w = slack_weight · max(Q)`` large it minimises the violation
    of ``U_S`` inside the box — for the sampled rows the predicted φ overshoot of every pair, in
    m² — and then stays close to ``u_ref``. It has its own persistent workspace (OSQP's scaling
-   on: the weights 1 and ``w`` need it; ``10·eps``). ADMM can stall on such lexicographic
-   weights (OSQP stops at ``max_iter`` on badly scaled instances), so the returned input is
-   whichever of OSQP's last iterate (clipped into the box) and maximal braking
-   ``clip(−θ̇/t_s, lo, hi)`` has the smaller violation ``‖(G u − h)⁺‖²``, evaluated exactly:
-   never worse than braking, and always finite. (One slack shared by all rows, minimising only
-   the worst pair's overshoot, solves about twice as fast but let a cornered arm be reached in
-   the closed-loop safety tests, where per-row slacks push every pair apart.)
+   on: the weights 1 and ``w`` need it; ``10·eps``). Its solution, clipped into the box, is
+   returned when OSQP reports it solved. ADMM can stall on such lexicographic weights (OSQP
+   stops at ``max_iter`` on badly scaled instances); then the returned input is whichever of
+   OSQP's last iterate (clipped) and maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller
+   violation ``‖(G u − h)⁺‖²``, evaluated exactly: never worse than braking, and always finite.
+   (Preferring braking over a *solved* slack solution whenever it violates the linearised rows
+   less let the hand reach the arm in a closed-loop stress run: the rows are a one-period
+   model, and braking gives up the evasive motion the slack solution keeps. One slack shared by
+   all rows, minimising only the worst pair's overshoot, solves about twice as fast but let a
+   cornered arm be reached in the closed-loop safety tests, where per-row slacks push every pair
+   apart.)
 """
 
 from __future__ import annotations
@@ -193,12 +197,14 @@ class SafeProjection:
         self._u2[k:m] = _INF
         self._l2[2 * m :] = lo
         self._u2[2 * m :] = hi
-        x, _solved, _status = self._slack.solve(self._q2, Ax, self._l2, self._u2)
+        x, solved, _status = self._slack.solve(self._q2, Ax, self._l2, self._u2)
         u_brake = np.clip(np.nan_to_num(brake), lo, hi)
         if x is None:
             return u_brake
         u = np.clip(x[:nv], lo, hi)
-        return u if _violation(G, h, u) <= _violation(G, h, u_brake) else u_brake
+        if solved or _violation(G, h, u) <= _violation(G, h, u_brake):
+            return u
+        return u_brake
 
 
 @kernel
