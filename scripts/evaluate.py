@@ -3,8 +3,14 @@ r"""Evaluate policies × shields × humans on an rsis env over seeded episodes; 
 Policies (``--policies``, comma-separated): ``rsis`` (the CFS + SSA parallel planner,
 :class:`planners.RSISPolicy`, pick-and-place only), ``expert`` (the task's scripted reference:
 :class:`planners.expert.PickPlaceExpert` on pick-and-place, :class:`planners.expert.NeutralPD` on
-neutral hold), ``neutral-pd``, ``random``, ``zero``, or ``sb3:PATH`` (a stable-baselines3 model
-saved by ``scripts/train.py`` or any SB3 ``save``; PPO, SAC, TD3, A2C and DDPG are tried in turn).
+neutral hold), ``neutral-pd``, ``random``, ``zero``, ``sb3:PATH`` (a stable-baselines3 model
+saved by ``scripts/train.py`` or any SB3 ``save``; PPO, SAC, TD3, A2C and DDPG are tried in turn),
+or ``residual:BASE:PATH`` (an SB3 residual policy trained by ``scripts/train.py --residual BASE``:
+the env is wrapped in :class:`planners.residual.ResidualAction` over the base policy ``BASE``,
+outside the shield, so the shield filters base + residual). A residual's scale is
+``--residual-scale`` if given, else the one recorded in the ``summary.json`` that ``train.py``
+wrote beside the model (or one directory up, for checkpoints), else
+:data:`planners.residual.DEFAULT_SCALE`.
 Shields (``--shields``): ``none`` and/or ``ssa`` (:class:`shields.SafeSetShield` with its
 defaults). Humans (``--humans``): registered human agent names (``agents.HUMANS``).
 
@@ -22,7 +28,7 @@ keyword arguments) and returns the :class:`rsis_gym.evaluation.EpisodeResult`. L
 run one after another; with ``--ray [ADDRESS]`` each becomes a Ray task (``pip install
 'rsis-gym[ray]'``), on a local Ray of ``--ray-workers`` CPUs (default: all) when no address is
 given, else on the cluster at ``ADDRESS`` (``auto``, ``HEAD:6379``, or ``ray://HEAD:10001`` through
-Ray Client; every node needs rsis-gym installed and any ``sb3:`` model file at the same path). The
+Ray Client; every node needs rsis-gym installed and any ``sb3:`` / ``residual:`` model file at the same path). The
 results are aggregated the same way, so table, CSV and JSON equal the local run's for the same
 seeds but for the compute-time fields (:data:`TIMING_FIELDS`). ``--max-episode-steps`` caps the
 episodes (``gym.make``'s ``max_episode_steps``).
@@ -33,6 +39,8 @@ Usage::
         --humans waypoints,approach --episodes 20 --seed 0 --json results/eval.json
     python scripts/evaluate.py --env rsis/PlanarReach-v0 --policies sb3:runs/ppo/model.zip,random \
         --shields ssa,none --episodes 50
+    python scripts/evaluate.py --env rsis/PickPlace-v0 --policies expert,residual:expert:runs/res/model.zip \
+        --shields ssa --episodes 50 --seed 1000
     python scripts/evaluate.py --env rsis/PickPlace-v0 --policies expert --shields none,ssa --episodes 100 \
         --ray                    # a local Ray on all cores; --ray auto (or an address) for a cluster
 """
@@ -54,9 +62,10 @@ import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
+from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, ZeroPolicy, run_episode, summarize
 
-POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH")
+POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH", "residual:BASE:PATH")
 SHIELDS = ("none", "ssa")
 SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 #: Fields that measure wall time, so differ between runs (local or Ray) of the same seeds.
@@ -101,25 +110,72 @@ def load_sb3(path: str | Path):
     raise PolicySpecError(f"{path} loads as none of {SB3_ALGOS}:\n  " + "\n  ".join(errors))
 
 
+def parse_residual(spec: str) -> tuple[str, str]:
+    """``(base, path)`` of a ``residual:BASE:PATH`` policy spec."""
+    _, _, rest = spec.partition(":")
+    base, sep, path = rest.partition(":")
+    if not sep or not path:
+        raise PolicySpecError(f"a residual policy is residual:BASE:PATH, got {spec!r}")
+    if base not in BASES:
+        raise PolicySpecError(f"unknown residual base {base!r} in {spec!r}; expected one of {BASES}")
+    return base, path
+
+
+def trained_residual(path: str | Path) -> dict | None:
+    """The ``residual`` entry (``base``, ``scale``) of the ``summary.json`` beside the model (or one up), if any."""
+    model = Path(path)
+    for folder in (model.parent, model.parent.parent):
+        summary = folder / "summary.json"
+        if summary.is_file():
+            try:
+                recorded = json.loads(summary.read_text()).get("residual")
+            except (OSError, ValueError):
+                return None
+            return recorded if isinstance(recorded, dict) else None
+    return None
+
+
+def resolve_residual_scale(spec: str, scale: float | None = None) -> float:
+    """The scale to evaluate the residual ``spec`` with: ``scale`` if given, else as trained, else the default."""
+    if scale is not None:
+        return float(scale)
+    _, path = parse_residual(spec)
+    recorded = trained_residual(path)
+    return float(recorded["scale"]) if recorded and "scale" in recorded else DEFAULT_SCALE
+
+
+def _sb3_policy(path: str, env: gym.Env, models: dict | None, task: str):
+    models = {} if models is None else models
+    if path not in models:
+        models[path] = load_sb3(path)
+    model = models[path]
+    if model.observation_space.shape != env.observation_space.shape or \
+            model.action_space.shape != env.action_space.shape:
+        raise PolicySpecError(
+            f"{path} observes {model.observation_space.shape} and acts {model.action_space.shape}; the env "
+            f"observes {env.observation_space.shape} and acts {env.action_space.shape} (task {task!r})"
+        )
+    return model
+
+
 def make_policy(spec: str, env: gym.Env, models: dict | None = None):
-    """The policy named by ``spec`` (see :data:`POLICIES`) bound to ``env``; SB3 models cached in ``models``."""
+    """The policy named by ``spec`` (see :data:`POLICIES`) bound to ``env``; SB3 models cached in ``models``.
+
+    A ``residual:BASE:PATH`` spec needs ``env`` to be a :class:`planners.residual.ResidualAction`
+    over ``BASE`` (:func:`make_env` with ``residual=BASE``); the policy is the SB3 model.
+    """
     from planners.expert import NeutralPD, PickPlaceExpert
 
     base: Any = env.unwrapped
     task = base.core.task_name
     if spec.startswith("sb3:"):
-        models = {} if models is None else models
-        path = spec[4:]
-        if path not in models:
-            models[path] = load_sb3(path)
-        model = models[path]
-        if model.observation_space.shape != env.observation_space.shape or \
-                model.action_space.shape != env.action_space.shape:
-            raise PolicySpecError(
-                f"{path} observes {model.observation_space.shape} and acts {model.action_space.shape}; the env "
-                f"observes {env.observation_space.shape} and acts {env.action_space.shape} (task {task!r})"
-            )
-        return model
+        return _sb3_policy(spec[4:], env, models, task)
+    if spec.startswith("residual:"):
+        residual, path = parse_residual(spec)
+        if not isinstance(env, ResidualAction) or env.base_name != residual:
+            raise PolicySpecError(f"{spec!r} needs the env wrapped in ResidualAction over {residual!r} "
+                                  f"(make_env(..., residual={residual!r}))")
+        return _sb3_policy(path, env, models, task)
     if spec == "rsis":
         from planners import RSISPolicy
 
@@ -139,8 +195,13 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
     raise PolicySpecError(f"unknown policy {spec!r}; expected one of {POLICIES}")
 
 
-def make_env(env_id: str, shield: str, human: str, **env_kwargs) -> gym.Env:
-    """``gym.make(env_id, human=human, **env_kwargs)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``."""
+def make_env(env_id: str, shield: str, human: str, residual: str | None = None, residual_scale: float = DEFAULT_SCALE,
+             **env_kwargs) -> gym.Env:
+    """``gym.make(env_id, human=human, **env_kwargs)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``.
+
+    With ``residual`` (a base policy name), the result is wrapped in
+    :class:`planners.residual.ResidualAction`, outside the shield: the shield filters base + residual.
+    """
     if shield not in SHIELDS:
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
     env = gym.make(env_id, human=human, **env_kwargs)
@@ -148,6 +209,8 @@ def make_env(env_id: str, shield: str, human: str, **env_kwargs) -> gym.Env:
         from shields import SafeSetShield
 
         env = SafeSetShield(env)
+    if residual is not None:
+        env = ResidualAction(env, residual, residual_scale)
     return env
 
 
@@ -163,6 +226,7 @@ class EpisodeConfig(NamedTuple):
         human: a registered human agent name.
         seed: the reset seed.
         env_kwargs: further keyword arguments of ``gym.make`` (e.g. ``max_episode_steps``), or ``None``.
+        residual_scale: scale of a ``residual:`` policy; ``None`` → :func:`resolve_residual_scale` of the spec.
     """
 
     env_id: str
@@ -171,6 +235,7 @@ class EpisodeConfig(NamedTuple):
     human: str
     seed: int
     env_kwargs: dict | None = None
+    residual_scale: float | None = None
 
 
 #: SB3 models loaded by :func:`run_configured_episode` in this process (a Ray worker) when no cache is passed.
@@ -189,7 +254,11 @@ def run_configured_episode(config: EpisodeConfig, models: dict | None = None) ->
     """
     import rsis_gym  # noqa: F401, F811  (registers the envs in a Ray worker, which may get this module by value)
 
-    env = make_env(config.env_id, config.shield, config.human, **(config.env_kwargs or {}))
+    residual, scale = None, DEFAULT_SCALE
+    if config.policy.startswith("residual:"):
+        residual = parse_residual(config.policy)[0]
+        scale = resolve_residual_scale(config.policy, config.residual_scale)
+    env = make_env(config.env_id, config.shield, config.human, residual, scale, **(config.env_kwargs or {}))
     try:
         policy = make_policy(config.policy, env, _PROCESS_MODELS if models is None else models)
         try:
@@ -201,12 +270,18 @@ def run_configured_episode(config: EpisodeConfig, models: dict | None = None) ->
         env.close()
 
 
-def grid(env_id: str, policies, shields, humans, episodes: int, seed: int,
-         env_kwargs: dict | None = None) -> list[tuple[dict, list[EpisodeConfig]]]:
-    """The configurations in table order (humans, then policies, then shields), each with its episodes."""
+def grid(env_id: str, policies, shields, humans, episodes: int, seed: int, env_kwargs: dict | None = None,
+         residual_scale: float | None = None) -> list[tuple[dict, list[EpisodeConfig]]]:
+    """The configurations in table order (humans, then policies, then shields), each with its episodes.
+
+    ``residual:`` policies get their scale resolved here (:func:`resolve_residual_scale`), so every episode carries it.
+    """
     kwargs = dict(env_kwargs or {})
+    scales = {spec: resolve_residual_scale(spec, residual_scale) if spec.startswith("residual:") else None
+              for spec in policies}
     return [({"policy": spec, "shield": shield, "human": human},
-             [EpisodeConfig(env_id, spec, shield, human, seed + i, dict(kwargs)) for i in range(episodes)])
+             [EpisodeConfig(env_id, spec, shield, human, seed + i, dict(kwargs), scales[spec])
+              for i in range(episodes)])
             for human in humans for spec in policies for shield in shields]
 
 
@@ -268,13 +343,15 @@ def ray_session(address: str = "local", workers: int | None = None) -> Iterator[
 
 
 def evaluate(env_id: str, policies, shields, humans, episodes: int, seed: int, progress: bool = True,
-             env_kwargs: dict | None = None, runner: Callable[..., list[EpisodeResult]] = run_local):
+             env_kwargs: dict | None = None, runner: Callable[..., list[EpisodeResult]] = run_local,
+             residual_scale: float | None = None):
     """Run the grid; returns ``(rows, results)``: one summary row and one list of episode results per config.
 
     ``runner`` runs a list of :class:`EpisodeConfig` (:func:`run_local`, or :func:`run_ray` inside
-    :func:`ray_session`); the aggregation is the same either way.
+    :func:`ray_session`); the aggregation is the same either way. ``residual_scale`` overrides the
+    trained scale of ``residual:`` policies.
     """
-    cells = grid(env_id, policies, shields, humans, episodes, seed, env_kwargs)
+    cells = grid(env_id, policies, shields, humans, episodes, seed, env_kwargs, residual_scale)
     flat = runner([config for _, configs in cells for config in configs], progress)
     rows, results = [], []
     for i, (labels, _) in enumerate(cells):
@@ -297,11 +374,14 @@ def format_table(rows) -> str:
 
 
 def _short(spec: str) -> str:
-    """A policy label for plots: ``sb3:<run dir>/<file>`` shortened to its last two path parts."""
-    if not spec.startswith("sb3:"):
+    """A policy label for plots: ``sb3:<run dir>/<file>`` (or ``residual:BASE:…``) shortened to the last two parts."""
+    if spec.startswith("residual:"):
+        prefix, path = spec[: spec.index(":", 9) + 1], spec[spec.index(":", 9) + 1:]
+    elif spec.startswith("sb3:"):
+        prefix, path = "sb3:", spec[4:]
+    else:
         return spec
-    path = Path(spec[4:])
-    return f"sb3:{path.parent.name}/{path.stem}"
+    return f"{prefix}{Path(path).parent.name}/{Path(path).stem}"
 
 
 def plot_min_distance(rows, results, d_min: float, path: Path) -> None:
@@ -358,6 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (SB3 policies, local runs)")
+    ap.add_argument("--residual-scale", type=float, default=None,
+                    help="scale of residual:BASE:PATH policies (default: as recorded by train.py, else "
+                         f"{DEFAULT_SCALE})")
     ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                     help="run the episodes as Ray tasks: on a local Ray without ADDRESS, else on that cluster")
     ap.add_argument("--ray-workers", type=int, default=None,
@@ -378,8 +461,15 @@ def main(argv=None) -> dict:
         if s not in SHIELDS:
             ap.error(f"--shields entries must be in {SHIELDS}, got {s!r}")
     for p in policies:
-        if p not in POLICIES and not p.startswith("sb3:"):
+        if p not in POLICIES and not p.startswith(("sb3:", "residual:")):
             ap.error(f"--policies entries must be in {POLICIES}, got {p!r}")
+        if p.startswith("residual:"):
+            try:
+                parse_residual(p)
+            except PolicySpecError as exc:
+                ap.error(str(exc))
+    if args.residual_scale is not None and not (np.isfinite(args.residual_scale) and args.residual_scale > 0):
+        ap.error(f"--residual-scale must be positive, got {args.residual_scale}")
     if args.max_episode_steps is not None and args.max_episode_steps <= 0:
         ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
     if args.ray_workers is not None and (args.ray != "local" or args.ray_workers <= 0):
@@ -389,7 +479,7 @@ def main(argv=None) -> dict:
             import_ray()
         except ImportError as exc:
             ap.error(str(exc))
-    if any(p.startswith("sb3:") for p in policies):
+    if any(p.startswith(("sb3:", "residual:")) for p in policies):
         import torch
 
         torch.set_num_threads(args.threads)
@@ -397,10 +487,10 @@ def main(argv=None) -> dict:
     env_kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
     run = (policies, shields, humans, args.episodes, args.seed, not args.no_progress, env_kwargs)
     if args.ray is None:
-        rows, results = evaluate(args.env, *run)
+        rows, results = evaluate(args.env, *run, residual_scale=args.residual_scale)
     else:
         with ray_session(args.ray, args.ray_workers):
-            rows, results = evaluate(args.env, *run, runner=run_ray)
+            rows, results = evaluate(args.env, *run, runner=run_ray, residual_scale=args.residual_scale)
     probe: Any = gym.make(args.env).unwrapped
     d_min = float(probe.d_min)
     print(f"{args.env}: {args.episodes} episodes per configuration, seeds {args.seed}…{args.seed + args.episodes - 1}, "
@@ -414,6 +504,8 @@ def main(argv=None) -> dict:
         writer.writerows(rows)
     summary = {
         "env": args.env, "episodes": args.episodes, "seed": args.seed, "d_min": d_min, "rows": rows,
+        "residual_scales": {p: resolve_residual_scale(p, args.residual_scale) for p in policies
+                            if p.startswith("residual:")},
         "episode_results": [{"policy": r["policy"], "shield": r["shield"], "human": r["human"],
                              "episodes": [e.summary() for e in eps]} for r, eps in zip(rows, results, strict=True)],
     }

@@ -4,13 +4,28 @@ The env is ``gym.make(--env, human=--human)``, optionally wrapped in :class:`shi
 (``--shield ssa``; the shield projects every action onto the set of safe control, eq. 14, and the
 agent stores its own, unprojected action), then in SB3's ``Monitor(info_keywords=("is_success",))``
 and a ``DummyVecEnv`` (``--n-envs 1``) or ``SubprocVecEnv`` (``--n-envs`` > 1) by ``make_vec_env``.
+With ``--residual BASE`` the agent learns a residual on top of a base policy
+(:class:`planners.residual.ResidualAction`, e.g. ``expert``): its action ``r`` becomes
+``a_base + --residual-scale · r``, the observation gets ``a_base`` appended, and the shield (outside
+the env, inside the residual wrapper) filters the sum. ``--reward-offset`` adds a constant to every
+training reward (pick-and-place pays a positive reward per step and ends the episode on success,
+so without a negative offset lingering pays more than finishing); ``--normalize-reward`` scales the
+rewards PPO/SAC see (SB3 ``VecNormalize``, rewards only; the model acts on raw observations, so it
+evaluates without the statistics). The PPO / SAC hyperparameters have flags of their own.
 While it trains, a callback counts from the step infos what happened to the real system:
 contact steps (``info["collision"]``), ``d_min`` violations (``info["violation"]``) and shield
-interventions (``info["shield_active"]``), and logs them under ``safety/`` to TensorBoard.
+interventions (``info["shield_active"]``), and logs them under ``safety/`` to TensorBoard. At every
+contact onset (a contact step after a contact-free one) it records the joint position (the first
+``nq`` entries of every rsis robot observation) and whether a joint is within
+:data:`LIMIT_TOLERANCE` of its limit (the arm pinned, the shield's known blind spot).
 
 Writes to ``--out`` (default ``runs/<algo>_<env>_<shield>_s<seed>``): ``model.zip`` (loads with
-``PPO.load`` / ``SAC.load``, or ``scripts/evaluate.py --policies sb3:<out>/model.zip``),
-``checkpoints/``, ``monitor/`` (SB3 Monitor CSVs: the learning curve), ``tb/`` (TensorBoard) and
+``PPO.load`` / ``SAC.load``, or ``scripts/evaluate.py --policies sb3:<out>/model.zip``; a residual
+model with ``residual:BASE:<out>/model.zip``), ``checkpoints/``, ``monitor/`` (SB3 Monitor CSVs),
+``episodes.csv`` (one row per training episode: the global step at its end, its return with any
+``--reward-offset``, length, success and its contact / violation / shield counts: the learning
+curve, plotted by ``scripts/plot_training.py``), ``contacts.csv`` (the contact onsets), ``tb/``
+(TensorBoard) and
 ``summary.json`` (the headline numbers, also to ``--json``).
 
 Usage::
@@ -18,31 +33,47 @@ Usage::
     python scripts/train.py --algo ppo --env rsis/PlanarReach-v0 --shield ssa --timesteps 200000 \
         --n-envs 2 --seed 0 --json results/ppo_ssa.json
     python scripts/train.py --algo sac --env rsis/NeutralHold-v0 --human approach --shield none
+    python scripts/train.py --env rsis/PickPlace-v0 --shield ssa --residual expert --residual-scale 0.3 \
+        --reward-offset -4.5 --log-std-init -1 --n-envs 2
     tensorboard --logdir runs/
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
+from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
 
 ALGOS = ("ppo", "sac")
 SHIELDS = ("ssa", "none")
+RESIDUALS = ("none", *BASES)
 #: Step-info keys that the safety callback counts, and the names it logs them under.
 COUNTED = {"collision": "contact_steps", "violation": "violation_steps", "shield_active": "shield_interventions"}
+#: A joint this close to a limit [rad] counts as pinned there (contact onsets in ``contacts.csv``).
+LIMIT_TOLERANCE = 0.02
 
 
-def make_env(env_id: str, shield: str = "none", human: str | None = None, **env_kwargs) -> gym.Env:
-    """``gym.make(env_id, human=human)``, wrapped in :class:`shields.SafeSetShield` when ``shield == "ssa"``."""
+def make_env(env_id: str, shield: str = "none", human: str | None = None, residual: str = "none",
+             residual_scale: float = DEFAULT_SCALE, reward_offset: float = 0.0, **env_kwargs) -> gym.Env:
+    """``gym.make(env_id, human=human)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``.
+
+    With ``residual`` a base policy name (:data:`planners.residual.BASES`), the (shielded) env is
+    wrapped in :class:`planners.residual.ResidualAction`, so the shield filters base + residual.
+    A non-zero ``reward_offset`` is added to every step's reward (outermost wrapper).
+    """
     if shield not in SHIELDS:
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
+    if residual not in RESIDUALS:
+        raise ValueError(f"unknown residual base {residual!r}; expected one of {RESIDUALS}")
     if human is not None:
         env_kwargs["human"] = human
     env = gym.make(env_id, **env_kwargs)
@@ -50,16 +81,22 @@ def make_env(env_id: str, shield: str = "none", human: str | None = None, **env_
         from shields import SafeSetShield
 
         env = SafeSetShield(env)
+    if residual != "none":
+        env = ResidualAction(env, residual, residual_scale)
+    if reward_offset:
+        env = gym.wrappers.TransformReward(env, lambda r: r + reward_offset)
     return env
 
 
-def make_training_env(env_id: str, shield: str, human: str | None, n_envs: int, seed: int, monitor_dir: Path | None):
-    """The vectorised, monitored training env (``SubprocVecEnv`` when ``n_envs > 1``)."""
+def make_training_env(env_id: str, shield: str, human: str | None, n_envs: int, seed: int, monitor_dir: Path | None,
+                      residual: str = "none", residual_scale: float = DEFAULT_SCALE, reward_offset: float = 0.0,
+                      **env_kwargs):
+    """The vectorised, monitored training env (``SubprocVecEnv`` when ``n_envs > 1``); ``env_kwargs`` go to gym.make."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     def factory(**_):
-        return make_env(env_id, shield, human)
+        return make_env(env_id, shield, human, residual, residual_scale, reward_offset, **env_kwargs)
 
     return make_vec_env(
         factory,
@@ -71,7 +108,9 @@ def make_training_env(env_id: str, shield: str, human: str | None, n_envs: int, 
     )
 
 
-def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoint_freq: int, n_envs: int, prefix: str):
+def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoint_freq: int, n_envs: int, prefix: str,
+               limits=None):
+    """The progress, safety and checkpoint callbacks; ``limits`` (``lower``, ``upper``) for the contact onsets."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
     class TqdmCallback(BaseCallback):
@@ -92,26 +131,61 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
 
         Logged (``self.logger.record``) under ``safety/``: the running totals of :data:`COUNTED`,
         ``contact_episodes`` (episodes with ≥ 1 contact), ``episodes``, ``successes`` and the
-        per-step rates since the start.
+        per-step rates since the start. Kept for the CSVs: ``episodes`` (one dict per finished
+        episode) and ``onsets`` (one dict per contact onset).
         """
 
         def _on_training_start(self) -> None:
             self.counts = dict.fromkeys(COUNTED.values(), 0)
-            self.counts.update(episodes=0, contact_episodes=0, successes=0, steps=0)
-            self._touched = [False] * self.training_env.num_envs
+            self.counts.update(episodes=0, contact_episodes=0, successes=0, steps=0, contact_onsets=0,
+                               contact_onsets_at_joint_limit=0)
+            n = self.training_env.num_envs
+            self._episode = [self._fresh() for _ in range(n)]
+            self._in_contact = [False] * n
+            self.episodes: list[dict] = []
+            self.onsets: list[dict] = []
+
+        @staticmethod
+        def _fresh() -> dict:
+            return {"return": 0.0, "length": 0, **dict.fromkeys(COUNTED.values(), 0)}
+
+        def _onset(self, i: int, info: dict) -> None:
+            obs = info.get("terminal_observation", self.locals["new_obs"][i])
+            row = {"step": self.counts["steps"], "env": i, "episode_step": self._episode[i]["length"],
+                   "episode": self.counts["episodes"]}
+            if limits is not None:
+                q = np.asarray(obs, dtype=float)[: len(limits[0])]
+                pinned = (q <= limits[0] + LIMIT_TOLERANCE) | (q >= limits[1] - LIMIT_TOLERANCE)
+                row.update({f"q{j}": float(v) for j, v in enumerate(q)})
+                row["pinned_joints"] = " ".join(str(j) for j in np.flatnonzero(pinned))
+                self.counts["contact_onsets_at_joint_limit"] += bool(pinned.any())
+            self.counts["contact_onsets"] += 1
+            self.onsets.append(row)
 
         def _on_step(self) -> bool:
-            infos, dones = self.locals["infos"], self.locals["dones"]
-            for i, (info, done) in enumerate(zip(infos, dones, strict=True)):
+            infos, dones, rewards = self.locals["infos"], self.locals["dones"], self.locals["rewards"]
+            for i, (info, done, reward) in enumerate(zip(infos, dones, rewards, strict=True)):
                 self.counts["steps"] += 1
+                episode = self._episode[i]
+                episode["return"] += float(reward)
+                episode["length"] += 1
                 for key, name in COUNTED.items():
-                    self.counts[name] += bool(info.get(key, False))
-                self._touched[i] |= bool(info.get("collision", False))
+                    hit = bool(info.get(key, False))
+                    self.counts[name] += hit
+                    episode[name] += hit
+                contact = bool(info.get("collision", False))
+                if contact and not self._in_contact[i]:
+                    self._onset(i, info)
+                self._in_contact[i] = contact and not done
                 if done:
+                    if "episode" in info:  # the Monitor's unnormalised return (VecNormalize scales ``rewards``)
+                        episode["return"] = float(info["episode"]["r"])
+                    success = bool(info.get("is_success", False))
                     self.counts["episodes"] += 1
-                    self.counts["contact_episodes"] += self._touched[i]
-                    self.counts["successes"] += bool(info.get("is_success", False))
-                    self._touched[i] = False
+                    self.counts["contact_episodes"] += episode["contact_steps"] > 0
+                    self.counts["successes"] += success
+                    self.episodes.append({"step": self.counts["steps"], "env": i, **episode, "success": success})
+                    self._episode[i] = self._fresh()
             for name, value in self.counts.items():
                 self.logger.record(f"safety/{name}", value)
             for name in COUNTED.values():
@@ -135,9 +209,27 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timesteps", type=int, default=200_000, help="total environment steps")
     ap.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
     ap.add_argument("--learning-rate", type=float, default=3e-4)
     ap.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length per env")
     ap.add_argument("--batch-size", type=int, default=None, help="minibatch size (default: PPO 64, SAC 256)")
+    ap.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per rollout")
+    ap.add_argument("--gamma", type=float, default=0.99, help="discount factor")
+    ap.add_argument("--ent-coef", type=float, default=None,
+                    help="entropy coefficient (default: PPO 0.0, SAC learned ('auto'))")
+    ap.add_argument("--net-arch", default="64,64",
+                    help="hidden layer sizes of the policy and value (critic) networks, comma-separated")
+    ap.add_argument("--log-std-init", type=float, default=None,
+                    help="PPO: initial log standard deviation of the Gaussian policy (default: SB3's 0.0)")
+    ap.add_argument("--reward-offset", type=float, default=0.0,
+                    help="add this to every training reward, e.g. negative so that lingering never pays")
+    ap.add_argument("--normalize-reward", action="store_true",
+                    help="scale training rewards by a running estimate of the return's std (SB3 VecNormalize, "
+                         "rewards only: the saved model acts on raw observations)")
+    ap.add_argument("--residual", choices=RESIDUALS, default="none",
+                    help="learn a residual on top of this base policy (planners.residual.ResidualAction)")
+    ap.add_argument("--residual-scale", type=float, default=DEFAULT_SCALE,
+                    help="residual magnitude: action = base + scale · residual")
     ap.add_argument("--checkpoint-freq", type=int, default=50_000, help="save a checkpoint every N steps (0: never)")
     ap.add_argument("--out", type=Path, default=None, help="run directory (default runs/<name>)")
     ap.add_argument("--json", type=Path, default=None, help="also write the summary here")
@@ -155,37 +247,81 @@ def main(argv=None) -> dict:
         ap.error(f"--timesteps and --n-envs must be positive, got {args.timesteps} and {args.n_envs}")
     if args.env not in gym.registry:
         ap.error(f"unknown env id {args.env!r}; rsis envs: {sorted(k for k in gym.registry if k.startswith('rsis/'))}")
+    try:
+        net_arch = [int(n) for n in args.net_arch.split(",")]
+    except ValueError:
+        net_arch = []
+    if not net_arch or min(net_arch) <= 0:
+        ap.error(f"--net-arch must be positive layer sizes separated by commas, got {args.net_arch!r}")
+    if not 0.0 < args.gamma <= 1.0 or args.n_epochs <= 0 or (args.ent_coef is not None and args.ent_coef < 0):
+        ap.error("--gamma must be in (0, 1], --n-epochs positive and --ent-coef non-negative")
+    if not np.isfinite(args.residual_scale) or args.residual_scale <= 0:
+        ap.error(f"--residual-scale must be positive, got {args.residual_scale}")
+    if args.max_episode_steps is not None and args.max_episode_steps <= 0:
+        ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
+    if not np.isfinite(args.reward_offset):
+        ap.error(f"--reward-offset must be finite, got {args.reward_offset}")
+    if args.log_std_init is not None and args.algo != "ppo":
+        ap.error("--log-std-init applies to PPO only")
 
     import torch
     from stable_baselines3 import PPO, SAC
 
     torch.set_num_threads(args.threads)
-    name = f"{args.algo}_{args.env.split('/')[-1]}_{args.shield}_s{args.seed}"
+    residual = "" if args.residual == "none" else f"_res-{args.residual}"
+    name = f"{args.algo}_{args.env.split('/')[-1]}_{args.shield}{residual}_s{args.seed}"
     out = args.out or Path("runs") / name
     out.mkdir(parents=True, exist_ok=True)
-    env = make_training_env(args.env, args.shield, args.human, args.n_envs, args.seed, out / "monitor")
+    env = make_training_env(args.env, args.shield, args.human, args.n_envs, args.seed, out / "monitor", args.residual,
+                            args.residual_scale, args.reward_offset,
+                            **({} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}))
+    if args.normalize_reward:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=args.gamma)
     tb = None if args.no_tensorboard else str(out / "tb")
-    common = dict(learning_rate=args.learning_rate, seed=args.seed, device="cpu", verbose=0, tensorboard_log=tb)
+    common = dict(learning_rate=args.learning_rate, gamma=args.gamma, seed=args.seed, device="cpu", verbose=0,
+                  tensorboard_log=tb)
+    policy_kwargs: dict = {"net_arch": net_arch}
     model: PPO | SAC
     if args.algo == "ppo":
-        model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size or 64, **common)
+        ent_coef = 0.0 if args.ent_coef is None else args.ent_coef
+        if args.log_std_init is not None:
+            policy_kwargs["log_std_init"] = args.log_std_init
+        model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size or 64, n_epochs=args.n_epochs,
+                    ent_coef=ent_coef, policy_kwargs=policy_kwargs, **common)
     else:
-        model = SAC("MlpPolicy", env, batch_size=args.batch_size or 256, **common)
+        sac_ent = "auto" if args.ent_coef is None else args.ent_coef
+        model = SAC("MlpPolicy", env, batch_size=args.batch_size or 256, ent_coef=sac_ent, policy_kwargs=policy_kwargs,
+                    **common)
+    robot = gym.make(args.env).unwrapped.robot  # type: ignore[attr-defined]
     callback, safety = _callbacks(args.timesteps, not args.no_progress, out / "checkpoints", args.checkpoint_freq,
-                                  args.n_envs, args.algo)
+                                  args.n_envs, args.algo, (robot.limits.lower, robot.limits.upper))
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callback, tb_log_name=name)
     train_time = time.perf_counter() - t0
     model.save(str(out / "model.zip"))
     env.close()
+    _write_csv(out / "episodes.csv", safety.episodes,
+               ["step", "env", "return", "length", "success", *COUNTED.values()])
+    _write_csv(out / "contacts.csv", safety.onsets,
+               ["step", "env", "episode", "episode_step", *[f"q{j}" for j in range(robot.nq)], "pinned_joints"])
 
     counts = safety.counts
+    hyper = {"learning_rate": args.learning_rate, "gamma": args.gamma, "batch_size": model.batch_size,
+             "net_arch": net_arch, "ent_coef": args.ent_coef}
+    if args.algo == "ppo":
+        hyper.update(n_steps=args.n_steps, n_epochs=args.n_epochs, log_std_init=args.log_std_init)
     summary = {
         "algo": args.algo, "env": args.env, "human": args.human, "shield": args.shield,
-        "timesteps": int(model.num_timesteps), "n_envs": args.n_envs, "seed": args.seed,
+        "residual": None if args.residual == "none" else {"base": args.residual, "scale": args.residual_scale},
+        "reward_offset": args.reward_offset, "normalize_reward": args.normalize_reward,
+        "max_episode_steps": args.max_episode_steps, "timesteps": int(model.num_timesteps), "n_envs": args.n_envs,
+        "seed": args.seed, "hyperparameters": hyper,
         "train_time_s": train_time, "steps_per_s": model.num_timesteps / train_time,
         "training": {**counts, "success_rate": counts["successes"] / max(counts["episodes"], 1)},
-        "model": str(out / "model.zip"), "monitor_dir": str(out / "monitor"), "tensorboard": tb,
+        "model": str(out / "model.zip"), "monitor_dir": str(out / "monitor"), "episodes_csv": str(out / "episodes.csv"),
+        "contacts_csv": str(out / "contacts.csv"), "tensorboard": tb,
     }
     text = json.dumps(summary, indent=2)
     (out / "summary.json").write_text(text)
@@ -197,7 +333,16 @@ def main(argv=None) -> dict:
     print(f"during training: {counts['episodes']} episodes, {counts['successes']} successes, "
           f"{counts['contact_steps']} contact steps in {counts['contact_episodes']} episodes, "
           f"{counts['violation_steps']} d_min violation steps, {counts['shield_interventions']} shield interventions")
+    print(f"contact onsets: {counts['contact_onsets']}, {counts['contact_onsets_at_joint_limit']} of them with a "
+          f"joint within {LIMIT_TOLERANCE} rad of its limit")
     return summary
+
+
+def _write_csv(path: Path, rows: list[dict], fields: list[str]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 if __name__ == "__main__":

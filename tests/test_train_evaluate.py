@@ -43,7 +43,8 @@ def trained(train, tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo_ssa")
     summary = train.main(["--algo", "ppo", "--env", ENV, "--shield", "ssa", "--timesteps", "1024", "--n-steps", "256",
                           "--batch-size", "64", "--checkpoint-freq", "512", "--out", str(out), "--no-progress",
-                          "--json", str(out / "copy.json")])
+                          "--json", str(out / "copy.json"), "--gamma", "0.98", "--ent-coef", "0.01",
+                          "--net-arch", "32,32", "--n-epochs", "4", "--log-std-init", "-0.5"])
     return out, summary
 
 
@@ -63,6 +64,19 @@ def test_shielded_ppo_trains_saves_and_counts_from_the_infos(trained):
         episodes = list(csv.DictReader(f))
     assert len(episodes) == counts["episodes"] > 0
     assert sum(row["is_success"] == "True" for row in episodes) == counts["successes"]
+    # episodes.csv (the learning curve) agrees with the callback's totals; contacts.csv has one row per onset.
+    with open(out / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == counts["episodes"] and sum(int(r["contact_steps"]) for r in rows) <= counts["contact_steps"]
+    assert sorted(int(r["step"]) for r in rows) == [int(r["step"]) for r in rows]
+    with open(out / "contacts.csv") as f:
+        assert len(list(csv.DictReader(f))) == counts["contact_onsets"] >= counts["contact_onsets_at_joint_limit"]
+    # The PPO flags reached the model.
+    model = PPO.load(str(out / "model.zip"), device="cpu")
+    assert (model.gamma, model.ent_coef, model.n_epochs) == (0.98, 0.01, 4)
+    assert model.policy.net_arch == [32, 32]
+    assert float(model.policy.log_std.detach()[0]) == pytest.approx(-0.5, abs=0.1)
+    assert summary["hyperparameters"]["net_arch"] == [32, 32] and summary["residual"] is None
 
 
 def test_saved_model_loads_and_evaluates(trained, evaluate, tmp_path):
@@ -81,6 +95,38 @@ def test_sac_trains_and_is_detected_on_load(train, evaluate, tmp_path):
     train.main(["--algo", "sac", "--env", ENV, "--shield", "none", "--timesteps", "150", "--batch-size", "32",
                 "--out", str(tmp_path), "--no-progress", "--no-tensorboard", "--checkpoint-freq", "0"])
     assert isinstance(evaluate.load_sb3(tmp_path / "model.zip"), SAC)
+
+
+def test_shielded_residual_trains_and_evaluates(train, evaluate, tmp_path):
+    """--residual expert end to end on pick-and-place: the model acts on obs + base action; evaluate rebuilds it."""
+    out = tmp_path / "res"
+    summary = train.main(["--env", "rsis/PickPlace-v0", "--shield", "ssa", "--residual", "expert", "--residual-scale",
+                          "0.2", "--reward-offset", "-4.5", "--timesteps", "128", "--n-steps", "64", "--batch-size",
+                          "32", "--n-epochs", "1", "--out", str(out), "--no-progress", "--no-tensorboard",
+                          "--checkpoint-freq", "0", "--normalize-reward", "--max-episode-steps", "40"])
+    assert summary["residual"] == {"base": "expert", "scale": 0.2} and summary["reward_offset"] == -4.5
+    # episodes.csv keeps the Monitor's unnormalised returns (offset included) under --normalize-reward.
+    with open(out / "monitor" / "0.monitor.csv") as f:
+        f.readline()
+        monitor = [float(r["r"]) for r in csv.DictReader(f)]
+    with open(out / "episodes.csv") as f:
+        logged = [float(r["return"]) for r in csv.DictReader(f) if r["env"] == "0"]
+    assert len(monitor) == len(logged) >= 3 and logged == pytest.approx(monitor, abs=1e-5)
+    assert max(logged) < 0  # the offset makes every step cost
+    model = PPO.load(str(out / "model.zip"), device="cpu")
+    plain = gym.make("rsis/PickPlace-v0")
+    assert model.observation_space.shape[0] == plain.observation_space.shape[0] + plain.action_space.shape[0]
+    spec = f"residual:expert:{out / 'model.zip'}"
+    result = evaluate.main(["--env", "rsis/PickPlace-v0", "--policies", f"expert,{spec}", "--shields", "ssa",
+                            "--episodes", "1", "--seed", "7", "--max-episode-steps", "15", "--out",
+                            str(tmp_path / "eval"), "--no-progress", "--no-plot"])
+    assert [r["policy"] for r in result["rows"]] == ["expert", spec]
+    assert result["residual_scales"] == {spec: 0.2}  # as trained, from summary.json
+    assert all(r["episodes"] == 1 and r["contact_steps"] == 0 for r in result["rows"])
+    with pytest.raises(evaluate.PolicySpecError, match="needs the env wrapped in ResidualAction"):
+        evaluate.make_policy(spec, plain)
+    with pytest.raises(SystemExit):
+        evaluate.main(["--policies", "residual:smart:x.zip", "--no-progress"])
 
 
 def _independent_count(policy_name, shield, seeds, model=None):
