@@ -36,6 +36,10 @@ Usage::
     python scripts/train.py --env rsis/PickPlace-v0 --shield ssa --residual expert --residual-scale 0.3 \
         --reward-offset -4.5 --log-std-init -1 --n-envs 2
     tensorboard --logdir runs/
+
+With ``--ray [ADDRESS]`` the rollouts are collected by Ray actors (one env each,
+:class:`rsis_gym.ray_vec_env.RayVecEnv`) on a local Ray or the cluster at ``ADDRESS``; the
+transitions, and so the learned weights, equal a local run's for the same seed (tested).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -90,10 +95,21 @@ def make_env(env_id: str, shield: str = "none", human: str | None = None, residu
 
 def make_training_env(env_id: str, shield: str, human: str | None, n_envs: int, seed: int, monitor_dir: Path | None,
                       residual: str = "none", residual_scale: float = DEFAULT_SCALE, reward_offset: float = 0.0,
-                      **env_kwargs):
-    """The vectorised, monitored training env (``SubprocVecEnv`` when ``n_envs > 1``); ``env_kwargs`` go to gym.make."""
+                      ray: bool = False, **env_kwargs):
+    """The vectorised, monitored training env; ``env_kwargs`` go to gym.make.
+
+    ``SubprocVecEnv`` when ``n_envs > 1``, :class:`rsis_gym.ray_vec_env.RayVecEnv` (one Ray actor
+    per env, on whatever Ray is connected) when ``ray``.
+    """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if ray:
+        from rsis_gym.ray_vec_env import RayVecEnv
+
+        vec_env_cls: type = RayVecEnv
+    else:
+        vec_env_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
 
     def factory(**_):
         return make_env(env_id, shield, human, residual, residual_scale, reward_offset, **env_kwargs)
@@ -104,7 +120,7 @@ def make_training_env(env_id: str, shield: str, human: str | None, n_envs: int, 
         seed=seed,
         monitor_dir=None if monitor_dir is None else str(monitor_dir),
         monitor_kwargs={"info_keywords": ("is_success",)},
-        vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
+        vec_env_cls=vec_env_cls,
     )
 
 
@@ -208,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--shield", choices=SHIELDS, default="ssa", help="wrap the env in SafeSetShield or not")
     ap.add_argument("--timesteps", type=int, default=200_000, help="total environment steps")
     ap.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
+    ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                    help="collect rollouts on Ray actors (rsis_gym.ray_vec_env.RayVecEnv): a local Ray, or the "
+                         "cluster at ADDRESS ('auto', 'HEAD:6379'); needs pip install 'rsis-gym[ray]'")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
     ap.add_argument("--learning-rate", type=float, default=3e-4)
@@ -272,8 +291,16 @@ def main(argv=None) -> dict:
     name = f"{args.algo}_{args.env.split('/')[-1]}_{args.shield}{residual}_s{args.seed}"
     out = args.out or Path("runs") / name
     out.mkdir(parents=True, exist_ok=True)
+    if args.ray is not None:
+        try:
+            import ray
+        except ImportError:
+            raise SystemExit("--ray needs Ray, an optional extra: pip install 'rsis-gym[ray]'") from None
+        if __name__ != "__main__":  # loaded by path (tests): ship this module's env factory by value
+            ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+        ray.init(address=None if args.ray == "local" else args.ray, log_to_driver=False)
     env = make_training_env(args.env, args.shield, args.human, args.n_envs, args.seed, out / "monitor", args.residual,
-                            args.residual_scale, args.reward_offset,
+                            args.residual_scale, args.reward_offset, args.ray is not None,
                             **({} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}))
     if args.normalize_reward:
         from stable_baselines3.common.vec_env import VecNormalize
@@ -302,6 +329,8 @@ def main(argv=None) -> dict:
     train_time = time.perf_counter() - t0
     model.save(str(out / "model.zip"))
     env.close()
+    if args.ray is not None:
+        ray.shutdown()
     _write_csv(out / "episodes.csv", safety.episodes,
                ["step", "env", "return", "length", "success", *COUNTED.values()])
     _write_csv(out / "contacts.csv", safety.onsets,
