@@ -11,7 +11,9 @@ with OSQP), :mod:`~planners.baselines` (SQP and IPOPT on the same problem),
 from planners.baselines import IPOPT, SLSQP
 from planners.cfs import CFS, CFSOptions
 from planners.problem import (
+    CapsuleAbovePlane,
     CapsuleSphereCollision,
+    FrameCone,
     FrameHalfspace,
     HumanPrediction,
     InfeasibleStartError,
@@ -32,7 +34,9 @@ from planners.tracking import Plan, TrajectoryTracker
 __all__ = [
     "CFS",
     "CFSOptions",
+    "CapsuleAbovePlane",
     "CapsuleSphereCollision",
+    "FrameCone",
     "FrameHalfspace",
     "HumanPrediction",
     "IPOPT",

@@ -83,8 +83,7 @@ class _Workspace:
 
     def __init__(self, problem: TrajectoryProblem, options: CFSOptions):
         N = problem.size
-        P = sp.triu(problem.quadratic_cost().P, format="csc")
-        P.sort_indices()
+        P = problem.quadratic_cost_upper
         V = problem.linear_constraints().A.tocoo()
         h, m, n = problem.horizon, problem.rows_per_step, problem.n
         # Non-convex rows: row (q−1)·m + i depends on the block of step q (q = 1…h).
@@ -99,7 +98,7 @@ class _Workspace:
         tag.sort_indices()
         self._order = tag.data.astype(np.int64) - 1  # CSC slot → COO entry
         self._n_fixed_rows = V.shape[0] + N
-        self.signature = (N, n_rows, P.indptr.tobytes(), P.indices.tobytes(), h, m, n)
+        self.signature = problem.structure
         self._values = np.concatenate([self._constant, np.zeros(h * m * n)])
         A = sp.csc_matrix((self._values[self._order], tag.indices, tag.indptr), shape=(n_rows, N))
         self.l = np.full(n_rows, -_INF)
@@ -124,10 +123,8 @@ class _Workspace:
         """Switch to another problem of the same structure (new cost, bounds)."""
         if problem is self.problem:
             return
-        P = sp.triu(problem.quadratic_cost().P, format="csc")
-        P.sort_indices()
         self._fill_bounds(problem)
-        self.qp.update(Px=P.data, q=problem.quadratic_cost().q)
+        self.qp.update(Px=problem.quadratic_cost_upper.data, q=problem.quadratic_cost().q)
         self.problem = problem
 
     def set_convex_feasible_set(self, x: np.ndarray, lin: Linearization) -> None:
@@ -172,15 +169,9 @@ class CFS:
 
     def _workspace_for(self, problem: TrajectoryProblem) -> _Workspace:
         ws = self._workspace
-        if ws is not None:
-            P = sp.triu(problem.quadratic_cost().P, format="csc")
-            P.sort_indices()
-            n_rows = problem.linear_constraints().A.shape[0] + problem.size + problem.n_nonconvex
-            sig = (problem.size, n_rows, P.indptr.tobytes(), P.indices.tobytes(), problem.horizon,
-                   problem.rows_per_step, problem.n)
-            if sig == ws.signature:
-                ws.load(problem)
-                return ws
+        if ws is not None and problem.structure == ws.signature:
+            ws.load(problem)
+            return ws
         self._workspace = _Workspace(problem, self.options)
         return self._workspace
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -34,6 +35,10 @@ import scipy.sparse as sp
 from rsis_gym.geometry import segment_point
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import HumanBounds, HumanEstimate, Payload
+
+# Cyclic index shifts for cross products: (u × v) = u[_NEXT] v[_PREV] − u[_PREV] v[_NEXT].
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
 
 # --------------------------------------------------------------------------------------------
 # Exceptions
@@ -181,8 +186,9 @@ class HumanPrediction:
         ts: float,
         bounds: HumanBounds | None = None,
         parts: Sequence[str] | None = None,
+        duration: float | None = None,
     ) -> HumanPrediction:
-        """Constant-velocity prediction ``p^q = p + q t_s ṗ`` (Section VII-B, "constant speed").
+        """Constant-velocity prediction ``p^q = p + min(q t_s, T_v) ṗ`` (Section VII-B, "constant speed").
 
         Args:
             human: the current estimate (positions, velocities, radii, uncertainty).
@@ -190,6 +196,8 @@ class HumanPrediction:
             ts: sampling time ``t_s`` [s].
             bounds: if given, predictions are clipped to the human workspace box.
             parts: names of the parts to keep (default all).
+            duration: ``T_v`` [s], how long the parts keep their velocity before they stop (a hand
+                reaches somewhere and stays); ``None`` = the whole horizon (the paper's model).
 
         Returns:
             The prediction; radii include the estimate's uncertainty.
@@ -203,6 +211,10 @@ class HumanPrediction:
             if not np.isfinite(arr).all():
                 raise ProblemError(f"human {name} must be finite, got {arr.tolist()}")
         steps = np.arange(h + 1)[:, None, None] * ts
+        if duration is not None:
+            if not np.isfinite(duration) or duration < 0:
+                raise ProblemError(f"duration must be a time ≥ 0 in seconds or None, got {duration!r}")
+            steps = np.minimum(steps, float(duration))
         traj = pos[None] + steps * vel[None]
         if bounds is not None:
             traj = np.clip(traj, bounds.workspace_low, bounds.workspace_high)
@@ -240,7 +252,7 @@ class StateConstraint(Protocol):
 
 
 class CapsuleSphereCollision:
-    """Robot capsules vs predicted human spheres: ``‖c_k(θ^q) − p^q_i‖ − r_k − r_i − d_min − margin ≥ 0``.
+    """Robot capsules vs predicted human spheres (eq. 22c): ``‖c_k(θ^q) − p^q_i‖ − r_k − r_i − clearance ≥ 0``.
 
     ``c_k`` is the point of capsule ``k``'s axis closest to the sphere centre ``p^q_i`` (the paper
     computes the distance "with respect to the centerlines of the capsules", Section VII-B). Its
@@ -251,17 +263,17 @@ class CapsuleSphereCollision:
     Args:
         robot: robot model (its Pinocchio data is used; do not share one model between threads).
         prediction: the predicted human spheres, horizon ``h``.
-        clearance: ``d_min + margin`` in [m].
+        clearance: ``d_min + margin`` in [m]: a scalar, per step and part ``(h, n_parts)``, or per
+            step, capsule and part ``(h, len(capsules), n_parts)`` (steps ``1…h``).
         capsules: capsule indices to check (default: every capsule some joint moves, plus the
             payload if given).
         payload: carried workpiece capsule (appended after the link capsules), or ``None``.
     """
 
-    def __init__(self, robot: RobotModel, prediction: HumanPrediction, clearance: float,
+    def __init__(self, robot: RobotModel, prediction: HumanPrediction, clearance: float | np.ndarray,
                  capsules: Sequence[int] | None = None, payload: Payload | None = None):
         self.robot = robot
         self.prediction = prediction
-        self.clearance = float(clearance)
         self.payload = payload
         n_caps = robot.n_capsules + (payload is not None)
         if capsules is None:
@@ -273,9 +285,24 @@ class CapsuleSphereCollision:
         self.capsules = caps
         n_parts = prediction.position.shape[1]
         self.rows = caps.size * n_parts
+        shape = (prediction.horizon, caps.size, n_parts)
+        clr = _as_float_array(clearance, "clearance")
+        if clr.ndim == 2:  # (h, n_parts): the same for every capsule
+            clr = clr[:, None, :]
+        try:
+            clr = np.broadcast_to(clr, shape)
+        except ValueError:
+            raise ProblemError(
+                f"clearance must be a scalar or have shape (h, n_parts) = ({shape[0]}, {n_parts}) or "
+                f"(h, n_capsules, n_parts) = {shape}, got shape {np.shape(clearance)}"
+            ) from None
+        if not (np.isfinite(clr).all() and (clr >= 0).all()):
+            raise ProblemError("clearance must be finite and ≥ 0 [m]")
+        #: ``(h, n_capsules, n_parts)`` clearance of steps ``1…h`` [m].
+        self.clearance = clr
         self._zero = np.zeros(robot.nq)
-        # (K, P) capsule index of each row, for the point Jacobians.
-        self._row_capsule = np.repeat(caps[:, None], n_parts, axis=1)
+        kin = robot.kinematics(robot.neutral, self._zero, payload)
+        self._row_support = np.repeat(kin.support[caps], n_parts, axis=0)  # (K·P, n): dofs moving each row
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(h, K·P)`` [m] and gradients ``(h, K·P, n)`` at steps 1…h."""
@@ -287,15 +314,19 @@ class CapsuleSphereCollision:
         rad = kins[0].capsules.radius[caps]
         p = self.prediction.position[1 : h + 1]  # (h, P, 3)
         sp_ = segment_point(a[:, :, None], b[:, :, None], p[:, None])  # (h, K, P)
-        values = sp_.distance - rad[None, :, None] - self.prediction.radius[None, None, :] - self.clearance
+        values = sp_.distance - rad[None, :, None] - self.prediction.radius[None, None, :] - self.clearance[:h]
         diff = sp_.closest - p[:, None]
         dist = np.maximum(sp_.distance, 1e-12)[..., None]
         normal = diff / dist  # (h, K, P, 3); zero if the centre lies on the axis
-        grads = np.empty(values.shape + (theta.shape[1],))
-        for q, kin in enumerate(kins):
-            jac = kin.point_jacobian(self._row_capsule, sp_.closest[q])  # (K, P, 3, n)
-            grads[q] = np.einsum("kpx,kpxn->kpn", normal[q], jac)
-        return values.reshape(h, -1), grads.reshape(h, self.rows, -1)
+        # ∂d/∂θ = nᵀ J_c with J_c = J_lin − [c]× J_ang (world-origin twists, kin.jacobians), i.e.
+        # nᵀ J_lin + (c × n)ᵀ J_ang, masked to the capsule's chain — all steps in two products.
+        jac = np.stack([k.jacobians[:6] for k in kins])  # (h, 6, n)
+        c = sp_.closest
+        lever = c[..., _NEXT] * normal[..., _PREV] - c[..., _PREV] * normal[..., _NEXT]  # c × n
+        n_flat = normal.reshape(h, -1, 3)
+        grads = n_flat @ jac[:, :3] + lever.reshape(h, -1, 3) @ jac[:, 3:6]  # (h, K·P, n)
+        grads *= self._row_support[None]
+        return values.reshape(h, -1), grads
 
 
 class FrameHalfspace:
@@ -341,6 +372,106 @@ class FrameHalfspace:
         return values, grads
 
 
+class CapsuleAbovePlane:
+    """Capsules kept above a horizontal plane: ``z(end) − r_k − z_0 − clearance ≥ 0`` at both axis ends.
+
+    A capsule's lowest point over a horizontal plane is one of its axis ends, so two rows per
+    capsule (ends ``a``, ``b``) express "the whole capsule is above the plane"; the gradient of an
+    end's height is the z row of its point Jacobian. Used for the table the arm works on: the
+    shield models the humans only and may push the arm into the table while evading a hand, where
+    the links drag and stick; a plan that keeps the links above it lifts them out first.
+
+    Args:
+        robot: robot model.
+        capsules: capsule indices (link capsules; the payload, if any, is appended last).
+        height: plane height ``z_0`` [m].
+        clearance: per step and row ``(h, 2·len(capsules))`` or a scalar [m] (steps ``1…h``).
+        payload: carried workpiece capsule, or ``None``.
+    """
+
+    def __init__(self, robot: RobotModel, capsules: Sequence[int], height: float, clearance,
+                 payload: Payload | None = None):
+        self.robot, self.payload = robot, payload
+        self.capsules = np.asarray(capsules, dtype=int).reshape(-1)
+        n_caps = robot.n_capsules + (payload is not None)
+        if self.capsules.size == 0 or self.capsules.min() < 0 or self.capsules.max() >= n_caps:
+            raise ProblemError(f"capsules must be indices in [0, {n_caps - 1}], got {self.capsules.tolist()}")
+        self.rows = 2 * self.capsules.size
+        self.height = float(height)
+        self.clearance = np.asarray(clearance, dtype=float)
+        if not np.isfinite(self.clearance).all():
+            raise ProblemError("clearance must be finite")
+        self._zero = np.zeros(robot.nq)
+        kin = robot.kinematics(robot.neutral, self._zero, payload)
+        self._support = np.repeat(kin.support[self.capsules], 2, axis=0)  # rows: (a, b) per capsule
+
+    def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(h, 2K)`` [m] and gradients ``(h, 2K, n)`` at steps 1…h."""
+        h = theta.shape[0]
+        kins = [self.robot.kinematics(theta[q], self._zero, self.payload) for q in range(h)]
+        caps = self.capsules
+        ends = np.stack([np.stack((k.capsules.a[caps], k.capsules.b[caps]), axis=1) for k in kins])  # (h, K, 2, 3)
+        ends = ends.reshape(h, -1, 3)
+        radius = np.repeat(kins[0].capsules.radius[caps], 2)
+        clearance = np.broadcast_to(self.clearance, (h, self.rows)) if self.clearance.ndim < 2 else self.clearance[:h]
+        values = ends[..., 2] - radius[None] - self.height - clearance
+        jac = np.stack([k.jacobians[:6] for k in kins])  # (h, 6, n)
+        # z row of J_p = J_lin − [p]× J_ang:  J_lin,z + p_y J_ang,x − p_x J_ang,y
+        grads = (jac[:, None, 2] + ends[..., 1, None] * jac[:, None, 3] - ends[..., 0, None] * jac[:, None, 4])
+        grads = grads * self._support[None]
+        return values, grads
+
+
+class FrameCone:
+    """A frame kept inside an upward cone, ``g = r_0 + s (z − z_0) − ‖p_xy − c_xy‖ ≥ 0`` (a state constraint, eq. 17).
+
+    The cone has its apex circle of radius ``r_0`` at height ``z_0`` around the vertical axis
+    through ``c`` and widens by ``s`` metres per metre of height. A tool that must come down onto
+    an object (the workpiece, a box floor) and is kept in such a cone can only leave the object
+    upwards, never sideways through it. The horizontal distance is smoothed,
+    ``√(‖p_xy − c_xy‖² + ε²)``, so the gradient is defined on the axis.
+
+    Args:
+        robot: robot model.
+        frame: MJCF site or body name.
+        centre: a point on the cone's axis (3,) [m]; its height is ``z_0``.
+        radius: ``r_0`` [m] (> 0).
+        slope: ``s`` ≥ 0.
+    """
+
+    rows = 1
+    _EPS = 1e-3
+
+    def __init__(self, robot: RobotModel, frame: str, centre: Sequence[float], radius: float, slope: float = 0.5):
+        model = robot.pin_model
+        if not model.existFrame(frame):
+            raise ProblemError(f"unknown frame {frame!r}; expected one of {[f.name for f in model.frames]}")
+        c = _as_float_array(centre, "centre").reshape(-1)
+        if c.shape != (3,) or not np.isfinite(c).all():
+            raise ProblemError(f"centre must be a finite (3,) point, got {c}")
+        if not (np.isfinite(radius) and radius > 0 and np.isfinite(slope) and slope >= 0):
+            raise ProblemError(f"radius must be > 0 and slope ≥ 0, got radius={radius!r}, slope={slope!r}")
+        self._model = model
+        self._data = model.createData()
+        self._frame = model.getFrameId(frame)
+        self.centre, self.radius, self.slope = c, float(radius), float(slope)
+
+    def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(h, 1)`` [m] and gradients ``(h, 1, n)``."""
+        h = theta.shape[0]
+        values = np.empty((h, 1))
+        grads = np.empty((h, 1, theta.shape[1]))
+        m, d, f = self._model, self._data, self._frame
+        for q in range(h):
+            jac = pin.computeFrameJacobian(m, d, theta[q], f, pin.LOCAL_WORLD_ALIGNED)
+            p = d.oMf[f].translation
+            off = p[:2] - self.centre[:2]
+            rho = float(np.sqrt(off @ off + self._EPS**2))
+            values[q, 0] = self.radius + self.slope * (p[2] - self.centre[2]) - rho
+            grads[q, 0] = self.slope * jac[2] - (off / rho) @ jac[:2]
+        return values, grads
+
+
 # --------------------------------------------------------------------------------------------
 # The problem
 
@@ -360,6 +491,10 @@ class TrajectoryProblem:
         prediction: predicted human spheres (horizon ``h``) or ``None`` for no collision constraint.
         d_min: minimum distance [m] (eq. 8).
         margin: long-term margin added to ``d_min`` [m] (Section III-C).
+        clearance: collision clearance [m] of steps ``1…h`` per step and part ``(h, n_parts)`` or per
+            step, capsule and part ``(h, len(capsules), n_parts)`` (see :class:`CapsuleSphereCollision`);
+            replaces ``d_min + margin`` in eq. (22c) when given (e.g. a margin that depends on the
+            predicted human speed, or on what the short-term layer will enforce).
         w1: weight of ``‖θ − r‖²_S`` [1/rad²].
         w2: weight of ``‖θ‖²_R``, the squared finite-difference acceleration [s⁴/rad²].
         S: diagonal of ``S``, broadcastable to ``(h+1, n)``.
@@ -383,6 +518,7 @@ class TrajectoryProblem:
     prediction: HumanPrediction | None = None
     d_min: float = 0.05
     margin: float = 0.0
+    clearance: np.ndarray | float | None = None
     w1: float = 1.0
     w2: float = 1e-3
     S: np.ndarray | float = 1.0
@@ -468,9 +604,8 @@ class TrajectoryProblem:
             if not hasattr(c, "evaluate") or not hasattr(c, "rows"):
                 raise ProblemError(f"constraints must be StateConstraint objects, got {type(c).__name__}")
         if self.prediction is not None:
-            collision = CapsuleSphereCollision(
-                self.robot, self.prediction, self.d_min + self.margin, self.capsules, self.payload
-            )
+            clearance = self.d_min + self.margin if self.clearance is None else self.clearance
+            collision = CapsuleSphereCollision(self.robot, self.prediction, clearance, self.capsules, self.payload)
             extra = (collision, *extra)
         object.__setattr__(self, "_all_constraints", extra)
 
@@ -524,6 +659,30 @@ class TrajectoryProblem:
     def quadratic_cost(self) -> QuadraticCost:
         """``(P, q, c)`` with ``J(θ) = ½ θᵀPθ + qᵀθ + c``."""
         return self._cost
+
+    @cached_property
+    def quadratic_cost_upper(self) -> sp.csc_matrix:
+        """The upper triangle of ``P`` (CSC, sorted indices), as QP solvers such as OSQP take it (cached).
+
+        Masked straight from the CSC arrays (a fifth of ``scipy.sparse.triu``'s time, which goes
+        through COO); every new plan needs it once.
+        """
+        P = self._cost.P if self._cost.P.has_sorted_indices else self._cost.P.sorted_indices()
+        cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))
+        keep = P.indices <= cols
+        indptr = np.zeros(P.shape[1] + 1, dtype=P.indptr.dtype)
+        np.cumsum(np.bincount(cols[keep], minlength=P.shape[1]), out=indptr[1:])
+        return sp.csc_matrix((P.data[keep], P.indices[keep], indptr), shape=P.shape)
+
+    @cached_property
+    def structure(self) -> tuple:
+        """What fixes a QP's sparsity: sizes, horizon, rows per step and ``P``'s pattern (cached).
+
+        Two problems with equal structures can share one solver workspace (replanning).
+        """
+        P = self.quadratic_cost_upper
+        n_rows = self._linear.A.shape[0] + self.size + self.n_nonconvex
+        return (self.size, n_rows, P.indptr.tobytes(), P.indices.tobytes(), self.horizon, self.rows_per_step, self.n)
 
     def cost(self, x: np.ndarray) -> float:
         """``J(θ) = w1 ‖θ − r‖²_S + w2 ‖θ‖²_R`` (eq. 22a)."""

@@ -5,11 +5,29 @@ Two layers run at two rates:
 - *long term, efficiency oriented*: every ``replan_period`` (and whenever the task phase
   changes) CFS solves the trajectory problem (eq. 22) from the current state towards the phase's
   ending pose (:func:`planners.reference.pick_place_reference`) against a constant-velocity
-  prediction of the human, with an extra long-term ``margin`` on ``d_min``;
+  prediction of the human, with an extra long-term ``margin`` (Section III-C);
 - *every control step*: a tracking controller (:class:`planners.TrajectoryTracker`) turns the
   current plan into a joint-acceleration reference. Run the policy under
   :class:`shields.SafeSetShield`, which is the short-term, safety-oriented layer (SSA) that
   monitors that reference and modifies it when the human deviates from the prediction.
+
+Coordination of the layers (Section III-C: the long-term margin exists "so that the long term
+plan will not be revoked by the short term planner if the long term prediction of the human
+motion is correct"). Under a shield, the collision clearance of eq. (22c) is the distance the
+shield itself keeps from each hand given its predicted approach speed
+(:class:`planners.coordination.ShieldStandoff`, about 0.5 m for a hand at rest with the arm's
+defaults) plus ``margin``, instead of ``d_min + margin``: a plan that goes closer is revoked at
+every step, and the arm stays parked on the shield's boundary while the plan keeps pulling it in.
+Where a hand is already closer, the clearance ramps up from the current distance (the plan backs
+off over a few steps). Hands are predicted to keep their velocity for ``prediction_time`` and
+then stop. When the goal itself is inside a hand's standoff the plan waits as close to it as the
+clearance allows and goes in when the hand leaves. In DESCEND and LOWER the tool tip stays in a
+cone above the goal (:class:`planners.problem.FrameCone`), so a plan that backs off from a hand
+lifts the tool instead of sweeping it sideways through the workpiece or the box wall; a tip that
+the shield pushed out of the cone goes back to the hover point first. Plans stay in an elbow-up,
+forward-facing joint box (``joint_box``) and IK is seeded from the neutral pose turned towards the
+goal, so one escape over the arm's head does not leave the rest of the task planned in a flipped
+posture.
 
 Computation delay: with ``model_delay`` a new plan becomes active only once the simulated time
 since its request exceeds the measured solve time (the plan is time-stamped at the request, so the
@@ -31,11 +49,29 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from planners.cfs import CFS
-from planners.problem import HumanPrediction, PlannerError, PlanResult, ProblemError, TrajectoryProblem
-from planners.reference import PhaseReference, pick_place_reference
+from planners.coordination import ShieldStandoff
+from planners.problem import (
+    CapsuleAbovePlane,
+    FrameCone,
+    HumanPrediction,
+    PlannerError,
+    PlanResult,
+    ProblemError,
+    TrajectoryProblem,
+)
+from planners.reference import TOOL_FRAME, PhaseReference, pick_place_reference
 from planners.tracking import Plan, TrajectoryTracker
+from rsis_gym.geometry import segment_point
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import ControllerView
+
+#: Widening of the cone above a DESCEND / LOWER goal [m per m of height] (:meth:`RSISPolicy._goal`).
+_CONE_SLOPE = 0.5
+
+#: Default planning joint box per robot [rad]: base ±110°, shoulder −55…+100°, elbow up to +100°.
+PLANNING_BOX: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "lrmate200id7l": ((-1.9, -0.95, -np.inf, -np.inf, -np.inf, -np.inf), (1.9, 1.75, 1.75, np.inf, np.inf, np.inf)),
+}
 
 
 @dataclass(frozen=True)
@@ -49,8 +85,38 @@ class RSISOptions:
             ``inf`` disables the trigger.
         ts: planning sampling time ``t_s`` [s].
         speed: end-point speed for the reference duration [m/s] (Section VII-B).
+        fine_speed: the end-point speed in DESCEND and LOWER, the last centimetres onto an object
+            (the workpiece, the box floor) [m/s].
         max_horizon: largest planning horizon ``h``.
-        margin: long-term margin added to ``d_min`` [m] (Section III-C).
+        margin: long-term margin [m] (Section III-C), added to ``d_min`` and, with
+            ``shield_standoff``, to the distance the shield keeps.
+        shield_standoff: plan at least the distance the SSA shield in the env's wrapper chain keeps
+            from each hand (:class:`planners.coordination.ShieldStandoff`, given the hand's
+            predicted approach speed), so the shield does not revoke the plan when the prediction
+            is right; no effect without a shield.
+        approach_allowance: robot approach speed [m/s] the standoff leaves room for (the plan may
+            still be moving towards a hand when it reaches the standoff).
+        escape_speed: when a hand is already closer than the standoff, the clearance of step ``q``
+            is at most the current distance + ``q t_s`` × this [m/s] (the arm backs off over a few
+            steps instead of facing an infeasible first step).
+        prediction_time: the constant-velocity prediction keeps the hand's velocity this long and
+            then holds it still [s]; ``None`` for the whole horizon (the paper's model).
+        joint_box: planning joint limits ``(lower, upper)`` [rad], intersected with the robot's;
+            ``"default"`` → :data:`PLANNING_BOX` for the robot (if listed), ``None`` → the robot's
+            limits. The shield still uses the full range; the plans stay in the elbow-up,
+            facing-forward part of it, where the phase goals are (an arm that escaped a hand over
+            its own head would otherwise plan the rest of the task in that flipped posture).
+        infeasible: what to track when CFS finds no feasible trajectory: ``"hold"`` (come to rest
+            at the current pose until the next plan; the shield handles the hand) or ``"follow"``
+            (CFS's last iterate, which may still cross the predicted hand).
+        table_height: height of the table the arm works over [m]; the plans keep every link capsule
+            (not the payload) ``table_clearance`` above it (:class:`planners.problem.CapsuleAbovePlane`),
+            ramping up at ``escape_speed`` from links already lower (the shield, which models the
+            humans only, may push the arm into the table). ``None``: no table.
+        table_clearance: see ``table_height`` [m].
+        vertical_tolerance: in DESCEND and LOWER, the radius [m] at the goal of the cone above it
+            (widening by 0.5 m per metre of height) that the tool tip stays in, or, if it was
+            pushed out, re-approaches from above (:meth:`RSISPolicy._goal`).
         d_min: minimum distance [m]; ``None`` → ``env.unwrapped.d_min``.
         w1, w2: cost weights of eq. (22a).
         kp, kd: tracking gains [1/s², 1/s].
@@ -65,12 +131,22 @@ class RSISOptions:
         cfs: :class:`planners.cfs.CFSOptions` fields.
     """
 
-    replan_period: float = 0.2
+    replan_period: float = 0.1
     replan_deviation: float = 0.05
     ts: float = 0.1
-    speed: float = 0.25
+    speed: float = 0.75
+    fine_speed: float = 0.5
     max_horizon: int = 30
-    margin: float = 0.05
+    margin: float = 0.02
+    shield_standoff: bool = True
+    approach_allowance: float = 0.0
+    escape_speed: float = 0.5
+    prediction_time: float | None = 0.5
+    joint_box: tuple | str | None = "default"
+    infeasible: str = "hold"
+    table_height: float | None = 0.0
+    table_clearance: float = 0.01
+    vertical_tolerance: float = 0.03
     d_min: float | None = None
     w1: float = 1.0
     w2: float = 1e-3
@@ -83,7 +159,7 @@ class RSISOptions:
     cfs: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        for name in ("replan_period", "ts", "speed"):
+        for name in ("replan_period", "ts", "speed", "fine_speed"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ProblemError(f"{name} must be a positive finite number, got {value!r}")
@@ -91,8 +167,16 @@ class RSISOptions:
             raise ProblemError(f"max_horizon must be ≥ 2, got {self.max_horizon!r}")
         if not self.replan_deviation > 0:
             raise ProblemError(f"replan_deviation must be a positive distance in metres, got {self.replan_deviation!r}")
-        if not np.isfinite(self.margin) or self.margin < 0:
-            raise ProblemError(f"margin must be a distance ≥ 0 in metres, got {self.margin!r}")
+        for name in ("margin", "approach_allowance"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ProblemError(f"{name} must be a number ≥ 0, got {value!r}")
+        if not np.isfinite(self.escape_speed) or self.escape_speed <= 0:
+            raise ProblemError(f"escape_speed must be a positive speed in m/s, got {self.escape_speed!r}")
+        if self.infeasible not in ("hold", "follow"):
+            raise ProblemError(f"infeasible must be 'hold' or 'follow', got {self.infeasible!r}")
+        if self.prediction_time is not None and (not np.isfinite(self.prediction_time) or self.prediction_time < 0):
+            raise ProblemError(f"prediction_time must be a time ≥ 0 in seconds or None, got {self.prediction_time!r}")
         if self.predictor is not None and not all(
             callable(getattr(self.predictor, m, None)) for m in ("update_from_view", "predict")
         ):
@@ -104,7 +188,11 @@ class RSISOptions:
 
 @dataclass(frozen=True)
 class PlanRecord:
-    """One long-term plan: when it was requested and activated, and how the solve went."""
+    """One long-term plan: when it was requested and activated, and how the solve went.
+
+    ``solve_time`` is the whole long-term step (reference and IK, prediction, problem set-up and
+    CFS), the delay a plan waits for; ``cfs_time`` is CFS's own solve time.
+    """
 
     request_time: float
     active_time: float
@@ -116,6 +204,7 @@ class PlanRecord:
     iterations: int
     solve_time: float
     cost: float
+    cfs_time: float = 0.0
 
 
 @dataclass
@@ -124,7 +213,8 @@ class _Pending:
     wall_time: float
     phase: int
     future: Future | None = None
-    outcome: tuple[PlanResult | None, PhaseReference | None, HumanPrediction | None, str, float] | None = None
+    outcome: tuple[PlanResult | None, PhaseReference | None, HumanPrediction | None, str, float,
+                   np.ndarray | None] | None = None
 
 
 class RSISPolicy:
@@ -158,7 +248,10 @@ class RSISPolicy:
         self.env = base
         # The planner owns its own Pinocchio model: the shield uses the env's model concurrently.
         self.robot = RobotModel(core.robot.path)
+        self._set_planning_box(self.options.joint_box)
         self.d_min = float(base.d_min if self.options.d_min is None else self.options.d_min)
+        #: What the short-term layer enforces (``None``: no shield found, or ``shield_standoff`` off).
+        self.standoff = ShieldStandoff.from_env(env) if self.options.shield_standoff else None
         self.cfs = CFS(**self.options.cfs)
         self.tracker = TrajectoryTracker(self.options.kp, self.options.kd)
         self._delay = self.options.background if self.options.model_delay is None else bool(self.options.model_delay)
@@ -169,6 +262,34 @@ class RSISPolicy:
         self.reference: PhaseReference | None = None
         self._reset_state()
 
+    def _set_planning_box(self, box) -> None:
+        """The planning joint box ``(lower, upper)``: ``box`` (:attr:`RSISOptions.joint_box`) within the limits."""
+        self._full_limits = self.robot.limits
+        self._box = (self._full_limits.lower.copy(), self._full_limits.upper.copy())
+        if isinstance(box, str):
+            if box != "default":
+                raise ProblemError(f"joint_box must be 'default', None or (lower, upper), got {box!r}")
+            box = PLANNING_BOX.get(self.robot.name)
+        if box is None:
+            return
+        limits = self.robot.limits
+        try:
+            lo = np.maximum(limits.lower, np.broadcast_to(np.asarray(box[0], dtype=float), limits.lower.shape))
+            hi = np.minimum(limits.upper, np.broadcast_to(np.asarray(box[1], dtype=float), limits.upper.shape))
+        except (TypeError, ValueError, IndexError):
+            raise ProblemError(
+                f"joint_box must be (lower, upper) of {self.robot.nq} joints each, got {box!r}"
+            ) from None
+        if not (lo < hi).all():
+            raise ProblemError(f"joint_box leaves no room within the joint limits: lower {lo}, upper {hi}")
+        self._box = (lo, hi)
+
+    def _ik_seed(self, goal: np.ndarray) -> np.ndarray:
+        """IK initial guess for a goal: the neutral pose turned towards it (the same IK branch at every replan)."""
+        seed = self.robot.neutral.copy()
+        seed[0] = np.arctan2(goal[1], goal[0])
+        return np.clip(seed, *self._box)
+
     # --- episode bookkeeping ---------------------------------------------------------------------
     def _reset_state(self) -> None:
         self.plan = None
@@ -177,7 +298,6 @@ class RSISPolicy:
         self._plan_phase: int | None = None
         self._last_request = -np.inf
         self._pending: _Pending | None = None
-        self._goal_seed: np.ndarray | None = None
         self._last_time = -np.inf
 
     def reset(self) -> None:
@@ -216,7 +336,8 @@ class RSISPolicy:
             or t - self._last_request >= self.options.replan_period - 1e-9
             or self._deviation(view) > self.options.replan_deviation
         ):
-            self._request(view, phase, np.array(task.goal, dtype=float))
+            goal, cone = self._goal(view.q, phase, np.array(task.goal, dtype=float))
+            self._request(view, phase, goal, cone)
             self._poll(t)
         scale = np.asarray(self.env.action_scale, dtype=float)[: self.robot.nq]
         if self.plan is None:  # nothing planned yet: hold still
@@ -227,14 +348,36 @@ class RSISPolicy:
         return np.append(joints, suction).astype(np.float32), state
 
     # --- long-term planning ------------------------------------------------------------------
-    def _request(self, view: ControllerView, phase: int, goal: np.ndarray) -> None:
+    def _goal(self, q: np.ndarray, phase: int, goal: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The tool-tip goal to plan for, and whether the tool must stay in the cone above it.
+
+        DESCEND and LOWER end on an object (the workpiece top, the box floor) and start above it.
+        While the tool tip is inside the cone above the goal (radius ``vertical_tolerance`` at the
+        goal, widening by 0.5 m per metre of height) the plan goes to the goal and keeps the tip
+        in that cone (:class:`planners.problem.FrameCone`): avoiding a hand, it backs off upwards
+        instead of sweeping sideways over the table, which would push or tip the workpiece (or
+        drag the payload through the box wall). A tip outside the cone (the shield pushed it out)
+        first returns to the hover point above the goal (the previous phase's goal), and descends
+        from there.
+        """
+        from rsis_gym.tasks.pick_place import HOVER, Phase
+
+        if phase in (Phase.DESCEND, Phase.LOWER):
+            tip = self.env.robot.frame_position(q, TOOL_FRAME)  # main thread: the env's model
+            allowed = self.options.vertical_tolerance + _CONE_SLOPE * max(float(tip[2] - goal[2]), 0.0)
+            if np.linalg.norm(tip[:2] - goal[:2]) > allowed:
+                return goal + np.array([0.0, 0.0, HOVER]), False
+            return goal, True
+        return goal, False
+
+    def _request(self, view: ControllerView, phase: int, goal: np.ndarray, cone: bool = False) -> None:
         predicted = None
         if self.options.predictor is not None:
             predicted = np.array(self.options.predictor.predict(self.options.max_horizon, self.options.ts), dtype=float)
         human = replace(view.human, position=np.array(view.human.position, dtype=float),
                         velocity=np.array(view.human.velocity, dtype=float))  # the worker's own copy
         snapshot = (view.q.copy(), view.dq.copy(), human, view.bounds, view.payload, phase, goal,
-                    None if self._goal_seed is None else self._goal_seed.copy(), predicted)
+                    self._ik_seed(goal), predicted, cone)
         pending = _Pending(float(view.time), time.perf_counter(), phase)
         if self._executor is not None:
             pending.future = self._executor.submit(self._solve, *snapshot)
@@ -243,15 +386,23 @@ class RSISPolicy:
         self._pending = pending
         self._last_request = float(view.time)
 
-    def _solve(self, q, dq, human, bounds, payload, phase, goal, seed, predicted):
-        """Reference + prediction + CFS; returns ``(result, reference, prediction, status, seconds)``."""
+    def _solve(self, q, dq, human, bounds, payload, phase, goal, seed, predicted, cone=False):
+        """Reference + prediction + CFS; returns ``(result, reference, prediction, status, seconds, velocity0)``."""
         t0 = time.perf_counter()
         opt = self.options
         try:
-            ref = pick_place_reference(self.robot, q, phase, goal, opt.ts, opt.speed, opt.max_horizon, seed)
+            from rsis_gym.tasks.pick_place import Phase
+
+            speed = opt.fine_speed if phase in (Phase.DESCEND, Phase.LOWER) else opt.speed
+            # The box, widened to hold the current pose: a plan starts where the arm is (the shield
+            # may have pushed it out) and may not leave the box any further.
+            lo, hi = self._box
+            self.robot.limits = replace(self._full_limits, lower=np.minimum(lo, q), upper=np.maximum(hi, q))
+            ref = pick_place_reference(self.robot, q, phase, goal, opt.ts, speed, opt.max_horizon, seed)
             prediction: HumanPrediction | None = None
             if len(human.names) and (opt.parts is None or len(opt.parts)):  # else: no human, no collision rows
-                prediction = HumanPrediction.constant_velocity(human, ref.horizon, opt.ts, bounds, opt.parts)
+                prediction = HumanPrediction.constant_velocity(human, ref.horizon, opt.ts, bounds, opt.parts,
+                                                               duration=opt.prediction_time)
             if predicted is not None and prediction is not None:  # the predictor's trajectory, same parts and radii
                 keep = [human.names.index(n) for n in prediction.names]
                 n_parts = len(human.names)
@@ -261,15 +412,70 @@ class RSISPolicy:
                         f"got {predicted.shape}"
                     )
                 prediction = HumanPrediction(predicted[: ref.horizon + 1, keep], prediction.radius, prediction.names)
+            capsules, clearance = None, None
+            if prediction is not None and self.standoff is not None:
+                capsules, clearance = self._clearance(q, payload, prediction)
             vmax = self.robot.limits.velocity
+            velocity0 = np.clip(dq, -vmax, vmax)
+            extra = (FrameCone(self.robot, TOOL_FRAME, goal, opt.vertical_tolerance, _CONE_SLOPE),) if cone else ()
+            if opt.table_height is not None:
+                extra = (*extra, self._table(q))
             problem = TrajectoryProblem(
                 self.robot, ref.trajectory, opt.ts, prediction, d_min=self.d_min, margin=opt.margin,
-                w1=opt.w1, w2=opt.w2, velocity0=np.clip(dq, -vmax, vmax), payload=payload,
+                clearance=clearance, capsules=capsules, w1=opt.w1, w2=opt.w2, velocity0=velocity0, payload=payload,
+                constraints=extra,
             )
             result = self.cfs.solve(problem)
-            return result, ref, prediction, result.status, time.perf_counter() - t0
+            return result, ref, prediction, result.status, time.perf_counter() - t0, velocity0
         except PlannerError as err:  # e.g. a NaN in the perceived human: keep the previous plan
-            return None, None, None, f"error: {err}", time.perf_counter() - t0
+            return None, None, None, f"error: {err}", time.perf_counter() - t0, None
+
+    def _clearance(self, q: np.ndarray, payload, prediction: HumanPrediction) -> tuple[tuple[int, ...], np.ndarray]:
+        """Capsules and the ``(h, K, P)`` clearance of eq. (22c) that keeps the plan outside the shield's standoff.
+
+        Per step ``q``, capsule ``k`` and part ``i``: the shield's standoff
+        :meth:`ShieldStandoff.distance` for the part's predicted approach speed towards the
+        capsule (its predicted velocity along the normal from the part to the capsule's closest
+        point in the current pose) and the robot approach speed ``approach_allowance``, plus
+        ``margin``; never less than ``d_min + margin``. Where a part is already closer than that
+        the clearance ramps up from the current distance at ``escape_speed``. Capsules only the
+        first (vertical) joint moves cannot back away from a hand and keep ``d_min + margin``.
+        """
+        opt = self.options
+        assert self.standoff is not None
+        kin = self.robot.kinematics(q, np.zeros(self.robot.nq), payload)
+        n_caps = self.robot.n_capsules + (payload is not None)
+        support = np.asarray(kin.support, dtype=bool)
+        caps = np.array([k for k in range(n_caps) if support[k].any()])
+        fixed = ~support[caps, 1:].any(axis=1)  # moved by the base joint only
+        pos = prediction.position  # (h+1, P, 3)
+        h = prediction.horizon
+        vel = np.zeros_like(pos)
+        vel[1:] = np.diff(pos, axis=0) / opt.ts  # predicted velocity over each step (0 once stopped)
+        a = kin.capsules.a[caps][None, :, None]
+        b = kin.capsules.b[caps][None, :, None]
+        sp_ = segment_point(a, b, pos[1:, None])  # (h, K, P): current pose vs predicted parts
+        normal = (sp_.closest - pos[1:, None]) / np.maximum(sp_.distance, 1e-9)[..., None]
+        approach = np.einsum("qkpx,qpx->qkp", normal, vel[1:])
+        floor = self.d_min + opt.margin
+        clearance = np.maximum(self.standoff.distance(approach, opt.approach_allowance) + opt.margin, floor)
+        surface = sp_.distance - kin.capsules.radius[caps][None, :, None] - prediction.radius[None, None, :]
+        ramp = np.maximum(surface, floor) + opt.escape_speed * opt.ts * np.arange(1, h + 1)[:, None, None]
+        clearance = np.minimum(clearance, ramp)
+        clearance[:, fixed] = floor
+        return tuple(int(k) for k in caps), clearance
+
+    def _table(self, q: np.ndarray) -> CapsuleAbovePlane:
+        """The links (not the payload) above the table by ``table_clearance``, ramping up from where they are now."""
+        opt = self.options
+        kin = self.robot.kinematics(q, np.zeros(self.robot.nq))
+        support = np.asarray(kin.support, dtype=bool)
+        caps = [k for k in range(self.robot.n_capsules) if support[k, 1:].any()]  # not the base-only ones
+        low = np.stack((kin.capsules.a[caps], kin.capsules.b[caps]), axis=1).reshape(-1, 3)[:, 2]
+        now = low - np.repeat(kin.capsules.radius[caps], 2) - float(opt.table_height)  # (2K,)
+        steps = np.arange(1, opt.max_horizon + 1)[:, None]
+        clearance = np.minimum(opt.table_clearance, now[None] + opt.escape_speed * opt.ts * steps)
+        return CapsuleAbovePlane(self.robot, caps, float(opt.table_height), clearance)
 
     def _deviation(self, view: ControllerView) -> float:
         """Largest distance of a perceived human part from the active plan's prediction [m]."""
@@ -298,15 +504,20 @@ class RSISPolicy:
                     return  # simulation slower than the wall clock: keep going on the old plan
                 fut.result()  # simulation ahead of the wall clock: wait for the planner
             pending.outcome = fut.result()
-        result, ref, prediction, status, seconds = pending.outcome
+        result, ref, prediction, status, seconds, velocity0 = pending.outcome
         if self._delay and t + 1e-9 < pending.request_time + seconds:
             return
         self._pending = None
         if result is not None and ref is not None:
-            self.plan = Plan(pending.request_time, self.options.ts, result.trajectory)
+            trajectory = result.trajectory
+            if not result.feasible and self.options.infeasible == "hold":
+                # No iterate met the constraints (e.g. a hand lunging through the predicted path):
+                # CFS's last iterate may still run into the hand, so come to rest and leave the
+                # evasion to the shield until a plan exists again.
+                trajectory = np.repeat(trajectory[:1], trajectory.shape[0], axis=0)
+            self.plan = Plan(pending.request_time, self.options.ts, trajectory, velocity0)
             self.reference = ref
             self.prediction = prediction
-            self._goal_seed = ref.goal_q
         self._plan_phase = pending.phase
         self.records.append(PlanRecord(
             request_time=pending.request_time, active_time=t, phase=pending.phase,
@@ -314,7 +525,7 @@ class RSISPolicy:
             feasible=bool(result is not None and result.feasible),
             converged=bool(result is not None and result.converged),
             iterations=0 if result is None else result.iterations, solve_time=seconds,
-            cost=np.nan if result is None else result.cost,
+            cost=np.nan if result is None else result.cost, cfs_time=0.0 if result is None else result.solve_time,
         ))
 
     def summary(self) -> dict:
@@ -323,12 +534,15 @@ class RSISPolicy:
         if not recs:
             return {"plans": 0}
         solve = np.array([r.solve_time for r in recs])
+        cfs = np.array([r.cfs_time for r in recs])
         return {
             "plans": len(recs),
             "converged": float(np.mean([r.converged for r in recs])),
             "feasible": float(np.mean([r.feasible for r in recs])),
             "solve_time_median": float(np.median(solve)),
             "solve_time_max": float(solve.max()),
+            "cfs_time_median": float(np.median(cfs)),
+            "cfs_time_max": float(cfs.max()),
             "iterations_mean": float(np.mean([r.iterations for r in recs])),
             "delay_mean": float(np.mean([r.active_time - r.request_time for r in recs])),
         }

@@ -9,8 +9,14 @@ step:
 with the desired motion from finite differences of the plan: positions interpolated linearly
 between samples, velocities ``(θ^{q+1} − θ^q)/t_s`` interpolated between segment midpoints, and the
 feed-forward acceleration ``(θ^{q+1} − 2θ^q + θ^{q−1})/t_s²`` (the same finite difference the cost
-penalises, eq. 21a). Before the plan's start it holds ``θ^0``; after its end it holds ``θ^h`` at
-rest. The action is ``u / ū`` clipped to the box ``[−1, 1]`` (Ω).
+penalises, eq. 21a). Over the first half step the velocity runs from the plan's initial velocity
+``θ̇^0`` (the measured velocity the plan was made from, if known; else ``(θ^1 − θ^0)/t_s``) to the
+first segment's, with the acceleration ``2((θ^1 − θ^0)/t_s − θ̇^0)/t_s`` that the smooth-replanning
+term of the cost penalises. Strictly before the plan's start it holds ``θ^0``; after its end it
+holds ``θ^h`` at rest. The action is ``u / ū`` clipped to the box ``[−1, 1]`` (Ω).
+
+A plan replaces the previous one at its start time, so the first sample a plan is asked for is
+``s = 0``: that sample must continue the motion (desired velocity ``θ̇^0``), not stop it.
 """
 
 from __future__ import annotations
@@ -30,11 +36,13 @@ class Plan:
         start_time: time of sample 0 [s] (the time the plan was requested).
         ts: sampling time [s].
         trajectory: ``(h+1, n)`` joint positions [rad].
+        velocity0: joint velocity at sample 0 [rad/s] (the state the plan starts from), or ``None``.
     """
 
     start_time: float
     ts: float
     trajectory: np.ndarray
+    velocity0: np.ndarray | None = None
 
     def __post_init__(self):
         traj = np.asarray(self.trajectory, dtype=float)
@@ -44,6 +52,12 @@ class Plan:
             raise ProblemError(f"Plan.ts must be a positive number of seconds, got {self.ts!r}")
         traj.flags.writeable = False
         object.__setattr__(self, "trajectory", traj)
+        if self.velocity0 is not None:
+            v0 = np.array(self.velocity0, dtype=float).reshape(-1)
+            if v0.shape != (traj.shape[1],) or not np.isfinite(v0).all():
+                raise ProblemError(f"Plan.velocity0 must be a finite ({traj.shape[1]},) vector, got {v0}")
+            v0.flags.writeable = False
+            object.__setattr__(self, "velocity0", v0)
 
     @property
     def end_time(self) -> float:
@@ -56,7 +70,7 @@ class Plan:
         h = traj.shape[0] - 1
         s = (t - self.start_time) / ts  # in samples
         zero = np.zeros(traj.shape[1])
-        if s <= 0.0:
+        if s < 0.0:
             return traj[0].copy(), zero, zero
         if s >= h:
             return traj[h].copy(), zero, zero
@@ -64,11 +78,15 @@ class Plan:
         frac = s - k
         pos = traj[k] + frac * (traj[k + 1] - traj[k])
         # Segment velocities v_k = (θ^{k+1} − θ^k)/t_s live at the segment midpoints k + ½; the
-        # velocity is 0 at the plan's end (the tracker then holds θ^h) and is v_0 before ½.
+        # velocity is 0 at the plan's end (the tracker then holds θ^h) and runs from θ̇^0 to v_0
+        # over the first half step.
         vel_seg = np.diff(traj, axis=0) / ts  # (h, n)
         m = s - 0.5
         if m <= 0:
-            return pos, vel_seg[0].copy(), zero
+            if self.velocity0 is None:
+                return pos, vel_seg[0].copy(), zero
+            acc0 = (vel_seg[0] - self.velocity0) / (0.5 * ts)
+            return pos, self.velocity0 + s * ts * acc0, acc0
         j = min(int(m), h - 1)
         v_a = vel_seg[j]
         v_b = vel_seg[j + 1] if j + 1 < h else zero

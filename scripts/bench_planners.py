@@ -8,7 +8,9 @@ analytic gradients) and the same start (the colliding reference). For each horiz
 the paper used h ≤ 6 and reports CFS 0.341 s, SQP 3.726 s, ITP 2.384 s) it prints the median
 solve time, iterations, final cost (median over the scenarios that solver ran), the largest cost
 gap to CFS on the same scenario, max constraint violation, how many solves converged (``ok``), and
-CFS's split into convexification (constraint values + Jacobians + QP data) and QP (OSQP) time.
+CFS's split into convexification (constraint values + Jacobians + QP data), QP (OSQP) and the rest
+(workspace lookup, bookkeeping), with its time per iteration: at small h, CFS's time is iterations ×
+per-iteration cost, not a fixed overhead.
 The cost target (within 5 %) is checked where both CFS and the other solver converged; a solver
 stopped by its iteration limit counts as not ``ok`` and its time is a lower bound.
 
@@ -103,6 +105,9 @@ def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
     if "convexify" in rows[0]:
         out["convexify_median_s"] = float(np.median([r["convexify"] for r in rows]))
         out["qp_median_s"] = float(np.median([r["qp"] for r in rows]))
+        # What is neither: workspace lookup, bookkeeping, Python around the two (fixed + per iteration).
+        out["other_median_s"] = float(np.median([r["time"] - r["convexify"] - r["qp"] for r in rows]))
+        out["per_iteration_median_s"] = float(np.median([r["time"] / max(r["iterations"], 1) for r in rows]))
     if "setup" in rows[0]:
         out["setup_median_s"] = float(np.median([r["setup"] for r in rows]))
     return out
@@ -151,8 +156,8 @@ def main(argv=None) -> int:
     print(f"\nlrmate200id7l, sphere crossing the path, T = {DURATION} s, d_min = {D_MIN} m + margin {MARGIN} m, "
           f"{args.trials} scenarios per h (seed {args.seed})\n")
     head = f"{'h':>3} {'solver':>8} {'median ms':>10} {'iters':>6} {'cost':>9} {'Δcost':>8} {'max viol':>9} {'ok':>5}"
-    print(head + "   CFS split convexify / QP")
-    print("-" * (len(head) + 27))
+    print(head + "   CFS split convexify / QP / other, per iteration")
+    print("-" * (len(head) + 49))
     for h in args.horizons:
         for s in args.solvers:
             r = table[h][s]
@@ -160,7 +165,8 @@ def main(argv=None) -> int:
                     f"{r['cost_median']:>9.4f} {100 * r['cost_gap_to_cfs_max']:>7.3f}% {r['max_violation']:>9.1e} "
                     f"{r['converged']:>2}/{r['trials']:<2}")
             if s == "cfs":
-                line += f"   {1e3 * r['convexify_median_s']:.1f} ms / {1e3 * r['qp_median_s']:.1f} ms"
+                line += (f"   {1e3 * r['convexify_median_s']:.1f} / {1e3 * r['qp_median_s']:.1f} / "
+                         f"{1e3 * r['other_median_s']:.1f} ms, {1e3 * r['per_iteration_median_s']:.2f} ms")
             if "setup_median_s" in r:
                 line += f"   (nlpsol build {1e3 * r['setup_median_s']:.0f} ms, not counted)"
             print(line)

@@ -203,3 +203,21 @@ def test_bad_scalars_and_trajectories(arm):
         problem.cost(np.zeros(7))
     with pytest.raises(ProblemError, match="trajectory must be finite"):
         problem.cost(np.full(24, np.nan))
+
+
+def test_upper_triangle_and_structure_match_scipy(arm):
+    import scipy.sparse as sp
+
+    ref = np.linspace(arm.neutral, arm.neutral + 0.3, 8)
+    pred = HumanPrediction.static(np.array([[0.9, 0.0, 0.5]]), 0.06, 7)
+    problem = TrajectoryProblem(arm, ref, 0.1, pred, velocity0=np.full(arm.nq, 0.1))
+    upper = problem.quadratic_cost_upper
+    expected = sp.triu(problem.quadratic_cost().P, format="csc")
+    expected.sort_indices()
+    assert upper.has_sorted_indices
+    np.testing.assert_array_equal(upper.indptr, expected.indptr)
+    np.testing.assert_array_equal(upper.indices, expected.indices)
+    np.testing.assert_allclose(upper.data, expected.data)
+    again = TrajectoryProblem(arm, ref + 0.01, 0.1, pred, velocity0=np.zeros(arm.nq))
+    assert again.structure == problem.structure  # one OSQP workspace serves both
+    assert TrajectoryProblem(arm, ref, 0.1, None).structure != problem.structure

@@ -115,17 +115,24 @@ def test_rsis_policy_runs_under_the_shield():
 
 @pytest.mark.slow
 def test_rsis_under_the_shield_is_safe_and_completes_the_task():
-    """RSIS (CFS + SSA) with a scripted moving human: contacts, success, task time, shield use."""
+    """Issue #4: RSIS (CFS + SSA) with a scripted moving human, 100 seeded episodes: success ≥ 95 %, no contact.
+
+    ``scripts/evaluate_rsis.py --episodes 100`` runs the same episodes and reports task time, shield
+    use and solve times.
+    """
+    from tqdm import tqdm
+
     import shields
 
-    outs = []
-    for seed in range(10):
-        env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
-        policy = RSISPolicy(env)
-        outs.append(run_episode(env, policy, seed=seed))
+    env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+    policy = RSISPolicy(env)
+    outs = [run_episode(env, policy, seed=seed) for seed in tqdm(range(100), desc="RSIS episodes")]
     contacts = sum(o["contacts"] for o in outs)
     success = np.mean([o["success"] for o in outs])
+    dt = env.unwrapped.control_dt
+    task_time = np.mean([o["steps"] * dt for o in outs if o["success"]])
     shield = sum(o["shield"] for o in outs) / sum(o["steps"] for o in outs)
-    print(f"\nRSIS+SSA waypoints: success {success:.0%}, contact steps {contacts}, shield active {shield:.1%}")
+    print(f"\nRSIS+SSA waypoints: success {success:.0%}, contact steps {contacts}, task time {task_time:.1f} s, "
+          f"shield active {shield:.1%}")
     assert contacts == 0
-    assert success >= 0.8
+    assert success >= 0.95

@@ -69,7 +69,10 @@ class PickPlace(Task):
         robot="lrmate200id7l",
         bounds=replace(ARM_BOUNDS, keep_out_radius=0.4),  # d_min 0.05: see ARM_BOUNDS
         d_min=0.05,
-        max_episode_steps=600,
+        # 60 s at the default 0.05 s period. The paper's run of this task (Fig. 13) was still in
+        # phase 7 at T = 44 s; under the SSA shield the arm must wait for the obstacle hand to
+        # leave the workpiece (the shield keeps ~0.5 m from a hand at rest), which 30 s cut short.
+        max_episode_steps=1200,
         hand_regions=(
             HandRegion((0.7, 0.25, 0.25), (0.85, 0.5, 0.45)),
             HandRegion((0.75, -0.5, 0.3), (1.05, 0.15, 0.9)),

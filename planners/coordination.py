@@ -1,0 +1,98 @@
+"""Coordination of the two layers of RSIS: the long-term margin (paper Section III-C).
+
+"To avoid instability, a margin is added in the safety constraint in the long term planner so
+that the long term plan will not be revoked by the short term planner if the long term
+prediction of the human motion is correct." The margin that achieves this is the distance the
+short-term layer itself keeps: a plan closer to a hand than the SSA shield lets the arm be is
+revoked at every step, and the arm ends up parked on the shield's boundary while the plan keeps
+pulling it in (a local minimum of the two layers together, not of either one).
+
+:class:`ShieldStandoff` computes that distance for :class:`shields.SafeSetShield`'s sampled set of
+safe control from its parameters alone (no import of ``shields``: it reads ``D``, ``k_φ``,
+``η_R`` and the discretisation of the shield found in the env's wrapper chain). With the
+safety index ``φ = D − d|d| − k_φ ḋ`` (Section IV-D) the sampled shield requires the next sample
+to satisfy ``φ₁ ≤ −η_R t_c`` (the sampled counterpart of eq. 12–13, ``t_c`` the control period)
+for the worst human within its bounds: approaching along the normal at ``a_max`` until
+``v_max``. For a robot point approaching a hand at speed ``s`` while the hand approaches at
+``w`` (both ≥ 0, towards each other), the hand covers ``Δ_h = w t_c + ½ a_max t_c²`` (capped at
+``v_max``) and reaches ``w₁ = min(w + a_max t_c, v_max)``, the robot covers ``s t_c``, and
+``φ₁ ≤ −η_R t_c`` holds iff the surface distance now is at least
+
+    ``d_s(w, s) = s t_c + Δ_h + sqrt(D + η_R t_c + k_φ (s + w₁))``.
+
+For the lrmate200id7l defaults (``D = 0.15²``, ``k_φ = 0.8``, ``η_R = 0.1``, ``t_c = 0.05 s``,
+``a_max = 6 m/s²``) ``d_s(0, 0) ≈ 0.52 m``: the shield pushes the arm away from a hand at rest
+until it is half a metre from it, because the hand might start towards the arm at any moment
+(the ``k_φ a_max t_c`` term).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ShieldStandoff:
+    """The distance the sampled SSA shield keeps from a hand (module docstring).
+
+    Attributes:
+        D: safety-index constant ``D`` [m²].
+        k_phi: safety-index gain ``k_φ`` [s·m].
+        eta: ``η_R`` [m²/s].
+        control_dt: control period ``t_c`` over which the shield's input is held [s].
+        max_acceleration: human bound ``a_max`` [m/s²].
+        max_speed: human bound ``v_max`` [m/s].
+        sampled: the shield uses the sampled set (else the paper's continuous-time set with the
+            ``φ ≥ 0`` switch, which only keeps ``d ≥ √D`` from a hand at rest).
+    """
+
+    D: float
+    k_phi: float
+    eta: float
+    control_dt: float
+    max_acceleration: float
+    max_speed: float
+    sampled: bool = True
+
+    @classmethod
+    def from_env(cls, env) -> ShieldStandoff | None:
+        """The standoff of the first SSA shield in ``env``'s wrapper chain, or ``None`` if there is none.
+
+        A shield is recognised by an ``algorithm.params`` with ``D``, ``k_phi`` and ``eta`` (what
+        :class:`shields.SafeSetShield` has); the human bounds and control period are the env's.
+        """
+        base = env.unwrapped
+        core = getattr(base, "core", None)
+        bounds = getattr(core, "bounds", None)
+        current = env
+        while current is not None:
+            params = getattr(getattr(current, "algorithm", None), "params", None)
+            if params is not None and all(hasattr(params, a) for a in ("D", "k_phi", "eta")) and bounds is not None:
+                return cls(
+                    D=float(params.D), k_phi=float(params.k_phi), eta=float(params.eta),
+                    control_dt=float(base.control_dt), max_acceleration=float(bounds.max_acceleration),
+                    max_speed=float(bounds.max_speed),
+                    sampled=getattr(params, "discretization", "sampled") == "sampled",
+                )
+            current = getattr(current, "env", None)
+        return None
+
+    def distance(self, human_approach: np.ndarray | float = 0.0,
+                 robot_approach: np.ndarray | float = 0.0) -> np.ndarray:
+        """``d_s(w, s)`` [m] for hand approach speeds ``w`` and robot approach speeds ``s`` [m/s].
+
+        Negative speeds are parts moving apart: a receding hand may be followed closely (the
+        square root's argument is clipped at 0), never closer than 0.
+        """
+        w = np.clip(np.asarray(human_approach, dtype=float), -self.max_speed, self.max_speed)
+        s = np.asarray(robot_approach, dtype=float)
+        if not self.sampled:
+            return np.sqrt(self.D) + 0.0 * (w + s)
+        dt, a = self.control_dt, self.max_acceleration
+        tau = np.clip((self.max_speed - w) / a, 0.0, dt)  # time until the hand reaches v_max
+        travel = w * tau + 0.5 * a * tau * tau + self.max_speed * (dt - tau)
+        w1 = w + a * tau
+        root = np.sqrt(np.maximum(self.D + self.eta * dt + self.k_phi * (s + w1), 0.0))
+        return np.maximum(s * dt + travel + root, 0.0)

@@ -1,0 +1,184 @@
+"""The two layers agree: the planner's model of the shield's standoff, per-step clearances, the cone
+constraint, and a tracker that does not brake when a new plan arrives."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rsis_gym  # noqa: F401  (registers the envs)
+from planners import CFS, FrameCone, HumanPrediction, Plan, ProblemError, RSISPolicy, TrajectoryProblem
+from planners.coordination import ShieldStandoff
+from planners.problem import CapsuleSphereCollision
+from rsis_gym.geometry import segment_point
+from rsis_gym.state import ControllerView, HumanEstimate
+
+
+@pytest.fixture(scope="module")
+def shielded():
+    import shields
+
+    return shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+
+
+def test_standoff_is_read_from_the_shield_in_the_wrapper_chain(shielded):
+    standoff = ShieldStandoff.from_env(shielded)
+    params = shielded.algorithm.params
+    assert standoff is not None and standoff.D == pytest.approx(params.D) and standoff.k_phi == params.k_phi
+    assert standoff.control_dt == shielded.unwrapped.control_dt
+    assert ShieldStandoff.from_env(gym.make("rsis/PickPlace-v0")) is None  # no shield: nothing to respect
+    assert RSISPolicy(shielded).standoff == standoff
+    assert RSISPolicy(shielded, shield_standoff=False).standoff is None
+    # Monotone in both approach speeds; a receding hand may be followed closely.
+    d = standoff.distance(np.array([-0.5, 0.0, 0.5]))
+    assert d[0] < d[1] < d[2] and 0.4 < d[1] < 0.7
+    assert standoff.distance(0.0, 0.2) > d[1]
+
+
+@pytest.mark.parametrize("approach", [0.0, 0.4])
+def test_shield_accepts_rest_outside_the_standoff_and_acts_inside(shielded, arm, approach):
+    """The planner's ``d_s(w, 0)`` is where the sampled shield starts to act on an arm at rest."""
+    alg = shielded.algorithm
+    bounds = shielded.unwrapped.core.bounds
+    dt = shielded.unwrapped.control_dt
+    standoff = ShieldStandoff.from_env(shielded)
+    q = arm.neutral.copy()
+    kin = arm.kinematics(q, np.zeros(arm.nq))
+    caps = [i for i, n in enumerate(arm.capsule_names) if n not in arm.static_capsules]
+    radius = 0.06
+
+    def surface(p):
+        sp = segment_point(kin.capsules.a[caps], kin.capsules.b[caps], p)
+        return float((sp.distance - kin.capsules.radius[caps] - radius).min())
+
+    def hand_at(d):  # in front of the wrist, at the surface distance d
+        lo, hi = 0.5, 2.0
+        for _ in range(60):
+            x = 0.5 * (lo + hi)
+            lo, hi = (x, hi) if surface(np.array([x, 0.0, 0.76])) < d else (lo, x)
+        return np.array([0.5 * (lo + hi), 0.0, 0.76])
+
+    target = float(standoff.distance(approach))
+    for offset, active in ((0.01, False), (-0.01, True)):
+        p = hand_at(target + offset)
+        velocity = np.array([-approach, 0.0, 0.0])  # towards the arm
+        human = HumanEstimate(("human/right_hand",), p[None], velocity[None], np.array([radius]))
+        view = ControllerView(q, np.zeros(arm.nq), human, bounds, dt)
+        _, diag = alg.filter(view, np.zeros(arm.nq))
+        assert diag.active is active, (approach, offset, diag)
+
+
+def test_per_step_clearance_and_prediction_duration(arm):
+    human = HumanEstimate(("h",), np.array([[0.9, 0.0, 0.5]]), np.array([[-0.5, 0.0, 0.0]]), np.array([0.06]))
+    pred = HumanPrediction.constant_velocity(human, 10, 0.1, duration=0.3)
+    np.testing.assert_allclose(pred.position[3:, 0, 0], 0.9 - 0.15)  # stopped after 0.3 s
+    ref = np.repeat(arm.neutral[None], 11, axis=0)
+    k = 4
+    clearance = np.full((10, 1), 0.1)
+    clearance[3] = 0.5
+    problem = TrajectoryProblem(arm, ref, 0.1, pred, clearance=clearance)
+    plain = TrajectoryProblem(arm, ref, 0.1, pred, d_min=0.1)
+    g, g0 = problem.linearize(problem.initial_guess()).values, plain.linearize(plain.initial_guess()).values
+    np.testing.assert_allclose(np.delete(g, k - 1, axis=0), np.delete(g0, k - 1, axis=0))
+    np.testing.assert_allclose(g[k - 1], g0[k - 1] - 0.4)
+    per_capsule = CapsuleSphereCollision(arm, pred, np.zeros((10, 2, 1)), capsules=(3, 4))
+    assert per_capsule.clearance.shape == (10, 2, 1)
+    with pytest.raises(ProblemError, match="clearance must"):
+        CapsuleSphereCollision(arm, pred, np.zeros((9, 1)))
+    with pytest.raises(ProblemError, match="duration"):
+        HumanPrediction.constant_velocity(human, 10, 0.1, duration=-1.0)
+
+
+def test_frame_cone_gradient_and_cfs_keeps_the_tool_in_it(arm):
+    from planners.ik import solve_ik
+
+    top = np.array([0.5, -0.3, 0.05])
+    q_goal = solve_ik(arm, top, arm.neutral)
+    q_side = solve_ik(arm, top + np.array([0.0, 0.15, 0.02]), q_goal)  # beside the object, low
+    cone = FrameCone(arm, "robot/tcp", top, radius=0.03, slope=0.5)
+    theta = np.linspace(q_goal, q_side, 5)
+    values, grads = cone.evaluate(theta)
+    eps = 1e-6
+    for q in range(5):
+        for j in range(arm.nq):
+            up, down = theta[q:q + 1].copy(), theta[q:q + 1].copy()
+            up[0, j] += eps
+            down[0, j] -= eps
+            numeric = (cone.evaluate(up)[0][0, 0] - cone.evaluate(down)[0][0, 0]) / (2 * eps)
+            assert grads[q, 0, j] == pytest.approx(numeric, abs=1e-4)
+    assert values[0, 0] > 0 > values[-1, 0]
+    # Descending onto the object with a hand coming from the side: without the cone the plan slides
+    # the tool sideways at the object's height; with it, the tool backs off upwards.
+    q_hover = solve_ik(arm, top + np.array([0.0, 0.0, 0.12]), q_goal)
+    ref = np.linspace(q_hover, q_goal, 11)
+    hand = HumanPrediction.static(np.array([[0.62, -0.3, 0.1]]), 0.06, 10)
+
+    def tips(constraints):
+        result = CFS().solve(TrajectoryProblem(arm, ref, 0.1, hand, d_min=0.05, margin=0.05, constraints=constraints))
+        assert result.feasible
+        p = np.array([arm.frame_position(q, "robot/tcp") for q in result.trajectory])
+        inside = np.linalg.norm(p[:, :2] - top[:2], axis=1) <= 0.03 + 0.5 * np.maximum(p[:, 2] - top[2], 0) + 1e-3
+        return p, inside
+
+    free, free_inside = tips(())
+    coned, coned_inside = tips((cone,))
+    assert not free_inside.all() and free[-1, 2] < top[2] + 0.02
+    assert coned_inside.all() and coned[-1, 2] > top[2] + 0.05
+
+
+def test_a_new_plan_continues_the_motion():
+    """At its first sample a plan's desired velocity is the state it was made from, not rest."""
+    v0 = np.array([1.0, -0.5])
+    traj = np.array([[0.0, 0.0], [0.11, -0.05], [0.23, -0.1], [0.35, -0.15]])
+    plan = Plan(2.0, 0.1, traj, velocity0=v0)
+    pos, vel, acc = plan.sample(2.0)
+    np.testing.assert_allclose(pos, traj[0])
+    np.testing.assert_allclose(vel, v0)
+    np.testing.assert_allclose(acc, ((traj[1] - traj[0]) / 0.1 - v0) / 0.05)
+    _, vel_mid, _ = plan.sample(2.05)
+    np.testing.assert_allclose(vel_mid, (traj[1] - traj[0]) / 0.1)
+    _, vel_before, _ = plan.sample(1.99)
+    np.testing.assert_allclose(vel_before, 0.0)  # strictly before its start the plan holds θ^0
+    _, vel_plain, _ = Plan(2.0, 0.1, traj).sample(2.0)
+    np.testing.assert_allclose(vel_plain, (traj[1] - traj[0]) / 0.1)  # without θ̇^0: the first segment's
+    with pytest.raises(ProblemError, match="velocity0"):
+        Plan(0.0, 0.1, traj, velocity0=np.zeros(3))
+
+
+def test_capsules_above_plane_values_and_gradient(arm):
+    from planners import CapsuleAbovePlane
+
+    caps = [2, 3, 4, 5]
+    plane = CapsuleAbovePlane(arm, caps, height=0.0, clearance=0.01)
+    theta = np.linspace(arm.neutral, arm.neutral + np.array([0.3, 0.9, -0.4, 0.2, 0.3, 0.1]), 4)
+    values, grads = plane.evaluate(theta)
+    assert values.shape == (4, 8) and grads.shape == (4, 8, arm.nq)
+    kin = arm.kinematics(theta[0], np.zeros(arm.nq))
+    lowest = np.minimum(kin.capsules.a[caps, 2], kin.capsules.b[caps, 2]) - kin.capsules.radius[caps]
+    np.testing.assert_allclose(values[0].reshape(4, 2).min(axis=1), lowest - 0.01)
+    eps = 1e-6
+    for j in range(arm.nq):
+        up, down = theta.copy(), theta.copy()
+        up[:, j] += eps
+        down[:, j] -= eps
+        numeric = (plane.evaluate(up)[0] - plane.evaluate(down)[0]) / (2 * eps)
+        np.testing.assert_allclose(grads[:, :, j], numeric, atol=1e-6)
+
+
+def test_an_infeasible_plan_is_not_followed_into_the_hand():
+    """Without a feasible trajectory RSIS holds the pose instead of tracking CFS's last iterate."""
+    from dataclasses import replace
+
+    class NeverFeasible(CFS):
+        def solve(self, problem, x0=None):
+            return replace(super().solve(problem, x0), feasible=False, status="infeasible")
+
+    env = gym.make("rsis/PickPlace-v0", human="waypoints")
+    for mode, held in (("hold", True), ("follow", False)):
+        env.reset(seed=0)
+        policy = RSISPolicy(env, infeasible=mode)
+        policy.cfs = NeverFeasible()
+        policy.predict(None)
+        assert policy.records and not policy.records[-1].feasible
+        assert np.allclose(policy.plan.trajectory, policy.plan.trajectory[0]) is held, mode
+    with pytest.raises(ProblemError, match="infeasible must be"):
+        RSISPolicy(env, infeasible="ignore")
