@@ -11,8 +11,9 @@ outside the shield, so the shield filters base + residual). A residual's scale i
 ``--residual-scale`` if given, else the one recorded in the ``summary.json`` that ``train.py``
 wrote beside the model (or one directory up, for checkpoints), else
 :data:`planners.residual.DEFAULT_SCALE`.
-Shields (``--shields``): ``none`` and/or ``ssa`` (:class:`shields.SafeSetShield` with its
-defaults). Humans (``--humans``): registered human agent names (``agents.HUMANS``).
+Shields (``--shields``): any of ``none``, ``ssa`` (:class:`shields.SafeSetShield` with its
+defaults) and ``ssa-predicted`` (the same over a constant-velocity predictor's uncertainty set;
+:mod:`planners.shielding`). Humans (``--humans``): registered human agent names (``agents.HUMANS``).
 
 Every configuration runs ``--episodes`` episodes with reset seeds ``--seed``, ``--seed`` + 1, …
 (the same seeds for every configuration) through :func:`rsis_gym.evaluation.run_episode`; the
@@ -63,10 +64,10 @@ from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
+from planners.shielding import SHIELDS, shield_env
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, ZeroPolicy, run_episode, summarize
 
 POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH", "residual:BASE:PATH")
-SHIELDS = ("none", "ssa")
 SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 #: Fields that measure wall time, so differ between runs (local or Ray) of the same seeds.
 TIMING_FIELDS = ("compute_time", "compute_ms_per_step")
@@ -197,18 +198,16 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
 
 def make_env(env_id: str, shield: str, human: str, residual: str | None = None, residual_scale: float = DEFAULT_SCALE,
              **env_kwargs) -> gym.Env:
-    """``gym.make(env_id, human=human, **env_kwargs)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``.
+    """``gym.make(env_id, human=human, **env_kwargs)`` in the shield named ``shield``.
+
+    ``shield`` is a member of :data:`planners.shielding.SHIELDS`.
 
     With ``residual`` (a base policy name), the result is wrapped in
     :class:`planners.residual.ResidualAction`, outside the shield: the shield filters base + residual.
     """
-    if shield not in SHIELDS:
+    if shield not in SHIELDS:  # before building anything
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
-    env = gym.make(env_id, human=human, **env_kwargs)
-    if shield == "ssa":
-        from shields import SafeSetShield
-
-        env = SafeSetShield(env)
+    env = shield_env(gym.make(env_id, human=human, **env_kwargs), shield)
     if residual is not None:
         env = ResidualAction(env, residual, residual_scale)
     return env
@@ -222,7 +221,7 @@ class EpisodeConfig(NamedTuple):
     Attributes:
         env_id: a registered rsis robot env id.
         policy: a policy spec (see :data:`POLICIES`).
-        shield: ``"none"`` or ``"ssa"``.
+        shield: a member of :data:`planners.shielding.SHIELDS`.
         human: a registered human agent name.
         seed: the reset seed.
         env_kwargs: further keyword arguments of ``gym.make`` (e.g. ``max_episode_steps``), or ``None``.

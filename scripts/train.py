@@ -2,8 +2,10 @@ r"""Train a robot policy with stable-baselines3 PPO or SAC on an rsis env, with 
 
 The env is ``gym.make(--env, human=--human)``, optionally wrapped in :class:`shields.SafeSetShield`
 (``--shield ssa``; the shield projects every action onto the set of safe control, eq. 14, and the
-agent stores its own, unprojected action), then in SB3's ``Monitor(info_keywords=("is_success",))``
-and a ``DummyVecEnv`` (``--n-envs 1``) or ``SubprocVecEnv`` (``--n-envs`` > 1) by ``make_vec_env``.
+agent stores its own, unprojected action; ``--shield ssa-predicted`` takes the worst case over a
+constant-velocity predictor's uncertainty set instead of the bounds, :mod:`planners.shielding`),
+then in SB3's ``Monitor(info_keywords=("is_success",))`` and a ``DummyVecEnv`` (``--n-envs 1``)
+or ``SubprocVecEnv`` (``--n-envs`` > 1) by ``make_vec_env``.
 With ``--residual BASE`` the agent learns a residual on top of a base policy
 (:class:`planners.residual.ResidualAction`, e.g. ``expert``): its action ``r`` becomes
 ``a_base + --residual-scale · r``, the observation gets ``a_base`` appended, and the shield (outside
@@ -57,9 +59,9 @@ from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
+from planners.shielding import SHIELDS, shield_env
 
 ALGOS = ("ppo", "sac")
-SHIELDS = ("ssa", "none")
 RESIDUALS = ("none", *BASES)
 #: Step-info keys that the safety callback counts, and the names it logs them under.
 COUNTED = {"collision": "contact_steps", "violation": "violation_steps", "shield_active": "shield_interventions"}
@@ -69,23 +71,19 @@ LIMIT_TOLERANCE = 0.02
 
 def make_env(env_id: str, shield: str = "none", human: str | None = None, residual: str = "none",
              residual_scale: float = DEFAULT_SCALE, reward_offset: float = 0.0, **env_kwargs) -> gym.Env:
-    """``gym.make(env_id, human=human)``, in :class:`shields.SafeSetShield` when ``shield == "ssa"``.
+    """``gym.make(env_id, human=human)`` in the shield named ``shield`` (:data:`planners.shielding.SHIELDS`).
 
     With ``residual`` a base policy name (:data:`planners.residual.BASES`), the (shielded) env is
     wrapped in :class:`planners.residual.ResidualAction`, so the shield filters base + residual.
     A non-zero ``reward_offset`` is added to every step's reward (outermost wrapper).
     """
-    if shield not in SHIELDS:
+    if shield not in SHIELDS:  # before building anything
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
     if residual not in RESIDUALS:
         raise ValueError(f"unknown residual base {residual!r}; expected one of {RESIDUALS}")
     if human is not None:
         env_kwargs["human"] = human
-    env = gym.make(env_id, **env_kwargs)
-    if shield == "ssa":
-        from shields import SafeSetShield
-
-        env = SafeSetShield(env)
+    env = shield_env(gym.make(env_id, **env_kwargs), shield)
     if residual != "none":
         env = ResidualAction(env, residual, residual_scale)
     if reward_offset:
@@ -221,7 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--algo", choices=ALGOS, default="ppo")
     ap.add_argument("--env", default="rsis/PlanarReach-v0", help="a registered rsis robot env id")
     ap.add_argument("--human", default="waypoints", help="human agent name (agents.HUMANS)")
-    ap.add_argument("--shield", choices=SHIELDS, default="ssa", help="wrap the env in SafeSetShield or not")
+    ap.add_argument("--shield", choices=SHIELDS, default="ssa",
+                    help="ssa: SafeSetShield over the human bounds; ssa-predicted: over a constant-velocity "
+                         "predictor's uncertainty set; none")
     ap.add_argument("--timesteps", type=int, default=200_000, help="total environment steps")
     ap.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
     ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",

@@ -1,0 +1,39 @@
+"""The shield configurations the scripts offer, by name: one place that builds each.
+
+``"none"`` leaves the env as it is; ``"ssa"`` wraps it in :class:`shields.SafeSetShield` with the
+worst case over the human bounds (paper eq. 12–13); ``"ssa-predicted"`` takes the worst case
+over the uncertainty set ``Γ̇_H`` of a :class:`planners.prediction.ConstantVelocityPredictor`
+instead (eq. 13 with a predictor's set, Section IV-C), which is less conservative while the
+human moves predictably.
+
+The factory lives with the planners because the predictor does; ``shields`` does not import
+``planners``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from planners.prediction import ConstantVelocityPredictor
+
+#: Shield names accepted by :func:`shield_env` (and the scripts' ``--shield``/``--shields``).
+SHIELDS = ("none", "ssa", "ssa-predicted")
+
+
+def shield_env(env: gym.Env, shield: str) -> gym.Env:
+    """``env`` wrapped in the shield named ``shield`` (a member of :data:`SHIELDS`).
+
+    Raises:
+        ValueError: ``shield`` is not a member of :data:`SHIELDS`.
+    """
+    if shield not in SHIELDS:
+        raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
+    if shield == "none":
+        return env
+    from shields import SafeSetShield
+
+    predictor = None
+    if shield == "ssa-predicted":
+        base = env.unwrapped
+        predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds)  # type: ignore[attr-defined]
+    return SafeSetShield(env, predictor=predictor)
