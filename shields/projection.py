@@ -7,6 +7,22 @@ The OSQP workspace is set up once with a *fixed* sparsity pattern: ``max_rows`` 
 one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
 (:class:`_Workspace`).
 
+Warm start. ADMM's iteration count depends on its starting point: from the previous step's
+solution OSQP needs ~45 iterations on the primary QP and 100–400 on the fallback's (whose
+weights 1 and ``w`` differ by 10⁷). Every solve therefore starts from the minimiser of the
+*penalty form* ``½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, found by a few steps of a
+projected Newton method (:func:`_penalty_newton`; Bertsekas, "Projected Newton methods for
+optimization problems with simple constraints", 1982), with the multipliers it implies
+(``y = w (G u − h)⁺`` for the rows, ``−∇`` for the box). For the fallback the penalty form *is*
+its QP (eliminate the slacks), so the start is usually optimal and OSQP stops after its
+first iteration (measured: on every fallback state of the benchmark); for the primary (unit
+rows, ``w = 10⁹``) it is within ``y/w`` of the optimum, OSQP stops after a few iterations and
+its polish returns the active-set solution. The start only saves iterations: the result is
+OSQP's, with OSQP's status, as before. When ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
+``G u ≤ h`` (``u_ref`` left only the joint-limit box, about half of the active steps), that
+clipped input is the exact solution (the box projection is separable in a diagonal norm, and
+optimal on the superset) and is returned as ``"solved"`` without calling OSQP.
+
 Status handling (a shield that returns an unsolved iterate is a safety bug):
 
 1. ``"solved"``: OSQP reports solved and the solution satisfies the constraints within
@@ -45,6 +61,10 @@ from shields.exceptions import ShieldInputError
 
 _INF = 1e30  # OSQP_INFTY
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+#: Penalty weight (relative to ``max(Q)``) of the primary's warm start on unit rows: the start
+#: violates an active row by ``y/w``, i.e. 10⁻⁵ rad/s² for a multiplier of 10⁴.
+_PRIMARY_PENALTY = 1e9
+_ROW_INFEASIBLE, _BOX_SOLVES, _QP = 0, 1, 2  # cases of _primary_data
 
 
 class ProjectionResult(NamedTuple):
@@ -56,14 +76,20 @@ class ProjectionResult(NamedTuple):
 
 
 def _settings(eps: float, well_scaled: bool) -> dict:
+    # Termination is checked every iteration: from the penalty-form start (module doc) OSQP
+    # usually terminates after the first one; polishing then returns the active-set solution.
     settings = dict(eps_abs=eps, eps_rel=eps, polishing=True, verbose=False, warm_starting=True, max_iter=4000,
-                    adaptive_rho=True)
+                    adaptive_rho=True, check_termination=1)
     if well_scaled:
         # Measured on the active states of scripts/bench_shield.py (unit rows, Q ~ I): rho = 0.3
-        # without Ruiz scaling and a termination check every 5 iterations halves the iterations
-        # of OSQP's defaults; polishing then returns the active-set solution exactly. The
-        # least-violation QP (an LP with a small quadratic term) keeps OSQP's scaling.
-        settings.update(rho=0.3, scaling=0, check_termination=5)
+        # without Ruiz scaling halves the iterations of OSQP's defaults.
+        settings.update(rho=0.3, scaling=0)
+    else:
+        # The least-violation QP (an LP with a small quadratic term) keeps OSQP's scaling. Its
+        # start is its minimiser (the penalty form is the same objective), so polishing finds
+        # nothing to improve (measured: the same violations on the benchmark's fallback states)
+        # and is skipped; it took a third of the fallback's time.
+        settings.update(polishing=False)
     return settings
 
 
@@ -83,9 +109,10 @@ class _Workspace:
         self._solver = self._qp._solver
 
     def solve(
-        self, q: np.ndarray, Ax: np.ndarray, lower: np.ndarray, upper: np.ndarray
+        self, q: np.ndarray, Ax: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray,
+        y0: np.ndarray,
     ) -> tuple[np.ndarray | None, bool, str]:
-        """Update ``q``, the values of ``A`` (CSC order) and the bounds; solve warm-started.
+        """Update ``q``, the values of ``A`` (CSC order) and the bounds; solve from ``(x0, y0)``.
 
         Returns:
             ``(x, solved, status)``: a copy of OSQP's last iterate (``None`` unless finite),
@@ -94,6 +121,7 @@ class _Workspace:
         solver = self._solver
         solver.update_data_vec(q=q, l=lower, u=upper)
         solver.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+        solver.warm_start(x=x0, y=y0)
         solver.solve()
         info = solver.info
         x = np.array(solver.solution.x)
@@ -131,18 +159,25 @@ class SafeProjection:
             raise ShieldInputError("Q must be positive definite")
         self.nv, self.m, self.Q = nv, max_rows, Q
         self.tolerance = tolerance
+        self._diagonal = not np.any(Q - np.diag(np.diag(Q)))
         m = max_rows
+        q_scale = float(np.max(np.diag(Q)))
         # Primary QP: A = [G; I] with G dense (fixed pattern); CSC data order is, per column j,
-        # G[0..m-1, j] then the identity's 1 (see _primary_data).
+        # G[0..m-1, j] then the identity's 1 (see _write_columns). Rows enter scaled to unit norm.
         A = sp.csc_matrix(np.vstack([np.ones((m, nv)), np.eye(nv)]))
+        self._A_val = A.data.copy()
         self._l = np.full(m + nv, -_INF)
         self._u = np.full(m + nv, _INF)
+        self._q = np.zeros(nv)
+        self._x = np.zeros(nv)
+        self._y = np.zeros(m + nv)
+        self._w_primary = _PRIMARY_PENALTY * q_scale
         P = sp.triu(sp.csc_matrix(Q), format="csc")
         self._qp = _Workspace(P, np.zeros(nv), A, self._l, self._u, eps, well_scaled=True)
         # Slack QP over z = [u; s]: P = Q ⊕ w I, A = [[G, −I]; [0, I]; [I, 0]]; CSC data order:
         # per column j < nv, G[:, j] then the box's 1 (as the primary); per slack column, −1, 1.
-        w = slack_weight * float(np.max(np.diag(Q)))
-        P2 = sp.triu(sp.block_diag([sp.csc_matrix(Q), w * sp.eye(m)], format="csc"), format="csc")
+        self._w = slack_weight * q_scale
+        P2 = sp.triu(sp.block_diag([sp.csc_matrix(Q), self._w * sp.eye(m)], format="csc"), format="csc")
         A2 = sp.csc_matrix(np.block(
             [[np.ones((m, nv)), -np.eye(m)], [np.zeros((m, nv)), np.eye(m)], [np.eye(nv), np.zeros((nv, m))]]
         ))
@@ -150,6 +185,8 @@ class SafeProjection:
         self._l2 = np.concatenate([np.full(m, -_INF), np.zeros(m + nv)])
         self._u2 = np.full(2 * m + nv, _INF)
         self._q2 = np.zeros(nv + m)
+        self._x2 = np.zeros(nv + m)
+        self._y2 = np.zeros(2 * m + nv)
         self._slack = _Workspace(P2, self._q2, A2, self._l2, self._u2, 10.0 * eps, well_scaled=False)
 
     def solve(
@@ -173,50 +210,95 @@ class SafeProjection:
             raise ShieldInputError(f"at most {m} safe-set rows were allocated, got {k}")
         G = np.ascontiguousarray(G, dtype=float)
         h = np.minimum(np.asarray(h, dtype=float), _INF)  # +inf → OSQP_INFTY (no row)
-        q = -self.Q @ u_ref
-        # A row that no input in the box satisfies makes the QP infeasible: skip to the fallback
-        # (whose slacks stay in the rows' own units, e.g. predicted φ overshoot in m²).
-        Ax = _primary_data(G, h, lo, hi, m, self.tolerance, self._u)
-        if Ax is None:
-            return ProjectionResult(self._fallback(u_ref, q, G, h, lo, hi, brake), "fallback", "row infeasible in box")
-        self._l[m:] = lo
-        x, solved, status = self._qp.solve(q, Ax, self._l, self._u)
+        case = _primary_data(G, h, lo, hi, u_ref, self.Q, self._diagonal, self._w_primary, self.tolerance, m,
+                             self._q, self._A_val, self._l, self._u, self._x, self._y)
+        if case == _ROW_INFEASIBLE:
+            return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", "row infeasible in box")
+        if case == _BOX_SOLVES:
+            return ProjectionResult(self._x.copy(), "solved", "box projection")
+        x, solved, status = self._qp.solve(self._q, self._A_val, self._l, self._u, self._x, self._y)
         if solved and x is not None:
-            u = np.clip(x, lo, hi)
+            u = np.minimum(np.maximum(x, lo), hi)
             if _satisfies(G, h, u, self.tolerance):
                 return ProjectionResult(u, "solved", status)
-        return ProjectionResult(self._fallback(u_ref, q, G, h, lo, hi, brake), "fallback", status)
+        return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", status)
 
-    def _fallback(self, u_ref, q, G, h, lo, hi, brake) -> np.ndarray:
+    def _fallback(self, u_ref, G, h, lo, hi, brake) -> np.ndarray:
         """Slack-QP input (module doc, item 2): OSQP's, or braking if that violates less."""
-        k, nv, m = G.shape[0], self.nv, self.m
-        Ax = self._A2_val
-        _slack_data(G, m, Ax)
-        self._q2[:nv] = q
-        self._u2[:k] = h
-        self._u2[k:m] = _INF
-        self._l2[2 * m :] = lo
-        self._u2[2 * m :] = hi
-        x, solved, _status = self._slack.solve(self._q2, Ax, self._l2, self._u2)
+        _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, self._q2, self._A2_val, self._l2, self._u2,
+                    self._x2, self._y2)
+        x, solved, _status = self._slack.solve(self._q2, self._A2_val, self._l2, self._u2, self._x2, self._y2)
+        u = None if x is None else np.minimum(np.maximum(x[: self.nv], lo), hi)
+        if solved and u is not None:
+            return u
         u_brake = np.clip(np.nan_to_num(brake), lo, hi)
-        if x is None:
-            return u_brake
-        u = np.clip(x[:nv], lo, hi)
-        if solved or _violation(G, h, u) <= _violation(G, h, u_brake):
+        if u is not None and _violation(G, h, u) <= _violation(G, h, u_brake):
             return u
         return u_brake
 
 
 @kernel
-def _primary_data(G, h, lo, hi, m, tolerance, u_out):  # pragma: no cover - compiled
-    """Values of ``A = [G_unit; I]`` in CSC order and the upper bounds, or ``None`` if a row is infeasible.
+def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lower, upper, x, y):  # pragma: no cover
+    """Data and warm start of the primary workspace, in place; returns which case applies.
 
-    A row ``g u ≤ h`` is infeasible in the box when ``Σ_j min(g_j lo_j, g_j hi_j) > h``. Rows are
-    scaled to unit norm (the same set, better conditioned for OSQP); unused rows are ``0 ≤ ∞``.
-    ``u_out`` receives ``[h_unit; ∞…; hi]``.
+    ``_ROW_INFEASIBLE``: a row is infeasible in the box (:func:`_unit_rows`), nothing written.
+    ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
+    solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
+    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``.
     """
     k, nv = G.shape
-    scale = np.empty(k)
+    G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
+    if not feasible:
+        return _ROW_INFEASIBLE
+    for j in range(nv):
+        x[j] = min(max(u_ref[j], lo[j]), hi[j])
+    if diagonal and _satisfies(G, h, x, 0.0):
+        return _BOX_SOLVES
+    for a in range(nv):
+        acc = 0.0
+        for b in range(nv):
+            acc -= Q[a, b] * u_ref[b]
+        q[a] = acc
+    _write_columns(G_unit, m, Ax)
+    for i in range(m):
+        upper[i] = h_unit[i] if i < k else _INF
+    for j in range(nv):
+        lower[m + j], upper[m + j] = lo[j], hi[j]
+    _penalty_start(Q, u_ref, G_unit, h_unit, lo, hi, w, m, False, x, y)
+    return _QP
+
+
+@kernel
+def _slack_data(G, h, lo, hi, u_ref, Q, w, m, q, Ax, lower, upper, x, y):  # pragma: no cover - compiled
+    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place.
+
+    ``q = [−Q u_ref; 0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant),
+    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    """
+    k, nv = G.shape
+    for a in range(nv):
+        acc = 0.0
+        for b in range(nv):
+            acc -= Q[a, b] * u_ref[b]
+        q[a] = acc
+    _write_columns(G, m, Ax)
+    for i in range(m):
+        upper[i] = h[i] if i < k else _INF
+    for j in range(nv):
+        lower[2 * m + j], upper[2 * m + j] = lo[j], hi[j]
+    _penalty_start(Q, u_ref, G, h, lo, hi, w, m, True, x, y)
+
+
+@kernel
+def _unit_rows(G, h, lo, hi, tolerance):  # pragma: no cover - compiled
+    """Rows scaled to unit norm (the same set, better conditioned for OSQP) and whether each is feasible in the box.
+
+    A row ``g u ≤ h`` is infeasible in the box when ``Σ_j min(g_j lo_j, g_j hi_j) > h``; rows
+    with ``h = OSQP_INFTY`` stay at ``OSQP_INFTY``.
+    """
+    k, nv = G.shape
+    G_unit, h_unit = np.empty((k, nv)), np.empty(k)
+    feasible = True
     for i in range(k):
         low, sq = 0.0, 0.0
         for j in range(nv):
@@ -224,27 +306,20 @@ def _primary_data(G, h, lo, hi, m, tolerance, u_out):  # pragma: no cover - comp
             low += min(g * lo[j], g * hi[j])
             sq += g * g
         if low > h[i] + tolerance * (1.0 + abs(h[i])):
-            return None
-        scale[i] = 1.0 / max(np.sqrt(sq), 1e-12)
-        u_out[i] = h[i] * scale[i] if h[i] < _INF else _INF
-    for i in range(k, m):
-        u_out[i] = _INF
-    for j in range(nv):
-        u_out[m + j] = hi[j]
-    Ax = np.empty((m + 1) * nv)
-    for j in range(nv):
-        base = j * (m + 1)
-        for i in range(k):
-            Ax[base + i] = G[i, j] * scale[i]
-        for i in range(k, m):
-            Ax[base + i] = 0.0
-        Ax[base + m] = 1.0
-    return Ax
+            feasible = False
+        scale = 1.0 / max(np.sqrt(sq), 1e-12)
+        for j in range(nv):
+            G_unit[i, j] = G[i, j] * scale
+        h_unit[i] = h[i] * scale if h[i] < _INF else _INF
+    return G_unit, h_unit, feasible
 
 
 @kernel
-def _slack_data(G, m, Ax):  # pragma: no cover - compiled
-    """Write ``G`` (unused rows 0) into the ``u`` columns of the fallback's ``A`` (CSC values) in place."""
+def _write_columns(G, m, Ax):  # pragma: no cover - compiled
+    """Write ``G`` (rows ``k..m-1``: 0) and the box's 1 into the ``u`` columns of a CSC ``A`` (values, in place).
+
+    Both workspaces store, per column ``j < nv``, ``G[0..m-1, j]`` and then the box's 1.
+    """
     k, nv = G.shape
     for j in range(nv):
         base = j * (m + 1)
@@ -253,6 +328,143 @@ def _slack_data(G, m, Ax):  # pragma: no cover - compiled
         for i in range(k, m):
             Ax[base + i] = 0.0
         Ax[base + m] = 1.0
+
+
+@kernel
+def _penalty_newton(Q, u_ref, G, h, lo, hi, w, max_iter=30):  # pragma: no cover - compiled
+    """Projected Newton method for ``min ½(u − u_ref)ᵀQ(u − u_ref) + ½ w ‖(G u − h)⁺‖²`` over ``[lo, hi]``.
+
+    Bertsekas' method for simple bounds: from the clipped ``u_ref``, a Newton step on the joints
+    not held at a bound by the gradient, on the quadratic piece of the current violated rows,
+    then a projected Armijo backtracking. The objective is a convex piecewise quadratic, so it
+    ends, typically after 2–5 steps, on the minimiser. Only a warm start (module doc).
+    """
+    k, nv = G.shape
+    u, trial = np.empty(nv), np.empty(nv)
+    for j in range(nv):
+        u[j] = min(max(u_ref[j], lo[j]), hi[j])
+    f = _penalty_value(Q, u_ref, G, h, w, u)
+    grad, step, H, L = np.empty(nv), np.empty(nv), np.empty((nv, nv)), np.zeros((nv, nv))
+    free = np.empty(nv, dtype=np.bool_)
+    for _ in range(max_iter):
+        for a in range(nv):
+            acc = 0.0
+            for b in range(nv):
+                acc += Q[a, b] * (u[b] - u_ref[b])
+                H[a, b] = Q[a, b]
+            grad[a] = acc
+        for i in range(k):
+            r = -h[i]
+            for j in range(nv):
+                r += G[i, j] * u[j]
+            if r > 0.0:
+                for a in range(nv):
+                    grad[a] += w * r * G[i, a]
+                    for b in range(nv):
+                        H[a, b] += w * G[i, a] * G[i, b]
+        for j in range(nv):
+            free[j] = not ((u[j] <= lo[j] and grad[j] > 0.0) or (u[j] >= hi[j] and grad[j] < 0.0))
+        # Newton step on the free joints: Cholesky H_FF = L Lᵀ, then L Lᵀ step_F = −grad_F.
+        for a in range(nv):
+            step[a] = 0.0
+            if not free[a]:
+                continue
+            for b in range(a + 1):
+                if free[b]:
+                    acc = H[a, b]
+                    for c in range(b):
+                        if free[c]:
+                            acc -= L[a, c] * L[b, c]
+                    L[a, b] = np.sqrt(max(acc, 1e-300)) if a == b else acc / L[b, b]
+        for a in range(nv):
+            if free[a]:
+                acc = -grad[a]
+                for c in range(a):
+                    if free[c]:
+                        acc -= L[a, c] * step[c]
+                step[a] = acc / L[a, a]
+        for a in range(nv - 1, -1, -1):
+            if free[a]:
+                acc = step[a]
+                for c in range(a + 1, nv):
+                    if free[c]:
+                        acc -= L[c, a] * step[c]
+                step[a] = acc / L[a, a]
+        t, accepted = 1.0, False
+        for _ in range(40):
+            decrease = 0.0
+            for j in range(nv):
+                trial[j] = min(max(u[j] + t * step[j], lo[j]), hi[j])
+                decrease += grad[j] * (trial[j] - u[j])
+            f_trial = _penalty_value(Q, u_ref, G, h, w, trial)
+            if f_trial <= f + 1e-4 * decrease:
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            break
+        moved, size = 0.0, 0.0
+        for j in range(nv):
+            moved = max(moved, abs(trial[j] - u[j]))
+            size = max(size, abs(trial[j]))
+            u[j] = trial[j]
+        f = f_trial
+        if moved <= 1e-12 * (1.0 + size):
+            break
+    return u
+
+
+@kernel
+def _penalty_value(Q, u_ref, G, h, w, u):  # pragma: no cover - compiled
+    """``½(u − u_ref)ᵀQ(u − u_ref) + ½ w ‖(G u − h)⁺‖²``."""
+    k, nv = G.shape
+    total = 0.0
+    for a in range(nv):
+        acc = 0.0
+        for b in range(nv):
+            acc += Q[a, b] * (u[b] - u_ref[b])
+        total += 0.5 * (u[a] - u_ref[a]) * acc
+    for i in range(k):
+        r = -h[i]
+        for j in range(nv):
+            r += G[i, j] * u[j]
+        if r > 0.0:
+            total += 0.5 * w * r * r
+    return total
+
+
+@kernel
+def _penalty_start(Q, u_ref, G, h, lo, hi, w, m, slack, x, y):  # pragma: no cover - compiled
+    """Warm start ``(x, y)`` of a workspace from the penalty form's minimiser ``u`` (module doc), in place.
+
+    Multipliers (OSQP's signs, ``P x + q + Aᵀ y = 0``): ``w (g_i u − h_i)⁺`` for the rows,
+    ``−∇`` of the penalty form for the box, 0 for the slacks' ``s ≥ 0``. Layouts:
+    ``x = u``, ``y = [rows (m); box]`` for the primary; ``x = [u; s]``,
+    ``y = [rows (m); s ≥ 0 (m); box]`` with ``s = (G u − h)⁺`` for the slack QP.
+    """
+    k, nv = G.shape
+    u = _penalty_newton(Q, u_ref, G, h, lo, hi, w)
+    box = 2 * m if slack else m
+    for a in range(nv):
+        x[a] = u[a]
+        acc = 0.0
+        for b in range(nv):
+            acc += Q[a, b] * (u[b] - u_ref[b])
+        y[box + a] = -acc
+    for i in range(m):
+        s = 0.0
+        if i < k:
+            r = -h[i]
+            for j in range(nv):
+                r += G[i, j] * u[j]
+            s = max(r, 0.0)
+        y[i] = w * s
+        for a in range(nv):
+            if i < k:
+                y[box + a] -= w * s * G[i, a]
+        if slack:
+            x[nv + i] = s
+            y[m + i] = 0.0
 
 
 @kernel

@@ -86,15 +86,61 @@ def test_fallback_reaches_the_least_violation_on_shield_states():
             break
     assert len(problems) >= 30
     proj = SafeProjection(robot.nq, env.algorithm._projection.m)
-    ratios = []
+    ratios, iterations = [], []
     for u_ref, G, h, lo, hi in problems:
         res = proj.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))
         assert res.status == "fallback" and np.all(res.u >= lo) and np.all(res.u <= hi)
+        iterations.append(proj._slack._solver.info.iter)
         best = _least_violation(G, h, lo, hi, [res.u, u_ref, np.zeros(robot.nq), lo, hi])
         violation = _violation(G, h, res.u)
         assert violation <= 1.2 * best + 1e-4  # ‖overshoot‖ within ~0.01 m² where it is tiny anyway
         ratios.append((violation + 1e-12) / (best + 1e-12))
     assert np.mean(np.array(ratios) <= 1.01) >= 0.95
+    # The penalty-form start is the slack QP's minimiser: OSQP accepts it after one iteration
+    # (from the previous solution it needed 100–400; measured: 1 on every state).
+    assert np.mean(np.array(iterations) == 1) >= 0.9
+
+
+def test_penalty_newton_finds_the_penalty_minimum():
+    # The warm start of both workspaces: the minimiser of ½‖u − u_ref‖²_Q + ½w‖(Gu − h)⁺‖² over
+    # the box, against L-BFGS-B on the same (C¹, convex) function.
+    from scipy.optimize import minimize
+
+    from shields.projection import _penalty_newton
+
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        nv, k = 4, 5
+        Q = np.diag(rng.uniform(0.5, 2.0, nv))
+        G, h = rng.normal(size=(k, nv)), rng.normal(size=k)
+        lo, hi = -np.ones(nv), np.ones(nv)
+        u_ref, w = rng.uniform(-3, 3, nv), 1e3
+
+        def f(u):
+            r = np.maximum(G @ u - h, 0.0)
+            return 0.5 * (u - u_ref) @ Q @ (u - u_ref) + 0.5 * w * r @ r, Q @ (u - u_ref) + w * G.T @ r
+
+        u = _penalty_newton(Q, u_ref, G, h, lo, hi, w)
+        ref = minimize(f, np.clip(u_ref, lo, hi), jac=True, bounds=list(zip(lo, hi)), method="L-BFGS-B",
+                       options=dict(ftol=1e-15, gtol=1e-10, maxiter=5000))
+        assert np.all(u >= lo) and np.all(u <= hi)
+        assert f(u)[0] <= ref.fun + 1e-9 * (1.0 + abs(ref.fun))
+
+
+def test_box_projection_is_returned_only_when_it_is_the_solution():
+    # u_ref outside the box, its clipped value inside G u ≤ h: with a diagonal Q that clipped
+    # value is the projection (no OSQP call); with a coupled Q it is not, and OSQP's is better.
+    G, h = np.array([[1.0, 1.0]]), np.array([10.0])
+    lo, hi, u_ref = -np.ones(2), np.ones(2), np.array([3.0, 0.0])
+    res = SafeProjection(2, 2, Q=np.array([1.0, 4.0])).solve(u_ref, G, h, lo, hi, np.zeros(2))
+    assert res.status == "solved" and res.osqp_status == "box projection"
+    np.testing.assert_array_equal(res.u, [1.0, 0.0])
+    Q = np.array([[1.0, 0.9], [0.9, 1.0]])
+    res = SafeProjection(2, 2, Q=Q).solve(u_ref, G, h, lo, hi, np.zeros(2))
+    assert res.status == "solved" and res.osqp_status != "box projection"
+    cost = lambda u: (u - u_ref) @ Q @ (u - u_ref)  # noqa: E731
+    assert cost(res.u) < cost(np.array([1.0, 0.0])) - 1e-3
+    assert np.all(res.u >= lo - 1e-9) and np.all(res.u <= hi + 1e-9)
 
 
 def test_fallback_is_never_worse_than_braking():
