@@ -6,7 +6,7 @@ so the numbers are for the case that matters. Build and solve times are the shie
 timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
 indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the OSQP
 projection, fallback included). In the same run: the same projection solved by SciPy SLSQP
-(baseline), and env steps/s shielded vs unshielded.
+(baseline), and env steps/s shielded vs unshielded (stepped in alternating blocks).
 
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
 """
@@ -49,6 +49,30 @@ def _active_states(n: int, seed: int):
                 if term or trunc:
                     break
     return out, env.algorithm
+
+
+def _env_rates(steps: int, seed: int, block: int = 50) -> dict:
+    """Env steps/s of NeutralHold ("approach" human, random actions), unshielded and shielded.
+
+    The two envs step in alternating blocks of ``block`` steps, so that a change of the machine's
+    load during the run affects both rates alike; actions are sampled before timing.
+    """
+    envs, actions, elapsed = {}, {}, {}
+    for name, wrap in (("unshielded", False), ("shielded", True)):
+        env = gym.make("rsis/NeutralHold-v0", human="approach")
+        env = SafeSetShield(env) if wrap else env
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        envs[name], actions[name], elapsed[name] = env, [env.action_space.sample() for _ in range(steps)], 0.0
+    for start in range(0, steps, block):
+        for name, env in envs.items():
+            t = time.perf_counter()
+            for action in actions[name][start : start + block]:
+                *_, term, trunc, _info = env.step(action)
+                if term or trunc:
+                    env.reset()
+            elapsed[name] += time.perf_counter() - t
+    return {name: steps / elapsed[name] for name in envs}
 
 
 def dict_human():
@@ -108,23 +132,7 @@ def main(argv=None):
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )
     if args.env_steps:
-        import gymnasium as gym
-
-        import rsis_gym  # noqa: F401
-        from shields import SafeSetShield
-
-        rates = {}
-        for name, wrap in (("unshielded", False), ("shielded", True)):
-            env = gym.make("rsis/NeutralHold-v0", human="approach")
-            env = SafeSetShield(env) if wrap else env
-            env.reset(seed=args.seed)
-            env.action_space.seed(args.seed)
-            t = time.perf_counter()
-            for _ in range(args.env_steps):
-                *_, term, trunc, _info = env.step(env.action_space.sample())
-                if term or trunc:
-                    env.reset()
-            rates[name] = args.env_steps / (time.perf_counter() - t)
+        rates = _env_rates(args.env_steps, args.seed)
         out["env_steps_per_s"] = rates
         out["env_shielded_over_unshielded"] = rates["shielded"] / rates["unshielded"]
     print(json.dumps(out, indent=2))

@@ -6,12 +6,20 @@ capsule part a hand can reach (:mod:`shields.keep_out`) against every perceived 
 and the joint-limit interval
 (:mod:`shields.joint_limits`), and projects ``u_ref`` onto ``Ω ∩ U_S`` (eq. 14,
 :mod:`shields.projection`) only if ``u_ref`` is not already safe.
+
+The shield runs every control step, where each Python-level call costs about a microsecond: the
+build stage is therefore one compiled call (:func:`_sampled_constraint`) that chains the
+modules' own kernels — keep-out clipping, the pair kernel of the safety index, the sampled rows
+— without materialising the intermediate :class:`SafetyIndex` (``_index`` builds it for the
+paper's discretisation and for inspection).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -21,10 +29,10 @@ from shields._jit import kernel
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
-from shields.keep_out import clip_to_reachable
+from shields.keep_out import _clip
 from shields.projection import SafeProjection
-from shields.safe_set import Constraint, sampled_set_of_safe_control, set_of_safe_control
-from shields.safety_index import SafetyIndex, safety_index
+from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
+from shields.safety_index import SafetyIndex, _pair_kernel, pairs
 
 
 @dataclass(frozen=True)
@@ -79,29 +87,37 @@ class SafeSetAlgorithm:
         max_rows = (len(moving) + 1) * int(self.params.max_parts)
         self._projection = SafeProjection(robot.nq, max_rows, self.params.Q)
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
+        parts = int(self.params.max_parts)
+        self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
 
     #: Extra clearance [m] when clipping capsules to the part hands can reach
     #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.
     keep_out_margin = 0.05
 
+    def _guarded(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
+        """Arguments of :func:`_guarded_pairs` for this view: kinematics, guarded capsules, human parts, keep-out."""
+        human = view.human
+        position = np.asarray(human.position, dtype=float)
+        velocity = np.asarray(human.velocity, dtype=float)
+        if not (np.isfinite(position).all() and np.isfinite(velocity).all()):
+            raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
+        radius = human.radius + human.uncertainty if len(human.uncertainty) == len(human.radius) else human.radius
+        kin = self.robot.kinematics(q, dq, view.payload)
+        caps = kin.capsules
+        p, b = self.params, view.bounds
+        return (caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq,
+                self._capsules if view.payload is None else self._capsules_payload,
+                position, velocity, np.asarray(radius, dtype=float), float(b.keep_out_radius),
+                float(b.keep_out_height), p.d_min + self.keep_out_margin, self._D, float(p.k_phi))
+
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
         """Safety indices of the pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
-        human = view.human
-        if not (np.isfinite(human.position).all() and np.isfinite(human.velocity).all()):
-            raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
-        kin = self.robot.kinematics(q, dq, view.payload)
-        caps = self._capsules if view.payload is None else self._capsules_payload
-        p, b = self.params, view.bounds
-        sigma = human.uncertainty if len(human.uncertainty) == len(human.radius) else 0.0
-        a_seg, b_seg, reachable = clip_to_reachable(
-            kin.capsules.a[caps], kin.capsules.b[caps], kin.capsules.radius[caps], b.keep_out_radius,
-            b.keep_out_height, p.d_min + float(np.max(human.radius + sigma)) + self.keep_out_margin,
-        )
-        if not reachable.any():
+        args = self._guarded(view, q, dq)
+        guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(*args)
+        if len(guarded) == 0:
             return None
-        if not reachable.all():
-            caps, a_seg, b_seg = caps[reachable], a_seg[reachable], b_seg[reachable]
-        return safety_index(kin, caps, human, self._D, p.k_phi, (a_seg, b_seg))
+        cap, part = pairs(guarded, len(view.human.radius))
+        return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift, cap, part)
 
     def filter(
         self, view: ControllerView, u_ref: np.ndarray, velocity_set: tuple[np.ndarray, np.ndarray] | None = None
@@ -137,35 +153,38 @@ class SafeSetAlgorithm:
                 f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
             )
         constraint, phi_max, d_min_seen = None, -np.inf, np.inf
-        index = self._index(view, q, dq) if n_parts else None
-        if index is None:  # no human part, or none can reach the robot: Ω ∩ Γ only
-            G, h = self._no_rows, self._no_bound
-        else:
-            p = self.params
-            phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
-            if p.discretization == "sampled":
-                cap = None if velocity_set is None else _approach_cap(index, velocity_set, n_parts)
-                constraint = sampled_set_of_safe_control(
-                    index, p.k_phi, p.eta, view.bounds.max_acceleration, dt, self._D, np.clip(u_ref, lo, hi),
-                    view.bounds.max_speed, cap,
-                )
-            elif velocity_set is not None:
-                raise ShieldInputError("velocity_set needs discretization='sampled'")
-            else:  # the paper's continuous-time U_S at the sample, switch (13b) included
+        p = self.params
+        if velocity_set is not None and p.discretization != "sampled":
+            raise ShieldInputError("velocity_set needs discretization='sampled'")
+        if not n_parts:  # no human part: Ω ∩ Γ only
+            pass
+        elif p.discretization == "sampled":
+            centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
+            G, h, phi_max, d_min_seen = _sampled_constraint(*self._guarded(view, q, dq) + (
+                float(p.eta), float(view.bounds.max_acceleration), float(view.bounds.max_speed), dt, u_ref, lo, hi,
+                centre, radius,
+            ))
+            if len(h):  # else no capsule can be reached: Ω ∩ Γ only
+                constraint = Constraint(G, h)
+        else:  # the paper's continuous-time U_S at the sample, switch (13b) included
+            index = self._index(view, q, dq)
+            if index is not None:
+                phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
                 constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
-            G, h = constraint
+        G, h = (self._no_rows, self._no_bound) if constraint is None else constraint
         t1 = time.perf_counter()
         if _inside(u_ref, G, h, lo, hi, 1e-9):
             u, status = u_ref.copy(), "inactive"
         else:
-            brake = np.clip(-dq / dt, -limits.acceleration, limits.acceleration)
+            brake = np.minimum(np.maximum(-dq / dt, -limits.acceleration), limits.acceleration)
             u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
         t2 = time.perf_counter()
+        change = u - u_ref
         return u, ShieldDiagnostics(
             active=status != "inactive",
             phi=phi_max,
             min_distance=d_min_seen,
-            correction=float(np.sqrt(np.dot(u - u_ref, u - u_ref))),
+            correction=math.sqrt(change @ change),
             status=status,
             time=t2 - t0,
             constraint=constraint,
@@ -174,8 +193,8 @@ class SafeSetAlgorithm:
         )
 
 
-def _approach_cap(index: SafetyIndex, velocity_set, n_parts: int) -> np.ndarray:
-    """``w_cap = nᵀv̂ + r`` per pair: the fastest approach the velocity balls allow at the next sample."""
+def _velocity_balls(velocity_set, n_parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validated centres ``(n_parts, 3)`` and radii ``(n_parts,)`` of a predictor's velocity balls."""
     try:
         centre = np.asarray(velocity_set[0], dtype=float)
         radius = np.asarray(velocity_set[1], dtype=float)
@@ -187,7 +206,54 @@ def _approach_cap(index: SafetyIndex, velocity_set, n_parts: int) -> np.ndarray:
         )
     if not np.isfinite(centre).all() or np.isnan(radius).any() or (radius < 0).any():
         raise ShieldInputError("velocity_set centres must be finite and radii ≥ 0 (inf allowed)")
-    return (index.normal * centre[index.part]).sum(axis=1) + radius[index.part]
+    return centre, radius
+
+
+@kernel
+def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius, keep_out_height,
+                   margin, D, k_phi):  # pragma: no cover - compiled
+    """The pairs the shield guards and their safety indices (:mod:`shields.keep_out`, :mod:`shields.safety_index`).
+
+    Capsules ``capsules`` of the kinematics' table are clipped to the part a hand can come within
+    ``d_min + r_part + margin`` of (``margin`` includes ``d_min``); unreachable ones are dropped.
+    Returns the guarded capsule indices and the fields of :class:`SafetyIndex` up to ``n_drift``
+    for their pairs with every part (capsule-major).
+    """
+    clearance = margin + hr.max()
+    a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], keep_out_radius, keep_out_height,
+                                    clearance)
+    keep = np.flatnonzero(reachable)
+    guarded = capsules[keep]
+    phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _pair_kernel(
+        a_seg[keep], b_seg[keep], cap_radius[guarded], support[guarded], JdJ, dq, hp, hv, hr, D, k_phi,
+    )
+    return guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift
+
+
+@kernel
+def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius,
+                        keep_out_height, margin, D, k_phi, eta, a_max, v_max, dt, u_ref, lo, hi, v_centre,
+                        v_radius):  # pragma: no cover - compiled
+    """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
+
+    Linearised at the clipped ``u_ref``; a predictor's velocity balls ``(v_centre, v_radius)``
+    cap each pair's approach speed at ``nᵀv̂ + r`` (``r = ∞``: no cap). Returns ``(G, h, max φ,
+    min d)``; no rows (and ``−∞, ∞``) when no capsule is reachable.
+    """
+    guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
+        a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius, keep_out_height, margin, D, k_phi,
+    )
+    n_parts = hp.shape[0]
+    cap = np.empty(len(d))
+    for i in range(len(d)):
+        part = i % n_parts
+        cap[i] = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
+                  + normal[i, 2] * v_centre[part, 2] + v_radius[part])
+    u_lin = np.minimum(np.maximum(u_ref, lo), hi)
+    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap)
+    if len(d) == 0:
+        return G, h, -np.inf, np.inf
+    return G, h, phi.max(), d.min()
 
 
 @kernel

@@ -163,3 +163,53 @@ def test_sampled_promise_holds_between_samples(name, dt):
                 assert idx.d.min() >= d_min  # the promise, on the whole capsules
         tested += 1
     assert tested >= 10
+
+
+@pytest.mark.parametrize("env_id", ["rsis/NeutralHold-v0", "rsis/PickPlace-v0"])
+def test_filter_builds_the_public_functions_constraint(env_id):
+    # The filter's compiled build stage chains the modules' kernels; it must equal the public
+    # functions composed step by step (keep-out clipping, φ of the guarded pairs, sampled rows
+    # at the clipped reference, approach caps of a velocity set), on states of a real rollout.
+    import gymnasium as gym
+
+    import rsis_gym  # noqa: F401 - registers the envs
+    from shields.joint_limits import joint_limit_interval
+    from shields.keep_out import clip_to_reachable
+    from shields.safe_set import sampled_set_of_safe_control
+
+    env = gym.make(env_id, human="approach")
+    base = env.unwrapped
+    shield = SafeSetAlgorithm(base.robot, d_min=base.d_min, max_parts=len(base.core.world.obstacles))
+    robot, p, rng = shield.robot, shield.params, np.random.default_rng(2)
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    compared = 0
+    for step in range(150):
+        view = base.controller_view()
+        n_parts = len(view.human.radius)
+        u_ref = rng.uniform(-1, 1, robot.nq) * base.action_scale[: robot.nq]
+        balls = None if step % 2 else (rng.normal(size=(n_parts, 3)), rng.uniform(0, 1, n_parts))
+        _, diag = shield.filter(view, u_ref, balls)
+        lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+        kin = robot.kinematics(view.q, view.dq, view.payload)
+        caps = shield._capsules if view.payload is None else shield._capsules_payload
+        radius = view.human.radius + view.human.uncertainty
+        a, b, reach = clip_to_reachable(kin.capsules.a[caps], kin.capsules.b[caps], kin.capsules.radius[caps],
+                                        view.bounds.keep_out_radius, view.bounds.keep_out_height,
+                                        p.d_min + radius.max() + shield.keep_out_margin)
+        if not reach.any():
+            assert diag.constraint is None and diag.phi == -np.inf
+        else:
+            index = safety_index(kin, caps[reach], view.human, p.D, p.k_phi, (a[reach], b[reach]))
+            cap = None if balls is None else (index.normal * balls[0][index.part]).sum(axis=1) + balls[1][index.part]
+            G, h = sampled_set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt,
+                                               p.D, np.clip(u_ref, lo, hi), view.bounds.max_speed, cap)
+            np.testing.assert_allclose(diag.constraint.G, G, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(diag.constraint.h, h, rtol=1e-12, atol=1e-12)
+            assert diag.phi == pytest.approx(index.phi.max(), abs=1e-12)
+            assert diag.min_distance == pytest.approx(index.d.min(), abs=1e-12)
+            compared += 1
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    assert compared >= 30
