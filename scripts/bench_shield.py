@@ -91,6 +91,7 @@ def main(argv=None):
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
+    pairs_solved = []  # (OSQP, SLSQP) solve times where the QP is feasible and both solve it
     for view, u_ref in tqdm(states, desc="timing", leave=False):
         # The shield's own stage timers (ShieldDiagnostics.build_time / solve_time), called in
         # rollout order so OSQP warm-starts as it does in an env.
@@ -114,6 +115,7 @@ def main(argv=None):
         t_slsqp.append(time.perf_counter() - t4)
         if diag.status == "solved" and sl.success:
             diffs.append(np.linalg.norm(sl.x - u))
+            pairs_solved.append((diag.solve_time, t_slsqp[-1]))
 
     def stat(x):
         x = np.asarray(x) * 1e6
@@ -127,6 +129,12 @@ def main(argv=None):
         build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(t_slsqp),
         filter_total=stat(t_total),
         slsqp_over_osqp_median=float(np.median(t_slsqp) / np.median(t_solve)),
+        # Only the states where U_S ∩ box is non-empty and both solvers solve the same QP (on
+        # the others SLSQP reports failure and the shield runs its least-violation fallback).
+        slsqp_over_osqp_median_solved=(
+            float(np.median([b for _, b in pairs_solved]) / np.median([a for a, _ in pairs_solved]))
+            if pairs_solved else None
+        ),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,

@@ -143,7 +143,7 @@ class SafeSetAlgorithm:
         q = _check_vector("view.q", view.q, nq)
         dq = _check_vector("view.dq", view.dq, nq)
         dt = float(view.control_dt)
-        if not np.isfinite(dt) or dt <= 0:
+        if not math.isfinite(dt) or dt <= 0:
             raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
         limits = self.robot.limits
         lo, hi = joint_limit_interval(q, dq, limits, dt)

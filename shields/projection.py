@@ -124,7 +124,7 @@ class _Workspace:
         solver.warm_start(x=x0, y=y0)
         solver.solve()
         info = solver.info
-        x = np.array(solver.solution.x)
+        x = solver.solution.x  # a copy (OSQP's own vector is reused by the next solve)
         return (x if np.isfinite(x).all() else None), info.status_val == _SOLVED, info.status
 
 
@@ -187,6 +187,7 @@ class SafeProjection:
         self._q2 = np.zeros(nv + m)
         self._x2 = np.zeros(nv + m)
         self._y2 = np.zeros(2 * m + nv)
+        self._slack_buffers = (self._q2, self._A2_val, self._l2, self._u2, self._x2, self._y2)
         self._slack = _Workspace(P2, self._q2, A2, self._l2, self._u2, 10.0 * eps, well_scaled=False)
 
     def solve(
@@ -211,9 +212,10 @@ class SafeProjection:
         G = np.ascontiguousarray(G, dtype=float)
         h = np.minimum(np.asarray(h, dtype=float), _INF)  # +inf → OSQP_INFTY (no row)
         case = _primary_data(G, h, lo, hi, u_ref, self.Q, self._diagonal, self._w_primary, self.tolerance, m,
-                             self._q, self._A_val, self._l, self._u, self._x, self._y)
-        if case == _ROW_INFEASIBLE:
-            return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", "row infeasible in box")
+                             self._q, self._A_val, self._l, self._u, self._x, self._y, self._w, self._slack_buffers)
+        if case == _ROW_INFEASIBLE:  # _primary_data has written the slack QP's data
+            u = self._fallback(u_ref, G, h, lo, hi, brake, written=True)
+            return ProjectionResult(u, "fallback", "row infeasible in box")
         if case == _BOX_SOLVES:
             return ProjectionResult(self._x.copy(), "solved", "box projection")
         x, solved, status = self._qp.solve(self._q, self._A_val, self._l, self._u, self._x, self._y)
@@ -223,10 +225,10 @@ class SafeProjection:
                 return ProjectionResult(u, "solved", status)
         return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", status)
 
-    def _fallback(self, u_ref, G, h, lo, hi, brake) -> np.ndarray:
+    def _fallback(self, u_ref, G, h, lo, hi, brake, written: bool = False) -> np.ndarray:
         """Slack-QP input (module doc, item 2): OSQP's, or braking if that violates less."""
-        _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, self._q2, self._A2_val, self._l2, self._u2,
-                    self._x2, self._y2)
+        if not written:
+            _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, *self._slack_buffers)
         x, solved, _status = self._slack.solve(self._q2, self._A2_val, self._l2, self._u2, self._x2, self._y2)
         u = None if x is None else np.minimum(np.maximum(x[: self.nv], lo), hi)
         if solved and u is not None:
@@ -238,10 +240,13 @@ class SafeProjection:
 
 
 @kernel
-def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lower, upper, x, y):  # pragma: no cover
+def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lower, upper, x, y, w_slack,
+                  slack):  # pragma: no cover - compiled
     """Data and warm start of the primary workspace, in place; returns which case applies.
 
-    ``_ROW_INFEASIBLE``: a row is infeasible in the box (:func:`_unit_rows`), nothing written.
+    ``_ROW_INFEASIBLE``: a row is infeasible in the box (:func:`_unit_rows`); the fallback's
+    data is written instead (:func:`_slack_data` with weight ``w_slack`` into the buffers
+    ``slack``), saving the fallback a call.
     ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
     solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
     values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``.
@@ -249,6 +254,7 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
     k, nv = G.shape
     G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
     if not feasible:
+        _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, slack[0], slack[1], slack[2], slack[3], slack[4], slack[5])
         return _ROW_INFEASIBLE
     for j in range(nv):
         x[j] = min(max(u_ref[j], lo[j]), hi[j])

@@ -82,8 +82,10 @@ class SafeSetShield(gym.Wrapper):
                     f"predictor.dt = {dt} s must equal the env's control period {base.control_dt} s"
                 )
         self.predictor = predictor
+        self._base = base
         self._nq = base.robot.nq
         self._scale = np.asarray(base.action_scale, dtype=float)[: self._nq]
+        self._shape, self._dtype = self.action_space.shape, self.action_space.dtype
         self.last_diagnostics: ShieldDiagnostics | None = None
 
     def reset(self, **kwargs):
@@ -94,7 +96,7 @@ class SafeSetShield(gym.Wrapper):
 
     def step(self, action):
         """Filter ``action`` and step the env; adds the ``shield_*`` info keys."""
-        shape = self.action_space.shape
+        shape, nq = self._shape, self._nq
         try:
             a = np.asarray(action, dtype=float)
         except (TypeError, ValueError) as err:
@@ -103,18 +105,19 @@ class SafeSetShield(gym.Wrapper):
             ) from err
         if a.shape != shape:
             raise ShieldInputError(f"action must have shape {shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ShieldInputError(f"action of shape {shape} must be finite, got {a}")
-        u_ref = np.clip(a[: self._nq], -1.0, 1.0) * self._scale
-        view = self.env.unwrapped.controller_view()
+        # np.minimum/np.maximum: np.clip's Python-level dispatch costs more than the arithmetic.
+        u_ref = np.minimum(np.maximum(a[:nq], -1.0), 1.0) * self._scale
+        view = self._base.controller_view()
         velocity_set = None
         if self.predictor is not None:
             self.predictor.update_from_view(view, self.algorithm.robot)
             velocity_set = self.predictor.velocity_set()
         u, diag = self.algorithm.filter(view, u_ref, velocity_set)
         safe = a.copy()
-        safe[: self._nq] = u / self._scale
-        safe = np.clip(safe, -1.0, 1.0).astype(self.action_space.dtype)
+        safe[:nq] = u / self._scale
+        safe = np.minimum(np.maximum(safe, -1.0), 1.0).astype(self._dtype)
         obs, reward, terminated, truncated, info = self.env.step(safe)
         self.last_diagnostics = diag
         info = dict(info)
