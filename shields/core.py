@@ -89,26 +89,38 @@ class SafeSetAlgorithm:
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
         parts = int(self.params.max_parts)
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
+        self._scalars_key: tuple | None = None
+        self._scalars_value = np.zeros(9)
 
     #: Extra clearance [m] when clipping capsules to the part hands can reach
     #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.
     keep_out_margin = 0.05
 
     def _guarded(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
-        """Arguments of :func:`_guarded_pairs` for this view: kinematics, guarded capsules, human parts, keep-out."""
+        """Arguments of :func:`_guarded_pairs` for this view: kinematics, guarded capsules, human parts, scalars."""
         human = view.human
         position = np.asarray(human.position, dtype=float)
         velocity = np.asarray(human.velocity, dtype=float)
-        if not (np.isfinite(position).all() and np.isfinite(velocity).all()):
+        if not (_finite(position) and _finite(velocity)):
             raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
         radius = human.radius + human.uncertainty if len(human.uncertainty) == len(human.radius) else human.radius
         kin = self.robot.kinematics(q, dq, view.payload)
         caps = kin.capsules
-        p, b = self.params, view.bounds
         return (caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq,
                 self._capsules if view.payload is None else self._capsules_payload,
-                position, velocity, np.asarray(radius, dtype=float), float(b.keep_out_radius),
-                float(b.keep_out_height), p.d_min + self.keep_out_margin, self._D, float(p.k_phi))
+                position, velocity, np.asarray(radius, dtype=float), self._scalars(view))
+
+    def _scalars(self, view: ControllerView) -> np.ndarray:
+        """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels (cached per bounds and period)."""
+        key = (view.bounds, view.control_dt)
+        if self._scalars_key is None or key[0] is not self._scalars_key[0] or key[1] != self._scalars_key[1]:
+            p, b = self.params, view.bounds
+            self._scalars_value = np.array([
+                b.keep_out_radius, b.keep_out_height, p.d_min + self.keep_out_margin, self._D, p.k_phi, p.eta,
+                b.max_acceleration, b.max_speed, view.control_dt,
+            ], dtype=float)
+            self._scalars_key = key
+        return self._scalars_value
 
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
         """Safety indices of the pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
@@ -160,10 +172,8 @@ class SafeSetAlgorithm:
             pass
         elif p.discretization == "sampled":
             centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
-            G, h, phi_max, d_min_seen = _sampled_constraint(*self._guarded(view, q, dq) + (
-                float(p.eta), float(view.bounds.max_acceleration), float(view.bounds.max_speed), dt, u_ref, lo, hi,
-                centre, radius,
-            ))
+            args = self._guarded(view, q, dq) + (u_ref, lo, hi, centre, radius)
+            G, h, phi_max, d_min_seen = _sampled_constraint(*args)
             if len(h):  # else no capsule can be reached: Ω ∩ Γ only
                 constraint = Constraint(G, h)
         else:  # the paper's continuous-time U_S at the sample, switch (13b) included
@@ -210,18 +220,17 @@ def _velocity_balls(velocity_set, n_parts: int) -> tuple[np.ndarray, np.ndarray]
 
 
 @kernel
-def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius, keep_out_height,
-                   margin, D, k_phi):  # pragma: no cover - compiled
+def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars):  # pragma: no cover - compiled
     """The pairs the shield guards and their safety indices (:mod:`shields.keep_out`, :mod:`shields.safety_index`).
 
     Capsules ``capsules`` of the kinematics' table are clipped to the part a hand can come within
-    ``d_min + r_part + margin`` of (``margin`` includes ``d_min``); unreachable ones are dropped.
-    Returns the guarded capsule indices and the fields of :class:`SafetyIndex` up to ``n_drift``
-    for their pairs with every part (capsule-major).
+    ``d_min + r_part + margin`` of; unreachable ones are dropped (``scalars``: see
+    ``SafeSetAlgorithm._scalars``). Returns the guarded capsule indices and the fields of
+    :class:`SafetyIndex` up to ``n_drift`` for their pairs with every part (capsule-major).
     """
-    clearance = margin + hr.max()
+    keep_out_radius, keep_out_height, margin, D, k_phi = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
     a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], keep_out_radius, keep_out_height,
-                                    clearance)
+                                    margin + hr.max())
     keep = np.flatnonzero(reachable)
     guarded = capsules[keep]
     phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _pair_kernel(
@@ -231,8 +240,7 @@ def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, kee
 
 
 @kernel
-def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius,
-                        keep_out_height, margin, D, k_phi, eta, a_max, v_max, dt, u_ref, lo, hi, v_centre,
+def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars, u_ref, lo, hi, v_centre,
                         v_radius):  # pragma: no cover - compiled
     """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
 
@@ -241,8 +249,9 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     min d)``; no rows (and ``−∞, ∞``) when no capsule is reachable.
     """
     guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
-        a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, keep_out_radius, keep_out_height, margin, D, k_phi,
+        a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars,
     )
+    D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
     n_parts = hp.shape[0]
     cap = np.empty(len(d))
     for i in range(len(d)):
@@ -254,6 +263,15 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     if len(d) == 0:
         return G, h, -np.inf, np.inf
     return G, h, phi.max(), d.min()
+
+
+@kernel
+def _finite(x):  # pragma: no cover - compiled
+    """Every entry of ``x`` is finite."""
+    for value in x.ravel():
+        if not np.isfinite(value):
+            return False
+    return True
 
 
 @kernel
@@ -278,6 +296,6 @@ def _check_vector(name: str, x, n: int) -> np.ndarray:
         raise ShieldInputError(f"{name} must be a numeric array of shape ({n},), got {type(x).__name__}") from err
     if arr.shape != (n,):
         raise ShieldInputError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not _finite(arr):
         raise ShieldInputError(f"{name} must be finite, got {arr}")
     return arr
