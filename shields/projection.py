@@ -85,11 +85,14 @@ def _settings(eps: float, well_scaled: bool) -> dict:
         # without Ruiz scaling halves the iterations of OSQP's defaults.
         settings.update(rho=0.3, scaling=0)
     else:
-        # The least-violation QP (an LP with a small quadratic term) keeps OSQP's scaling. Its
-        # start is its minimiser (the penalty form is the same objective), so polishing finds
-        # nothing to improve (measured: the same violations on the benchmark's fallback states)
-        # and is skipped; it took a third of the fallback's time.
-        settings.update(polishing=False)
+        # The least-violation QP (an LP with a small quadratic term) needs OSQP's Ruiz scaling,
+        # which every update of A recomputes: 4 passes instead of the default 10 cut the update
+        # from ~16 to ~6 µs, and from a zero start (no Newton start) ADMM converged on all the
+        # benchmark's fallback states with either (median 152 vs 162 iterations, same
+        # violations); 2 passes did not. Its start is its minimiser (the penalty form is the same
+        # objective), so polishing finds nothing to improve (measured: the same violations on
+        # those states) and is skipped; it took a third of the fallback's time.
+        settings.update(polishing=False, scaling=4)
     return settings
 
 
