@@ -186,8 +186,8 @@ class SafeSetAlgorithm:
         if _inside(u_ref, G, h, lo, hi, 1e-9):
             u, status = u_ref.copy(), "inactive"
         else:
-            brake = np.minimum(np.maximum(-dq / dt, -limits.acceleration), limits.acceleration)
-            u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, brake)
+            # Maximal braking −θ̇/t_s; the projection clips it into [lo, hi] ⊂ Ω.
+            u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
         t2 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
