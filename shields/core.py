@@ -112,14 +112,14 @@ class SafeSetAlgorithm:
 
     def _scalars(self, view: ControllerView) -> np.ndarray:
         """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels (cached per bounds and period)."""
-        key = (view.bounds, view.control_dt)
-        if self._scalars_key is None or key[0] is not self._scalars_key[0] or key[1] != self._scalars_key[1]:
+        key = self._scalars_key
+        if key is None or view.bounds is not key[0] or view.control_dt != key[1]:
             p, b = self.params, view.bounds
             self._scalars_value = np.array([
                 b.keep_out_radius, b.keep_out_height, p.d_min + self.keep_out_margin, self._D, p.k_phi, p.eta,
                 b.max_acceleration, b.max_speed, view.control_dt,
             ], dtype=float)
-            self._scalars_key = key
+            self._scalars_key = (view.bounds, view.control_dt)
         return self._scalars_value
 
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:

@@ -122,9 +122,10 @@ class _Workspace:
             whether OSQP reports it solved, and OSQP's status text.
         """
         solver = self._solver
-        solver.update_data_vec(q=q, l=lower, u=upper)
-        solver.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
-        solver.warm_start(x=x0, y=y0)
+        # Positional (q, l, u), (P_x, P_i, A_x, A_i), (x, y): pybind11's keyword matching costs more.
+        solver.update_data_vec(q, lower, upper)
+        solver.update_data_mat(None, None, Ax, None)
+        solver.warm_start(x0, y0)
         solver.solve()
         info = solver.info
         x = solver.solution.x  # a copy (OSQP's own vector is reused by the next solve)

@@ -213,3 +213,20 @@ def test_filter_builds_the_public_functions_constraint(env_id):
         if term or trunc:
             env.reset()
     assert compared >= 30
+
+
+def test_filter_follows_a_change_of_bounds_and_period():
+    # The build kernel's scalars are cached per (bounds, period); a new bounds object or
+    # period must give the constraint a fresh shield computes.
+    robot = RobotModel.load("planar2link")
+    shield = SafeSetAlgorithm(robot, d_min=0.1)
+    q, dq = np.array([0.3, 0.4]), np.array([0.5, -0.2])
+    human = _hand([1.2, 0.9, 0.0], [0.0, -0.8, 0.0])
+    views = [ControllerView(q, dq, human, HumanBounds(max_speed=s, max_acceleration=a), dt)
+             for s, a, dt in ((1.0, 4.0, 0.05), (1.5, 8.0, 0.05), (1.5, 8.0, 0.02), (1.0, 4.0, 0.05))]
+    for view in views:
+        _, diag = shield.filter(view, np.zeros(2))
+        _, fresh = SafeSetAlgorithm(robot, d_min=0.1).filter(view, np.zeros(2))
+        np.testing.assert_array_equal(diag.constraint.h, fresh.constraint.h)
+    hs = [shield.filter(v, np.zeros(2))[1].constraint.h for v in views[:3]]
+    assert not np.allclose(hs[0], hs[1]) and not np.allclose(hs[1], hs[2])
