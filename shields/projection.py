@@ -68,7 +68,11 @@ _ROW_INFEASIBLE, _BOX_SOLVES, _QP = 0, 1, 2  # cases of _primary_data
 
 
 class ProjectionResult(NamedTuple):
-    """Result of :meth:`SafeProjection.solve`: ``u`` and ``status`` (``"solved"``/``"fallback"``)."""
+    """Result of :meth:`SafeProjection.solve`: ``u`` and ``status`` (``"solved"``/``"fallback"``).
+
+    ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` (solved in
+    closed form, OSQP not called) or ``"row infeasible in box"`` (primary QP skipped).
+    """
 
     u: np.ndarray
     status: str
