@@ -6,7 +6,7 @@ so the numbers are for the case that matters. Build and solve times are the shie
 timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
 indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the OSQP
 projection, fallback included). In the same run: the same projection solved by SciPy SLSQP
-(baseline), and env steps/s shielded vs unshielded.
+(baseline), and env steps/s shielded vs unshielded (stepped in alternating blocks).
 
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
 """
@@ -51,6 +51,30 @@ def _active_states(n: int, seed: int):
     return out, env.algorithm
 
 
+def _env_rates(steps: int, seed: int, block: int = 50) -> dict:
+    """Env steps/s of NeutralHold ("approach" human, random actions), unshielded and shielded.
+
+    The two envs step in alternating blocks of ``block`` steps, so that a change of the machine's
+    load during the run affects both rates alike; actions are sampled before timing.
+    """
+    envs, actions, elapsed = {}, {}, {}
+    for name, wrap in (("unshielded", False), ("shielded", True)):
+        env = gym.make("rsis/NeutralHold-v0", human="approach")
+        env = SafeSetShield(env) if wrap else env
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        envs[name], actions[name], elapsed[name] = env, [env.action_space.sample() for _ in range(steps)], 0.0
+    for start in range(0, steps, block):
+        for name, env in envs.items():
+            t = time.perf_counter()
+            for action in actions[name][start : start + block]:
+                *_, term, trunc, _info = env.step(action)
+                if term or trunc:
+                    env.reset()
+            elapsed[name] += time.perf_counter() - t
+    return {name: steps / elapsed[name] for name in envs}
+
+
 def dict_human():
     import agents
 
@@ -67,6 +91,7 @@ def main(argv=None):
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
+    pairs_solved = []  # (OSQP, SLSQP) solve times where the QP is feasible and both solve it
     for view, u_ref in tqdm(states, desc="timing", leave=False):
         # The shield's own stage timers (ShieldDiagnostics.build_time / solve_time), called in
         # rollout order so OSQP warm-starts as it does in an env.
@@ -90,6 +115,7 @@ def main(argv=None):
         t_slsqp.append(time.perf_counter() - t4)
         if diag.status == "solved" and sl.success:
             diffs.append(np.linalg.norm(sl.x - u))
+            pairs_solved.append((diag.solve_time, t_slsqp[-1]))
 
     def stat(x):
         x = np.asarray(x) * 1e6
@@ -103,28 +129,18 @@ def main(argv=None):
         build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(t_slsqp),
         filter_total=stat(t_total),
         slsqp_over_osqp_median=float(np.median(t_slsqp) / np.median(t_solve)),
+        # Only the states where U_S ∩ box is non-empty and both solvers solve the same QP (on
+        # the others SLSQP reports failure and the shield runs its least-violation fallback).
+        slsqp_over_osqp_median_solved=(
+            float(np.median([b for _, b in pairs_solved]) / np.median([a for a, _ in pairs_solved]))
+            if pairs_solved else None
+        ),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )
     if args.env_steps:
-        import gymnasium as gym
-
-        import rsis_gym  # noqa: F401
-        from shields import SafeSetShield
-
-        rates = {}
-        for name, wrap in (("unshielded", False), ("shielded", True)):
-            env = gym.make("rsis/NeutralHold-v0", human="approach")
-            env = SafeSetShield(env) if wrap else env
-            env.reset(seed=args.seed)
-            env.action_space.seed(args.seed)
-            t = time.perf_counter()
-            for _ in range(args.env_steps):
-                *_, term, trunc, _info = env.step(env.action_space.sample())
-                if term or trunc:
-                    env.reset()
-            rates[name] = args.env_steps / (time.perf_counter() - t)
+        rates = _env_rates(args.env_steps, args.seed)
         out["env_steps_per_s"] = rates
         out["env_shielded_over_unshielded"] = rates["shielded"] / rates["unshielded"]
     print(json.dumps(out, indent=2))
