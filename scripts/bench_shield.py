@@ -5,8 +5,10 @@ human lunging at the arm, a random reference policy) at the steps where the shie
 so the numbers are for the case that matters. Build and solve times are the shield's own stage
 timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
 indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the OSQP
-projection, fallback included). In the same run: the same projection solved by SciPy SLSQP
-(baseline), and env steps/s shielded vs unshielded (stepped in alternating blocks).
+projection, fallback included). In the same run, the baseline: SciPy SLSQP solving what the
+shield solves at each state, eq. (14) where ``Ω ∩ U_S`` is non-empty and the fallback's slack QP
+where it is empty (with the least violation each reaches); and env steps/s shielded vs
+unshielded (stepped in alternating blocks).
 
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
 """
@@ -14,6 +16,7 @@ Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/ben
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import time
 from pathlib import Path
@@ -26,6 +29,7 @@ from tqdm import tqdm
 import rsis_gym  # noqa: F401 - registers the envs
 from shields import SafeSetShield
 from shields.joint_limits import joint_limit_interval
+from shields.projection import SafeProjection
 
 
 def _active_states(n: int, seed: int):
@@ -81,6 +85,61 @@ def dict_human():
     return agents.make_human("approach", hand="both", approach_time=1.0, retreat_time=1.0)
 
 
+#: The fallback's slack weight ``w`` (relative to ``max(Q)``; the bench's Q is the identity).
+SLACK_WEIGHT = inspect.signature(SafeProjection).parameters["slack_weight"].default
+
+
+def _slsqp_projection(u_ref, G, h, lo, hi):
+    """Eq. (14) by SLSQP: ``min ½‖u − u_ref‖²`` s.t. ``G u ≤ h``, ``lo ≤ u ≤ hi``."""
+    return minimize(
+        lambda u: 0.5 * np.sum((u - u_ref) ** 2), np.clip(u_ref, lo, hi), jac=lambda u: u - u_ref,
+        bounds=list(zip(lo, hi)), method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda u: h - G @ u, "jac": lambda u: -G}],
+        options=dict(ftol=1e-9, maxiter=200),
+    )
+
+
+def _slsqp_fallback(u_ref, G, h, lo, hi):
+    """The shield's fallback QP (``shields/projection.py``, item 2) by SLSQP.
+
+    ``min ½‖u − u_ref‖² + ½ w ‖s‖²`` s.t. ``G u − s ≤ h``, ``s ≥ 0``, ``lo ≤ u ≤ hi``: on the
+    states where eq. (14) has no solution this is the problem the shield solves, so the
+    baseline times the same work (SLSQP on the infeasible eq. 14 would only time a failure).
+    SLSQP gets it in the form it copes with best: slacks scaled to ``t = √w s`` (an identity
+    Hessian; with ``s`` itself its QP subproblem reports "incompatible constraints") and a
+    stopping tolerance relative to the starting cost (its ``ftol`` is absolute).
+    """
+    nv, k = len(u_ref), len(h)
+    root_w = np.sqrt(SLACK_WEIGHT)
+    u0 = np.clip(u_ref, lo, hi)
+    z0 = np.concatenate([u0, root_w * np.maximum(G @ u0 - h, 0.0)])
+    A = np.hstack([-G, np.eye(k) / root_w])  # h − G u + s ≥ 0
+
+    def cost(z):
+        return 0.5 * np.sum((z[:nv] - u_ref) ** 2) + 0.5 * np.sum(z[nv:] ** 2)
+
+    def grad(z):
+        return np.concatenate([z[:nv] - u_ref, z[nv:]])
+
+    return minimize(
+        cost, z0, jac=grad, bounds=list(zip(lo, hi)) + [(0.0, None)] * k, method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda z: h + A @ z, "jac": lambda z: A}],
+        options=dict(ftol=1e-9 * max(1.0, cost(z0)), maxiter=200),
+    )
+
+
+def _ratio(pairs) -> float | None:
+    """median(SLSQP time) / median(shield solve time) over ``(shield, SLSQP)`` pairs."""
+    if not pairs:
+        return None
+    return float(np.median([b for _, b in pairs]) / np.median([a for a, _ in pairs]))
+
+
+def _violation(G, h, u) -> float:
+    """``‖(G u − h)⁺‖²``: what the fallback minimises first."""
+    return float(np.sum(np.maximum(G @ u - h, 0.0) ** 2))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=0)
@@ -92,6 +151,7 @@ def main(argv=None):
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
     pairs_solved = []  # (OSQP, SLSQP) solve times where the QP is feasible and both solve it
+    fallback_violation = []  # (shield, SLSQP, SLSQP success) on the fallback states
     for view, u_ref in tqdm(states, desc="timing", leave=False):
         # The shield's own stage timers (ShieldDiagnostics.build_time / solve_time), called in
         # rollout order so OSQP warm-starts as it does in an env.
@@ -101,21 +161,24 @@ def main(argv=None):
         t0 = time.perf_counter()
         robot.kinematics(view.q, view.dq)
         t_kin.append(time.perf_counter() - t0)
-        if diag.constraint is None:
+        if diag.constraint is None:  # no human row: only the joint-limit box, nothing to compare
+            t_slsqp.append(np.nan)
             continue
         G, h = diag.constraint
         lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
         t4 = time.perf_counter()
-        sl = minimize(
-            lambda u: 0.5 * np.sum((u - u_ref) ** 2), np.clip(u_ref, lo, hi), jac=lambda u: u - u_ref,
-            bounds=list(zip(lo, hi)), method="SLSQP",
-            constraints=[{"type": "ineq", "fun": lambda u: h - G @ u, "jac": lambda u: -G}],
-            options=dict(ftol=1e-9, maxiter=200),
-        )
+        if diag.status == "fallback":
+            sl = _slsqp_fallback(u_ref, G, h, lo, hi)
+        else:
+            sl = _slsqp_projection(u_ref, G, h, lo, hi)
         t_slsqp.append(time.perf_counter() - t4)
         if diag.status == "solved" and sl.success:
             diffs.append(np.linalg.norm(sl.x - u))
             pairs_solved.append((diag.solve_time, t_slsqp[-1]))
+        elif diag.status == "fallback":
+            # Least violation reached (m² of predicted φ overshoot): the shield's vs SLSQP's.
+            u_sl = np.clip(sl.x[: robot.nq], lo, hi)
+            fallback_violation.append((_violation(G, h, u), _violation(G, h, u_sl), bool(sl.success)))
 
     def stat(x):
         x = np.asarray(x) * 1e6
@@ -126,15 +189,21 @@ def main(argv=None):
         kinematics=stat(t_kin), build_U_S=stat(t_build), solve_osqp=stat(t_solve),
         solve_osqp_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
         solve_osqp_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
-        build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(t_slsqp),
+        build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(np.array(t_slsqp)[~np.isnan(t_slsqp)]),
         filter_total=stat(t_total),
-        slsqp_over_osqp_median=float(np.median(t_slsqp) / np.median(t_solve)),
-        # Only the states where U_S ∩ box is non-empty and both solvers solve the same QP (on
-        # the others SLSQP reports failure and the shield runs its least-violation fallback).
-        slsqp_over_osqp_median_solved=(
-            float(np.median([b for _, b in pairs_solved]) / np.median([a for a, _ in pairs_solved]))
-            if pairs_solved else None
+        # SLSQP solves what the shield solves: eq. (14) where it has a solution, the fallback's
+        # slack QP where it has none (_slsqp_fallback).
+        slsqp_over_osqp_median=_ratio([(a, b) for a, b in zip(t_solve, t_slsqp) if not np.isnan(b)]),
+        slsqp_over_osqp_median_fallback=_ratio([(a, b) for a, b, st in zip(t_solve, t_slsqp, statuses)
+                                                if st == "fallback" and not np.isnan(b)]),
+        slsqp_fallback_success_fraction=(float(np.mean([ok for *_, ok in fallback_violation]))
+                                         if fallback_violation else None),
+        fallback_violation_median_shield_vs_slsqp=(
+            [float(np.median([a for a, _, _ in fallback_violation])),
+             float(np.median([b for _, b, _ in fallback_violation]))] if fallback_violation else None
         ),
+        # Only the states where U_S ∩ box is non-empty and both solvers solve eq. (14).
+        slsqp_over_osqp_median_solved=_ratio(pairs_solved),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
