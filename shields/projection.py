@@ -268,17 +268,7 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
         x[j] = min(max(u_ref[j], lo[j]), hi[j])
     if diagonal and _satisfies(G, h, x, 0.0):
         return _BOX_SOLVES
-    for a in range(nv):
-        acc = 0.0
-        for b in range(nv):
-            acc -= Q[a, b] * u_ref[b]
-        q[a] = acc
-    _write_columns(G_unit, m, Ax)
-    for i in range(m):
-        upper[i] = h_unit[i] if i < k else _INF
-    for j in range(nv):
-        lower[m + j], upper[m + j] = lo[j], hi[j]
-    _penalty_start(Q, u_ref, G_unit, h_unit, lo, hi, w, m, False, x, y)
+    _write_data(G_unit, h_unit, lo, hi, u_ref, Q, w, m, m, False, q, Ax, lower, upper, x, y)
     return _QP
 
 
@@ -288,6 +278,17 @@ def _slack_data(G, h, lo, hi, u_ref, Q, w, m, q, Ax, lower, upper, x, y):  # pra
 
     ``q = [−Q u_ref; 0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant),
     the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    """
+    _write_data(G, h, lo, hi, u_ref, Q, w, m, 2 * m, True, q, Ax, lower, upper, x, y)
+
+
+@kernel
+def _write_data(G, h, lo, hi, u_ref, Q, w, m, box_row, slack, q, Ax, lower, upper, x, y):  # pragma: no cover
+    """Write one workspace's QP data and warm start in place.
+
+    ``q[:nv] = −Q u_ref``, ``G`` into ``A``'s ``u`` columns, the row bounds ``h`` (unused rows
+    ``∞``), the box ``[lo, hi]`` from row ``box_row`` on, and the penalty-form start ``(x, y)``
+    (``slack``: over ``z = [u; s]``, as in the fallback).
     """
     k, nv = G.shape
     for a in range(nv):
@@ -299,8 +300,8 @@ def _slack_data(G, h, lo, hi, u_ref, Q, w, m, q, Ax, lower, upper, x, y):  # pra
     for i in range(m):
         upper[i] = h[i] if i < k else _INF
     for j in range(nv):
-        lower[2 * m + j], upper[2 * m + j] = lo[j], hi[j]
-    _penalty_start(Q, u_ref, G, h, lo, hi, w, m, True, x, y)
+        lower[box_row + j], upper[box_row + j] = lo[j], hi[j]
+    _penalty_start(Q, u_ref, G, h, lo, hi, w, m, slack, x, y)
 
 
 @kernel
