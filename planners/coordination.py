@@ -24,6 +24,15 @@ For the lrmate200id7l defaults (``D = 0.15²``, ``k_φ = 0.8``, ``η_R = 0.1``, 
 ``a_max = 6 m/s²``) ``d_s(0, 0) ≈ 0.52 m``: the shield pushes the arm away from a hand at rest
 until it is half a metre from it, because the hand might start towards the arm at any moment
 (the ``k_φ a_max t_c`` term).
+
+Read the other way round, the same condition caps how fast the arm may approach a hand it is
+``d`` away from: ``s ≤ s_max(d, w)`` (:meth:`ShieldStandoff.approach_speed`, the inverse of
+``d_s`` in ``s``). Near the standoff ``s_max`` falls to zero (``∂d_s/∂s ≈ t_c + k_φ / (2√…)``,
+about 0.8 s at rest: an arm 0.1 m outside the standoff may close in at ~0.12 m/s), so the
+shield turns every approach into an exponential creep towards its boundary. A plan that closes
+in faster is revoked at every step (the shield is *active*) even though it ends outside the
+standoff; :meth:`ShieldStandoff.approach_envelope` is the closest a plan may come over its
+horizon without that.
 """
 
 from __future__ import annotations
@@ -90,9 +99,58 @@ class ShieldStandoff:
         s = np.asarray(robot_approach, dtype=float)
         if not self.sampled:
             return np.sqrt(self.D) + 0.0 * (w + s)
-        dt, a = self.control_dt, self.max_acceleration
-        tau = np.clip((self.max_speed - w) / a, 0.0, dt)  # time until the hand reaches v_max
-        travel = w * tau + 0.5 * a * tau * tau + self.max_speed * (dt - tau)
-        w1 = w + a * tau
+        dt = self.control_dt
+        travel, w1 = self._hand_terms(w)  # hand displacement over the period, final approach speed
         root = np.sqrt(np.maximum(self.D + self.eta * dt + self.k_phi * (s + w1), 0.0))
         return np.maximum(s * dt + travel + root, 0.0)
+
+    def _hand_terms(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(Δ_h, w₁)`` of the module docstring for hand approach speeds ``w`` [m/s]."""
+        dt, a = self.control_dt, self.max_acceleration
+        tau = np.clip((self.max_speed - w) / a, 0.0, dt)
+        return w * tau + 0.5 * a * tau * tau + self.max_speed * (dt - tau), w + a * tau
+
+    def approach_speed(self, distance: np.ndarray | float, human_approach: np.ndarray | float = 0.0) -> np.ndarray:
+        """``s_max(d, w)`` [m/s]: the fastest robot approach the shield accepts at surface distance ``d`` [m].
+
+        The largest ``s ≥ 0`` with ``d_s(w, s) ≤ d`` (:meth:`distance`), 0 where even an arm at
+        rest is inside the standoff; ``inf`` with the paper's continuous-time set (its standoff
+        does not depend on the approach speed).
+        """
+        d = np.asarray(distance, dtype=float)
+        w = np.clip(np.asarray(human_approach, dtype=float), -self.max_speed, self.max_speed)
+        if not self.sampled:
+            return np.where(d >= np.sqrt(self.D), np.inf, 0.0) + 0.0 * w
+        dt = self.control_dt
+        travel, w1 = self._hand_terms(w)
+        y = d - travel  # what is left for s t_c + √(D + η t_c + k_φ (s + w₁))
+        c = y * y - self.D - self.eta * dt - self.k_phi * w1
+        # (y − s t_c)² = D + η t_c + k_φ (s + w₁), the root with y − s t_c ≥ 0: t_c² s² − (2 y t_c + k_φ) s + c = 0.
+        b = 2.0 * y * dt + self.k_phi
+        disc = np.maximum(b * b - 4.0 * dt * dt * c, 0.0)
+        s = 2.0 * c / (b + np.sqrt(disc))  # the smaller root, written without cancellation
+        return np.where((d > 0) & (y > 0) & (c > 0), s, 0.0)
+
+    def approach_envelope(self, distance: np.ndarray, human_approach: np.ndarray, ts: float) -> np.ndarray:
+        """Closest robot-induced distances [m] a plan sampled every ``ts`` may reach without the shield acting.
+
+        Args:
+            distance: ``(h, …)`` surface distance of the *current* pose to each part's predicted
+                position at steps ``1…h`` (what the distance would be if the arm stayed put).
+            human_approach: ``(h, …)`` the parts' predicted approach speeds [m/s].
+            ts: plan sampling time [s].
+
+        Returns:
+            ``(h, …)``: ``distance`` minus the most the arm can have closed in by each step when
+            it always approaches at :meth:`approach_speed` (integrated over control periods).
+        """
+        d = np.asarray(distance, dtype=float)
+        w = np.asarray(human_approach, dtype=float)
+        sub = max(int(round(ts / self.control_dt)), 1)
+        closed = np.zeros(d.shape[1:])
+        out = np.empty_like(d)
+        for q in range(d.shape[0]):
+            for _ in range(sub):
+                closed = closed + (ts / sub) * self.approach_speed(np.maximum(d[q] - closed, 0.0), w[q])
+            out[q] = d[q] - closed
+        return out

@@ -18,8 +18,12 @@ shield itself keeps from each hand given its predicted approach speed
 (:class:`planners.coordination.ShieldStandoff`, about 0.5 m for a hand at rest with the arm's
 defaults) plus ``margin``, instead of ``d_min + margin``: a plan that goes closer is revoked at
 every step, and the arm stays parked on the shield's boundary while the plan keeps pulling it in.
-Where a hand is already closer, the clearance ramps up from the current distance (the plan backs
-off over a few steps). Hands are predicted to keep their velocity for ``prediction_time`` and
+The shield also limits how fast the arm may close in on a hand (the ``k_φ ḋ`` term of its index:
+near the standoff the approach is a creep), so the clearance is also at least the distance the arm
+keeps when it closes in from where it is at that accepted speed (``approach_envelope``); a plan
+that runs up to the standoff at full speed is otherwise overridden all the way in. Where a hand is
+already closer, the clearance ramps up from the current distance (the plan backs off over a few
+steps). Hands are predicted to keep their velocity for ``prediction_time`` and
 then stop. When the goal itself is inside a hand's standoff the plan waits as close to it as the
 clearance allows and goes in when the hand leaves. In DESCEND and LOWER the tool tip stays in a
 cone above the goal (:class:`planners.problem.FrameCone`), so a plan that backs off from a hand
@@ -79,7 +83,10 @@ class RSISOptions:
     """Options of :class:`RSISPolicy`.
 
     Attributes:
-        replan_period: long-term replanning period [s] (also on every phase change).
+        replan_period: long-term replanning period [s] (also on every phase change). The default
+            replans at every control step of ``rsis/PickPlace-v0`` (CFS takes ~6 ms there): the
+            moments when a hand leaves the goal are often only a few control steps long, and a
+            plan made 0.1 s earlier against a hand predicted to stay misses them.
         replan_deviation: also replan when a human part is this far from where the current plan's
             prediction put it [m] (Fig. 5: the old plan is overwritten when it no longer fits);
             ``inf`` disables the trigger.
@@ -96,6 +103,11 @@ class RSISOptions:
             is right; no effect without a shield.
         approach_allowance: robot approach speed [m/s] the standoff leaves room for (the plan may
             still be moving towards a hand when it reaches the standoff).
+        approach_envelope: with ``shield_standoff``, also close in on each hand no faster than the
+            shield accepts (:meth:`planners.coordination.ShieldStandoff.approach_envelope`, from
+            the current distance, towards half the ``margin`` outside the standoff): the shield
+            slows every approach to a creep near its standoff, so a plan that runs up to the
+            standoff at full speed is overridden on the way in.
         escape_speed: when a hand is already closer than the standoff, the clearance of step ``q``
             is at most the current distance + ``q t_s`` × this [m/s] (the arm backs off over a few
             steps instead of facing an infeasible first step).
@@ -131,7 +143,7 @@ class RSISOptions:
         cfs: :class:`planners.cfs.CFSOptions` fields.
     """
 
-    replan_period: float = 0.1
+    replan_period: float = 0.05
     replan_deviation: float = 0.05
     ts: float = 0.1
     speed: float = 0.75
@@ -140,6 +152,7 @@ class RSISOptions:
     margin: float = 0.02
     shield_standoff: bool = True
     approach_allowance: float = 0.0
+    approach_envelope: bool = True
     escape_speed: float = 0.5
     prediction_time: float | None = 0.5
     joint_box: tuple | str | None = "default"
@@ -437,7 +450,9 @@ class RSISPolicy:
         :meth:`ShieldStandoff.distance` for the part's predicted approach speed towards the
         capsule (its predicted velocity along the normal from the part to the capsule's closest
         point in the current pose) and the robot approach speed ``approach_allowance``, plus
-        ``margin``; never less than ``d_min + margin``. Where a part is already closer than that
+        ``margin``; never less than ``d_min + margin``. With ``approach_envelope``, at least the
+        distance the arm keeps when it closes in from where it is at the fastest speed the shield
+        accepts (:meth:`ShieldStandoff.approach_envelope`). Where a part is already closer than that
         the clearance ramps up from the current distance at ``escape_speed``. Capsules only the
         first (vertical) joint moves cannot back away from a hand and keep ``d_min + margin``.
         """
@@ -460,6 +475,12 @@ class RSISPolicy:
         floor = self.d_min + opt.margin
         clearance = np.maximum(self.standoff.distance(approach, opt.approach_allowance) + opt.margin, floor)
         surface = sp_.distance - kin.capsules.radius[caps][None, :, None] - prediction.radius[None, None, :]
+        if opt.approach_envelope:
+            # Close in no faster than the shield lets the arm come within half the margin of its
+            # standoff: the plan then reaches the full margin in finite time (an envelope towards
+            # ``standoff + margin`` itself would only creep up to it), and the shield rarely acts.
+            half = 0.5 * opt.margin
+            clearance = np.maximum(clearance, self.standoff.approach_envelope(surface - half, approach, opt.ts) + half)
         ramp = np.maximum(surface, floor) + opt.escape_speed * opt.ts * np.arange(1, h + 1)[:, None, None]
         clearance = np.minimum(clearance, ramp)
         clearance[:, fixed] = floor

@@ -67,6 +67,58 @@ def test_shield_accepts_rest_outside_the_standoff_and_acts_inside(shielded, arm,
         assert diag.active is active, (approach, offset, diag)
 
 
+def test_approach_speed_inverts_the_standoff(shielded):
+    standoff = ShieldStandoff.from_env(shielded)
+    for w in (-0.5, 0.0, 0.3):
+        rest = float(standoff.distance(w))
+        for d in (rest + 0.02, rest + 0.1, rest + 0.4):
+            s = float(standoff.approach_speed(d, w))
+            assert s > 0 and float(standoff.distance(w, s)) == pytest.approx(d, abs=1e-9)
+        assert float(standoff.approach_speed(max(rest - 0.01, 0.0), w)) == 0.0  # inside: not even at rest
+    speeds = standoff.approach_speed(np.array([0.6, 0.7, 0.9]))
+    assert np.all(np.diff(speeds) > 0)
+
+
+@pytest.mark.parametrize("factor, active", [(0.9, False), (1.1, True)])
+def test_shield_accepts_an_approach_below_the_approach_speed_and_acts_above(shielded, arm, factor, active):
+    """An arm closing in on a hand at rest at ``factor`` × ``approach_speed(d)``: accepted below, modified above."""
+    alg = shielded.algorithm
+    bounds = shielded.unwrapped.core.bounds
+    dt = shielded.unwrapped.control_dt
+    standoff = ShieldStandoff.from_env(shielded)
+    q = arm.neutral.copy()
+    hand = np.array([[1.25, 0.0, 0.76]])  # in front of the wrist, ~0.2 m outside the standoff
+    human = HumanEstimate(("human/right_hand",), hand, np.zeros((1, 3)), np.array([0.06]))
+
+    def index(dq):
+        return alg._index(ControllerView(q, dq, human, bounds, dt), q, dq)
+
+    rest = index(np.zeros(arm.nq))
+    pair = int(np.argmin(rest.d))
+    d = float(rest.d[pair])
+    assert d > float(standoff.distance(0.0)) + 0.05
+    unit = np.zeros(arm.nq)
+    unit[1] = 1.0  # the shoulder swings the arm forward, towards the hand
+    closing = -float(index(unit).d_dot[pair])
+    assert closing > 0
+    dq = unit * factor * float(standoff.approach_speed(d)) / closing
+    _, diag = alg.filter(ControllerView(q, dq, human, bounds, dt), np.zeros(arm.nq))
+    assert diag.active is active
+
+
+def test_the_approach_envelope_creeps_towards_the_standoff(shielded):
+    standoff = ShieldStandoff.from_env(shielded)
+    rest = float(standoff.distance(0.0))
+    start = np.array([0.6, 0.8, 1.5])
+    env_ = standoff.approach_envelope(np.repeat(start[None], 20, axis=0), np.zeros((20, 3)), 0.1)
+    assert np.all(np.diff(env_, axis=0) < 0) and np.all(env_ > rest)  # always closing in, never inside
+    assert env_[-1, 0] - rest < 0.5 * (start[0] - rest)  # it gets most of the way within 2 s ...
+    assert env_[0, 2] < start[2] - 0.1  # ... and a far hand does not slow the arm much
+    # A hand that approaches: the envelope follows it in (the current pose's distance falls).
+    falling = np.linspace(0.9, 0.7, 5)[:, None]
+    assert np.all(standoff.approach_envelope(falling, np.full((5, 1), 0.4), 0.1) <= falling)
+
+
 def test_per_step_clearance_and_prediction_duration(arm):
     human = HumanEstimate(("h",), np.array([[0.9, 0.0, 0.5]]), np.array([[-0.5, 0.0, 0.0]]), np.array([0.06]))
     pred = HumanPrediction.constant_velocity(human, 10, 0.1, duration=0.3)
@@ -182,3 +234,43 @@ def test_an_infeasible_plan_is_not_followed_into_the_hand():
         assert np.allclose(policy.plan.trajectory, policy.plan.trajectory[0]) is held, mode
     with pytest.raises(ProblemError, match="infeasible must be"):
         RSISPolicy(env, infeasible="ignore")
+
+
+def test_the_envelope_raises_the_clearance_while_the_arm_closes_in(shielded, arm):
+    """A hand at rest ~0.2 m outside the standoff: the plan may not take that gap at once, only creep in."""
+    shielded.reset(seed=0)
+    policy = RSISPolicy(shielded)
+    plain = RSISPolicy(shielded, approach_envelope=False)
+    q = arm.neutral.copy()
+    pred = HumanPrediction.static(np.array([[1.25, 0.0, 0.76]]), 0.06, 20)
+    caps, with_envelope = policy._clearance(q, None, pred)
+    _, without = plain._clearance(q, None, pred)
+    assert with_envelope.shape == without.shape == (20, len(caps), 1)
+    assert np.all(with_envelope >= without - 1e-12)
+    kin = arm.kinematics(q, np.zeros(arm.nq))
+    sp = segment_point(kin.capsules.a[list(caps)], kin.capsules.b[list(caps)], pred.position[0, 0])
+    closest = int(np.argmin(sp.distance - kin.capsules.radius[list(caps)]))
+    gap = with_envelope[:, closest, 0] - without[:, closest, 0]
+    assert gap[0] > 0.08 and np.all(np.diff(gap) <= 1e-12)  # starts near the current distance, then falls
+    assert gap[-1] < 0.1 * gap[0]  # ... towards the standoff, about 0.8 s per e-fold
+
+
+def test_plans_that_close_in_at_the_accepted_speed_are_overridden_less(shielded):
+    """With the approach envelope the shield modifies far fewer of the plan's steps."""
+    active = {}
+    for envelope in (False, True):
+        policy = RSISPolicy(shielded, approach_envelope=envelope)
+        obs, _ = shielded.reset(seed=0)
+        policy.reset()
+        steps = 0
+        active[envelope] = 0
+        for _ in range(300):
+            action, _ = policy.predict(obs)
+            obs, _, terminated, truncated, info = shielded.step(action)
+            assert not info["collision"]
+            active[envelope] += bool(info["shield_active"])
+            steps += 1
+            if terminated or truncated:
+                break
+        active[envelope] /= steps
+    assert active[True] < 0.6 * active[False], active
