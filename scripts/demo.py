@@ -1,10 +1,13 @@
 """The rsis-gym demo: pick-and-place beside a moving human, with and without the SSA shield.
 
-Runs the pick-and-place reference controller (phase goals by IK, tracked in joint space; the
-RSIS parallel planner, CFS + tracking, with ``--policy rsis``) on ``rsis/PickPlace-v0`` next to
-a scripted human whose right hand moves around the workspace, over the same seeded episodes:
+Runs RSIS's long-term layer (:class:`planners.RSISPolicy`: CFS plans against a constant-velocity
+prediction of the human, tracked every step; ``--policy expert`` for the phase-by-phase IK + PD
+reference controller instead) on ``rsis/PickPlace-v0`` next to a scripted human whose right hand
+moves between random waypoints of the shared workspace (``--human approach``: a hand that lunges
+at the arm as fast as its bounds allow), over the same seeded episodes:
 
-* ``unshielded`` — the reference controller alone;
+* ``unshielded`` — the long-term planner alone (it keeps only ``d_min`` + its margin from the
+  *predicted* hand);
 * ``ssa`` — under ``shields.SafeSetShield`` with its defaults, which pass the paper's
   feasibility condition (Section IV-B) under the human bounds (k_φ = 0.8, D = (d_min + 0.1)²),
   taking the worst case over every human motion the bounds allow;
@@ -19,7 +22,7 @@ Prints the comparison table and writes under ``--out`` (default ``results/demo``
 * ``distance.png`` — minimum robot–hand distance over time in the first episode, every mode;
 * ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above).
 
-    python scripts/demo.py [--episodes 5] [--human waypoints] [--policy expert|rsis] [--no-video]
+    python scripts/demo.py [--episodes 5] [--human waypoints|approach|...] [--policy rsis|expert] [--no-video]
 """
 
 from __future__ import annotations
@@ -115,8 +118,8 @@ def write_video(out: Path, runs: dict, fps: int) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
-    parser.add_argument("--human", default="approach", help="registered human agent (approach, waypoints, ...)")
-    parser.add_argument("--policy", default="expert", help="reference controller: expert or rsis")
+    parser.add_argument("--human", default="waypoints", help="registered human agent (waypoints, approach, ...)")
+    parser.add_argument("--policy", default="rsis", help="controller: rsis (CFS planner + tracking) or expert")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/demo"))
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
