@@ -167,6 +167,15 @@ class CFS:
         self.options = CFSOptions(**options)
         self._workspace: _Workspace | None = None
 
+    def reset(self) -> None:
+        """Drop the OSQP workspace, so the next solve starts from nothing carried over.
+
+        Within a run, reusing the workspace warm-starts OSQP's duals and step size from the last
+        QP; a caller that must give the same answers whatever it solved before (an episode that
+        depends only on its seed) resets between runs.
+        """
+        self._workspace = None
+
     def _workspace_for(self, problem: TrajectoryProblem) -> _Workspace:
         ws = self._workspace
         if ws is not None and problem.structure == ws.signature:

@@ -318,6 +318,7 @@ class RSISPolicy:
         if self._pending is not None and self._pending.future is not None:
             self._pending.future.result()  # let the worker finish; discard its plan
         self._reset_state()
+        self.cfs.reset()  # no solver state from the last episode: an episode depends on its seed only
         self.records = []
         if self.options.predictor is not None and callable(getattr(self.options.predictor, "reset", None)):
             self.options.predictor.reset()

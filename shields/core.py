@@ -84,13 +84,21 @@ class SafeSetAlgorithm:
         moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
         self._capsules = np.array(moving, dtype=int)
         self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
-        max_rows = (len(moving) + 1) * int(self.params.max_parts)
-        self._projection = SafeProjection(robot.nq, max_rows, self.params.Q)
+        self._max_rows = (len(moving) + 1) * int(self.params.max_parts)
+        self._projection = SafeProjection(robot.nq, self._max_rows, self.params.Q)
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
         parts = int(self.params.max_parts)
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
         self._scalars_key: tuple | None = None
         self._scalars_value = np.zeros(9)
+
+    def reset(self) -> None:
+        """Fresh OSQP workspaces: nothing from earlier calls (OSQP's adapted step size ρ) carries over.
+
+        Within an episode the workspaces are reused; a caller whose runs must not depend on
+        what was filtered before (an episode that depends only on its seed) resets between them.
+        """
+        self._projection = SafeProjection(self.robot.nq, self._max_rows, self.params.Q)
 
     #: Extra clearance [m] when clipping capsules to the part hands can reach
     #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.

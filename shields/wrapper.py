@@ -89,7 +89,8 @@ class SafeSetShield(gym.Wrapper):
         self.last_diagnostics: ShieldDiagnostics | None = None
 
     def reset(self, **kwargs):
-        """Reset the env (and the predictor's measurements)."""
+        """Reset the env, the shield's solver state and the predictor's measurements."""
+        self.algorithm.reset()
         if self.predictor is not None:
             self.predictor.reset()
         return self.env.reset(**kwargs)

@@ -120,6 +120,19 @@ def test_workspace_is_reused_for_problems_of_the_same_structure(planar):
     assert first.converged and again.converged
 
 
+def test_reset_makes_a_solve_independent_of_the_solves_before(planar, arm):
+    """After reset() a solve returns exactly what a new CFS returns (no warm-start state carried over)."""
+    cfs = CFS()
+    cfs.solve(arm_crossing(arm))
+    problem = planar_crossing(planar)
+    shifted = TrajectoryProblem(planar, problem.reference + 0.01, problem.ts, problem.prediction,
+                                d_min=problem.d_min, margin=problem.margin)
+    cfs.solve(problem)
+    cfs.reset()
+    assert cfs._workspace is None
+    np.testing.assert_array_equal(cfs.solve(shifted).trajectory, CFS().solve(shifted).trajectory)
+
+
 def test_bad_options_and_inputs(planar):
     with pytest.raises(ProblemError, match="unknown CFS option"):
         CFS(max_iter=3)

@@ -136,3 +136,13 @@ def test_rsis_under_the_shield_is_safe_and_completes_the_task():
           f"shield active {shield:.1%}")
     assert contacts == 0
     assert success >= 0.95
+
+
+def test_reset_drops_the_planners_solver_state():
+    """An episode depends on its seed only: reset() leaves no CFS warm start from the last episode."""
+    env = gym.make("rsis/PickPlace-v0", human="waypoints")
+    policy = RSISPolicy(env)
+    run_episode(env, policy, seed=0, max_steps=5)
+    assert policy.cfs._workspace is not None
+    policy.reset()
+    assert policy.cfs._workspace is None

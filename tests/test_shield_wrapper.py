@@ -66,3 +66,24 @@ def test_bad_action_is_value_error(action):
     with pytest.raises(ValueError, match=r"shape \(2,\)"):
         env.step(action)
     assert issubclass(ShieldInputError, ValueError)
+
+
+def test_reset_gives_the_filter_fresh_solver_state():
+    """After env.reset() the shield filters exactly as a newly built one: no OSQP state (ρ) carries over."""
+    from shields import SafeSetAlgorithm
+
+    env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human="approach"))
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    recorded = []
+    for _ in range(120):
+        a = env.action_space.sample()
+        recorded.append((env.unwrapped.controller_view(), np.asarray(a[:6], float) * env.unwrapped.action_scale[:6]))
+        env.step(a)
+    assert sum(env.algorithm.filter(v, u)[1].active for v, u in recorded) > 10  # the QP was exercised
+    used = env.algorithm._projection
+    env.reset(seed=1)
+    assert env.algorithm._projection is not used  # new OSQP workspaces
+    fresh = SafeSetAlgorithm(env.algorithm.robot, d_min=env.unwrapped.d_min, max_parts=env.algorithm.params.max_parts)
+    for view, u_ref in recorded:
+        np.testing.assert_array_equal(env.algorithm.filter(view, u_ref)[0], fresh.filter(view, u_ref)[0])
