@@ -329,6 +329,26 @@ class CapsuleSphereCollision:
         return values.reshape(h, -1), grads
 
 
+class _FramePoint:
+    """A robot frame's positions and translational Jacobians along a joint trajectory (Pinocchio)."""
+
+    def __init__(self, robot: RobotModel, frame: str):
+        model = robot.pin_model
+        if not model.existFrame(frame):
+            raise ProblemError(f"unknown frame {frame!r}; expected one of {[f.name for f in model.frames]}")
+        self._model, self._data, self._frame = model, model.createData(), model.getFrameId(frame)
+
+    def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``(h, 3)`` [m] and Jacobians ``(h, 3, n)`` of the frame at the ``h`` poses ``theta``."""
+        m, d, f = self._model, self._data, self._frame
+        positions = np.empty((theta.shape[0], 3))
+        jacobians = np.empty((theta.shape[0], 3, theta.shape[1]))
+        for q in range(theta.shape[0]):
+            jacobians[q] = pin.computeFrameJacobian(m, d, theta[q], f, pin.LOCAL_WORLD_ALIGNED)[:3]  # places frames
+            positions[q] = d.oMf[f].translation
+        return positions, jacobians
+
+
 class FrameHalfspace:
     """A frame kept on one side of a plane: ``normal · p_frame(θ) ≤ offset``, i.e. ``g = offset − nᵀp ≥ 0``.
 
@@ -346,13 +366,8 @@ class FrameHalfspace:
     rows = 1
 
     def __init__(self, robot: RobotModel, frame: str, normal: Sequence[float], offset: float):
-        model = robot.pin_model
-        if not model.existFrame(frame):
-            raise ProblemError(f"unknown frame {frame!r}; expected one of {[f.name for f in model.frames]}")
+        self._point = _FramePoint(robot, frame)
         self.robot = robot
-        self._model = model
-        self._data = model.createData()
-        self._frame = model.getFrameId(frame)
         n_vec = _as_float_array(normal, "normal").reshape(-1)
         if n_vec.shape != (3,) or not np.isfinite(n_vec).all() or np.linalg.norm(n_vec) == 0:
             raise ProblemError(f"normal must be a finite non-zero (3,) vector, got {n_vec}")
@@ -361,15 +376,10 @@ class FrameHalfspace:
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(h, 1)`` and gradients ``(h, 1, n)``."""
-        h = theta.shape[0]
-        values = np.empty((h, 1))
-        grads = np.empty((h, 1, theta.shape[1]))
-        m, d, f = self._model, self._data, self._frame
-        for q in range(h):
-            jac = pin.computeFrameJacobian(m, d, theta[q], f, pin.LOCAL_WORLD_ALIGNED)  # also places frames
-            values[q, 0] = self.offset - self.normal @ d.oMf[f].translation
-            grads[q, 0] = -self.normal @ jac[:3]
-        return values, grads
+        p, jac = self._point(theta)
+        values = self.offset - p @ self.normal
+        grads = -np.einsum("j,qjn->qn", self.normal, jac)
+        return values[:, None], grads[:, None]
 
 
 class CapsuleAbovePlane:
@@ -443,33 +453,22 @@ class FrameCone:
     _EPS = 1e-3
 
     def __init__(self, robot: RobotModel, frame: str, centre: Sequence[float], radius: float, slope: float = 0.5):
-        model = robot.pin_model
-        if not model.existFrame(frame):
-            raise ProblemError(f"unknown frame {frame!r}; expected one of {[f.name for f in model.frames]}")
+        self._point = _FramePoint(robot, frame)
         c = _as_float_array(centre, "centre").reshape(-1)
         if c.shape != (3,) or not np.isfinite(c).all():
             raise ProblemError(f"centre must be a finite (3,) point, got {c}")
         if not (np.isfinite(radius) and radius > 0 and np.isfinite(slope) and slope >= 0):
             raise ProblemError(f"radius must be > 0 and slope ≥ 0, got radius={radius!r}, slope={slope!r}")
-        self._model = model
-        self._data = model.createData()
-        self._frame = model.getFrameId(frame)
         self.centre, self.radius, self.slope = c, float(radius), float(slope)
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(h, 1)`` [m] and gradients ``(h, 1, n)``."""
-        h = theta.shape[0]
-        values = np.empty((h, 1))
-        grads = np.empty((h, 1, theta.shape[1]))
-        m, d, f = self._model, self._data, self._frame
-        for q in range(h):
-            jac = pin.computeFrameJacobian(m, d, theta[q], f, pin.LOCAL_WORLD_ALIGNED)
-            p = d.oMf[f].translation
-            off = p[:2] - self.centre[:2]
-            rho = float(np.sqrt(off @ off + self._EPS**2))
-            values[q, 0] = self.radius + self.slope * (p[2] - self.centre[2]) - rho
-            grads[q, 0] = self.slope * jac[2] - (off / rho) @ jac[:2]
-        return values, grads
+        p, jac = self._point(theta)
+        off = p[:, :2] - self.centre[:2]
+        rho = np.sqrt((off * off).sum(axis=1) + self._EPS**2)
+        values = self.radius + self.slope * (p[:, 2] - self.centre[2]) - rho
+        grads = self.slope * jac[:, 2] - np.einsum("qj,qjn->qn", off / rho[:, None], jac[:, :2])
+        return values[:, None], grads[:, None]
 
 
 # --------------------------------------------------------------------------------------------
