@@ -63,9 +63,9 @@ import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
-from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
+from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
 from planners.shielding import SHIELDS, shield_env
-from rsis_gym.evaluation import EpisodeResult, RandomPolicy, ZeroPolicy, run_episode, summarize
+from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
 
 POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH", "residual:BASE:PATH")
 SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
@@ -165,7 +165,7 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
     A ``residual:BASE:PATH`` spec needs ``env`` to be a :class:`planners.residual.ResidualAction`
     over ``BASE`` (:func:`make_env` with ``residual=BASE``); the policy is the SB3 model.
     """
-    from planners.expert import NeutralPD, PickPlaceExpert
+    from planners.expert import NeutralPD
 
     base: Any = env.unwrapped
     task = base.core.task_name
@@ -177,22 +177,15 @@ def make_policy(spec: str, env: gym.Env, models: dict | None = None):
             raise PolicySpecError(f"{spec!r} needs the env wrapped in ResidualAction over {residual!r} "
                                   f"(make_env(..., residual={residual!r}))")
         return _sb3_policy(path, env, models, task)
-    if spec == "rsis":
-        from planners import RSISPolicy
-
-        return RSISPolicy(env)
-    if spec == "expert":
-        if task == "pick_place":
-            return PickPlaceExpert(env)
-        if task == "neutral_hold":
-            return NeutralPD(env)
-        raise PolicySpecError(f"no expert policy for task {task!r} (pick_place and neutral_hold have one)")
+    if spec in ("rsis", "expert", "zero"):  # the residual wrapper's base policies, built alike
+        try:
+            return make_base_policy(spec, env)
+        except ValueError as err:
+            raise PolicySpecError(f"no {spec} policy for task {task!r}: {err}") from err
     if spec == "neutral-pd":
         return NeutralPD(env)
     if spec == "random":
         return RandomPolicy(env)
-    if spec == "zero":
-        return ZeroPolicy(env)
     raise PolicySpecError(f"unknown policy {spec!r}; expected one of {POLICIES}")
 
 
