@@ -25,6 +25,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rsis_gym.checks import finite_array
+
 #: Base policies by name (see :func:`make_base_policy`).
 BASES = ("expert", "rsis", "zero")
 #: Default residual scale: the correction spans ±30 % of the action box.
@@ -101,6 +103,7 @@ class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.scale = float(scale)
         self.observe_base = bool(observe_base)
         self._low = space.low.astype(np.float64)
+        self._shape: tuple[int, ...] = self._low.shape
         self._high = space.high.astype(np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, space.shape, np.float32)
         inner = env.observation_space
@@ -141,17 +144,7 @@ class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def action(self, residual) -> np.ndarray:
         """The summed action ``clip(a_base + scale · residual)`` for ``residual`` (checked)."""
-        shape = self.action_space.shape
-        try:
-            r = np.asarray(residual, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ResidualActionError(
-                f"residual action must be a numeric array of shape {shape}, got {type(residual).__name__}"
-            ) from err
-        if r.shape != shape:
-            raise ResidualActionError(f"residual action must have shape {shape}, got {r.shape}")
-        if not np.all(np.isfinite(r)):
-            raise ResidualActionError(f"residual action of shape {shape} must be finite, got {r}")
+        r = finite_array(residual, self._shape, "residual action", ResidualActionError)
         summed = self.base_action + self.scale * np.clip(r, -1.0, 1.0)
         return np.clip(summed, self._low, self._high).astype(self.env.action_space.dtype)
 

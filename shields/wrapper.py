@@ -23,6 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rsis_gym.checks import finite_array
 from shields.config import ShieldParams
 from shields.core import SafeSetAlgorithm, ShieldDiagnostics
 from shields.exceptions import ShieldConfigError, ShieldInputError
@@ -97,17 +98,8 @@ class SafeSetShield(gym.Wrapper):
 
     def step(self, action):
         """Filter ``action`` and step the env; adds the ``shield_*`` info keys."""
-        shape, nq = self._shape, self._nq
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError) as err:
-            raise ShieldInputError(
-                f"action must be a numeric array of shape {shape}, got {type(action).__name__}"
-            ) from err
-        if a.shape != shape:
-            raise ShieldInputError(f"action must have shape {shape}, got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ShieldInputError(f"action of shape {shape} must be finite, got {a}")
+        nq = self._nq
+        a = finite_array(action, self._shape, "action", ShieldInputError)
         # np.minimum/np.maximum: np.clip's Python-level dispatch costs more than the arithmetic.
         u_ref = np.minimum(np.maximum(a[:nq], -1.0), 1.0) * self._scale
         view = self._base.controller_view()
