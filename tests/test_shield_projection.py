@@ -190,8 +190,9 @@ def test_active_modifies_and_respects_U_S(shield):
 
 
 def test_hopeless_state_reports_fallback(shield):
-    # hand overlapping link 2 and closing fast: no u in Ω satisfies U_S
-    u, diag = shield.filter(_view(shield.robot, [1.5, 0.05, 0.0], [0.0, -1.0, 0.0]), np.zeros(2))
+    # hand overlapping link 1 and closing fast: θ̈1 moves that point at most 0.7 m · 15 rad/s², too
+    # little to turn the approach around within one period, so no u in Ω satisfies U_S
+    u, diag = shield.filter(_view(shield.robot, [0.7, 0.05, 0.0], [0.0, -1.0, 0.0]), np.zeros(2))
     assert diag.status == "fallback"
     assert np.all(np.isfinite(u))
 
