@@ -149,7 +149,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
-    t_kin, t_build, t_solve, t_slsqp, t_total, statuses, diffs = [], [], [], [], [], [], []
+    t_kin, t_build, t_solve, t_slsqp, t_total, statuses, paths, diffs = [], [], [], [], [], [], [], []
     pairs_solved = []  # (OSQP, SLSQP) solve times where the QP is feasible and both solve it
     fallback_violation = []  # (shield, SLSQP, SLSQP success) on the fallback states
     for view, u_ref in tqdm(states, desc="timing", leave=False):
@@ -157,7 +157,7 @@ def main(argv=None):
         # rollout order so OSQP warm-starts as it does in an env.
         u, diag = shield.filter(view, u_ref)
         t_build.append(diag.build_time), t_solve.append(diag.solve_time), t_total.append(diag.time)
-        statuses.append(diag.status)
+        statuses.append(diag.status), paths.append(diag.path)
         t0 = time.perf_counter()
         robot.kinematics(view.q, view.dq)
         t_kin.append(time.perf_counter() - t0)
@@ -206,6 +206,9 @@ def main(argv=None):
         slsqp_over_osqp_median_solved=_ratio(pairs_solved),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
+        # What produced u (ShieldDiagnostics.path): "slack certificate" is a fallback whose
+        # penalty-form minimiser passed the KKT test, OSQP not called (shields/projection.py).
+        path_fractions={p: paths.count(p) / len(paths) for p in sorted(set(paths))},
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )
     if args.env_steps:

@@ -50,6 +50,8 @@ class ShieldDiagnostics:
         build_time: part of ``time`` spent building ``Ω ∩ U_S`` (input checks, kinematics, safety
             indices, rows, joint-limit interval) [s].
         solve_time: part of ``time`` spent checking ``u_ref`` and projecting (eq. 14) [s].
+        path: what produced ``u`` when active (:attr:`shields.projection.ProjectionResult.path`:
+            ``"box projection"``, ``"osqp"``, ``"slack certificate"``, …); ``""`` when inactive.
     """
 
     active: bool
@@ -61,6 +63,7 @@ class ShieldDiagnostics:
     constraint: Constraint | None = None
     build_time: float = 0.0
     solve_time: float = 0.0
+    path: str = ""
 
 
 class SafeSetAlgorithm:
@@ -192,10 +195,10 @@ class SafeSetAlgorithm:
         G, h = (self._no_rows, self._no_bound) if constraint is None else constraint
         t1 = time.perf_counter()
         if _inside(u_ref, G, h, lo, hi, 1e-9):
-            u, status = u_ref.copy(), "inactive"
+            u, status, path = u_ref.copy(), "inactive", ""
         else:
             # Maximal braking −θ̇/t_s; the projection clips it into [lo, hi] ⊂ Ω.
-            u, status, _ = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
+            u, status, _, path = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
         t2 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
@@ -208,6 +211,7 @@ class SafeSetAlgorithm:
             constraint=constraint,
             build_time=t1 - t0,
             solve_time=t2 - t1,
+            path=path,
         )
 
 

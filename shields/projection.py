@@ -14,14 +14,33 @@ weights 1 and ``w`` differ by 10⁷). Every solve therefore starts from the mini
 projected Newton method (:func:`_penalty_newton`; Bertsekas, "Projected Newton methods for
 optimization problems with simple constraints", 1982), with the multipliers it implies
 (``y = w (G u − h)⁺`` for the rows, ``−∇`` for the box). For the fallback the penalty form *is*
-its QP (eliminate the slacks), so the start is usually optimal and OSQP stops after its
-first iteration (measured: on every fallback state of the benchmark); for the primary (unit
-rows, ``w = 10⁹``) it is within ``y/w`` of the optimum, OSQP stops after a few iterations and
-its polish returns the active-set solution. The start only saves iterations: the result is
-OSQP's, with OSQP's status, as before. When ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
+its QP (eliminate the slacks), so the start is its solution, and is returned as such when its
+optimality is certified (below); for the primary (unit rows, ``w = 10⁹``) it is within ``y/w``
+of the optimum, OSQP stops after a few iterations and its polish returns the active-set
+solution. For the primary the start only saves iterations: the result is OSQP's, with OSQP's
+status. When ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
 ``G u ≤ h`` (``u_ref`` left only the joint-limit box, about half of the active steps), that
 clipped input is the exact solution (the box projection is separable in a diagonal norm, and
 optimal on the superset) and is returned as ``"solved"`` without calling OSQP.
+
+Certified fallback. With the slacks eliminated (``s = (G u − h)⁺`` is optimal for any ``u``), the
+fallback's QP (item 2 below) is ``min F(u) = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box:
+convex, C¹, strongly convex with modulus ``μ = λ_min(Q)``. At the Newton point ``u`` let
+``e_j = ∇_j F(u)``, except ``e_j = 0`` where joint ``j`` is held at a bound by its gradient
+(``u_j = lo_j, ∇_j ≥ 0`` or ``u_j = hi_j, ∇_j ≤ 0``). Then ``u`` exactly minimises ``F − eᵀu``
+over the box, and the strong monotonicity of ``∇F`` gives ``‖u − u*‖₂ ≤ ‖e‖₂ / μ`` for the
+minimiser ``u*``. In the slack QP's own terms, ``z = [u; (G u − h)⁺]`` with the warm start's
+multipliers (``w s`` for the rows, 0 for ``s ≥ 0``, ``−(∇F − e)`` for the box) is primal
+feasible, complementary and of the right signs exactly, and its stationarity residual is ``e``:
+the dual-residual test by which OSQP itself declares "solved". :func:`_kkt_certified` applies it
+with ``‖e‖∞ ≤ 10⁻¹² (1 + σ)``, ``σ`` the largest magnitude ``∇F`` is summed from (so that
+``10⁻¹⁶ σ`` bounds the rounding of the computed ``e``: measured ``≤ 2.5·10⁻¹⁶ σ``), where this
+workspace lets OSQP stop at ``10⁻⁵ (1 + ‖Aᵀy‖∞)``; on one of the benchmark's 1026 fallback
+states OSQP's single iteration from this start returned a point 1.3 rad/s² away with a higher
+cost. When the test passes ``u`` is returned without calling OSQP; when it fails, OSQP solves
+the slack QP from that start as before. Measured on the benchmark's fallback states: certified
+on all, ``σ ≤ 3·10⁶`` (so ``‖u − u*‖₂ ≤ 10⁻⁵`` rad/s² guaranteed, ``≤ 7·10⁻¹¹`` against OSQP at
+``eps = 10⁻¹⁰`` with polishing). :attr:`ProjectionResult.path` says which path was taken.
 
 Status handling (a shield that returns an unsolved iterate is a safety bug):
 
@@ -34,9 +53,10 @@ Status handling (a shield that returns an unsolved iterate is a safety bug):
 
    which is always feasible. With ``w = slack_weight · max(Q)`` large it minimises the violation
    of ``U_S`` inside the box — for the sampled rows the predicted φ overshoot of every pair, in
-   m² — and then stays close to ``u_ref``. It has its own persistent workspace (OSQP's scaling
-   on: the weights 1 and ``w`` need it; ``10·eps``). Its solution, clipped into the box, is
-   returned when OSQP reports it solved. ADMM can stall on such lexicographic weights (OSQP
+   m² — and then stays close to ``u_ref``. Its certified minimiser is returned (above); else it
+   is solved in its own persistent workspace (OSQP's scaling on: the weights 1 and ``w`` need
+   it; ``10·eps``), and OSQP's solution, clipped into the box, is returned when OSQP reports it
+   solved. ADMM can stall on such lexicographic weights (OSQP
    stops at ``max_iter`` on badly scaled instances); then the returned input is whichever of
    OSQP's last iterate (clipped) and maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller
    violation ``‖(G u − h)⁺‖²``, evaluated exactly: never worse than braking, and always finite.
@@ -64,7 +84,10 @@ _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 #: Penalty weight (relative to ``max(Q)``) of the primary's warm start on unit rows: the start
 #: violates an active row by ``y/w``, i.e. 10⁻⁵ rad/s² for a multiplier of 10⁴.
 _PRIMARY_PENALTY = 1e9
-_ROW_INFEASIBLE, _BOX_SOLVES, _QP = 0, 1, 2  # cases of _primary_data
+#: Threshold of the fallback's optimality certificate, relative to the size of the terms of the
+#: gradient (:func:`_kkt_certified`): about 5000 times their rounding error (module doc).
+_CERTIFICATE = 1e-12
+_ROW_INFEASIBLE, _BOX_SOLVES, _QP, _CERTIFIED = 0, 1, 2, 3  # cases of _primary_data
 
 
 class ProjectionResult(NamedTuple):
@@ -72,11 +95,16 @@ class ProjectionResult(NamedTuple):
 
     ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` (solved in
     closed form, OSQP not called) or ``"row infeasible in box"`` (primary QP skipped).
+    ``path`` says what produced ``u``: ``"box projection"``, ``"osqp"`` (the primary QP), or for
+    a fallback ``"slack certificate"`` (the certified minimiser of the slack QP, OSQP not
+    called), ``"slack osqp"`` (OSQP solved the slack QP), ``"slack osqp iterate"`` or
+    ``"braking"`` (OSQP did not solve it; module doc, item 2).
     """
 
     u: np.ndarray
     status: str
     osqp_status: str
+    path: str
 
 
 def _settings(eps: float, well_scaled: bool) -> dict:
@@ -220,41 +248,51 @@ class SafeProjection:
         G = np.ascontiguousarray(G, dtype=float)
         h = np.minimum(np.asarray(h, dtype=float), _INF)  # +inf → OSQP_INFTY (no row)
         case = _primary_data(G, h, lo, hi, u_ref, self.Q, self._diagonal, self._w_primary, self.tolerance, m,
-                             self._q, self._A_val, self._l, self._u, self._x, self._y, self._w, self._slack_buffers)
+                             self._q, self._A_val, self._l, self._u, self._x, self._y, self._w,
+                             _CERTIFICATE, self._slack_buffers)
+        if case == _CERTIFIED:
+            return ProjectionResult(self._x2[: self.nv].copy(), "fallback", "row infeasible in box",
+                                    "slack certificate")
         if case == _ROW_INFEASIBLE:  # _primary_data has written the slack QP's data
-            u = self._fallback(u_ref, G, h, lo, hi, brake, written=True)
-            return ProjectionResult(u, "fallback", "row infeasible in box")
+            u, path = self._fallback(u_ref, G, h, lo, hi, brake, written=True)
+            return ProjectionResult(u, "fallback", "row infeasible in box", path)
         if case == _BOX_SOLVES:
-            return ProjectionResult(self._x.copy(), "solved", "box projection")
+            return ProjectionResult(self._x.copy(), "solved", "box projection", "box projection")
         x, solved, status = self._qp.solve(self._q, self._A_val, self._l, self._u, self._x, self._y)
         if solved and x is not None:
             u = np.minimum(np.maximum(x, lo), hi)
             if _satisfies(G, h, u, self.tolerance):
-                return ProjectionResult(u, "solved", status)
-        return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", status)
+                return ProjectionResult(u, "solved", status, "osqp")
+        u, path = self._fallback(u_ref, G, h, lo, hi, brake)
+        return ProjectionResult(u, "fallback", status, path)
 
-    def _fallback(self, u_ref, G, h, lo, hi, brake, written: bool = False) -> np.ndarray:
-        """Slack-QP input (module doc, item 2): OSQP's, or braking if that violates less."""
-        if not written:
-            _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, *self._slack_buffers)
+    def _fallback(self, u_ref, G, h, lo, hi, brake, written: bool = False) -> tuple[np.ndarray, str]:
+        """Slack-QP input and its path (module doc, item 2): certified, OSQP's, or braking if that violates less.
+
+        ``written``: the slack QP's data are in place and its start is not certified.
+        """
+        if not written and _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, _CERTIFICATE,
+                                       *self._slack_buffers):
+            return self._x2[: self.nv].copy(), "slack certificate"
         x, solved, _status = self._slack.solve(self._q2, self._A2_val, self._l2, self._u2, self._x2, self._y2)
         u = None if x is None else np.minimum(np.maximum(x[: self.nv], lo), hi)
         if solved and u is not None:
-            return u
+            return u, "slack osqp"
         u_brake = np.clip(np.nan_to_num(brake), lo, hi)
         if u is not None and _violation(G, h, u) <= _violation(G, h, u_brake):
-            return u
-        return u_brake
+            return u, "slack osqp iterate"
+        return u_brake, "braking"
 
 
 @kernel
 def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lower, upper, x, y, w_slack,
-                  slack):  # pragma: no cover - compiled
+                  certificate_tol, slack):  # pragma: no cover - compiled
     """Data and warm start of the primary workspace, in place; returns which case applies.
 
-    ``_ROW_INFEASIBLE``: a row is infeasible in the box (:func:`_unit_rows`); the fallback's
-    data is written instead (:func:`_slack_data` with weight ``w_slack`` into the buffers
-    ``slack``), saving the fallback a call.
+    ``_ROW_INFEASIBLE``/``_CERTIFIED``: a row is infeasible in the box (:func:`_unit_rows`); the
+    fallback's data is written instead (:func:`_slack_data` with weight ``w_slack`` into the
+    buffers ``slack``), saving the fallback a call, and ``_CERTIFIED`` if its start is certified
+    optimal (its ``u`` is then the fallback's solution).
     ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
     solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
     values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``.
@@ -262,7 +300,9 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
     k, nv = G.shape
     G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
     if not feasible:
-        _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, slack[0], slack[1], slack[2], slack[3], slack[4], slack[5])
+        if _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, certificate_tol, slack[0], slack[1], slack[2], slack[3],
+                       slack[4], slack[5]):
+            return _CERTIFIED
         return _ROW_INFEASIBLE
     for j in range(nv):
         x[j] = min(max(u_ref[j], lo[j]), hi[j])
@@ -273,13 +313,52 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
 
 
 @kernel
-def _slack_data(G, h, lo, hi, u_ref, Q, w, m, q, Ax, lower, upper, x, y):  # pragma: no cover - compiled
-    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place.
+def _slack_data(G, h, lo, hi, u_ref, Q, w, m, certificate_tol, q, Ax, lower, upper, x,
+                y):  # pragma: no cover - compiled
+    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place; whether the start is certified.
 
     ``q = [−Q u_ref; 0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant),
-    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``. Returns
+    :func:`_kkt_certified` of the start's ``u = x[:nv]`` with threshold ``certificate_tol``.
     """
     _write_data(G, h, lo, hi, u_ref, Q, w, m, 2 * m, True, q, Ax, lower, upper, x, y)
+    return _kkt_certified(Q, u_ref, G, h, lo, hi, w, x[: G.shape[1]], certificate_tol)
+
+
+@kernel
+def _kkt_certified(Q, u_ref, G, h, lo, hi, w, u, tol):  # pragma: no cover - compiled
+    """Whether ``u`` minimises ``F = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over ``[lo, hi]`` (module doc).
+
+    ``u`` must lie in the box and the stationarity residual ``e`` (``∇F`` without the components
+    of joints held at a bound by their gradient) satisfy ``‖e‖∞ ≤ tol · (1 + ‖σ‖∞)``, where
+    ``σ_j = Σ_b |Q_jb| (|u_b| + |u_ref,b|) + w Σ_i |G_ij| (Σ_l |G_il u_l| + |h_i|)`` (violated
+    rows ``i``) bounds the magnitudes ``∇_j F`` is computed from, so ``10⁻¹⁶ σ_j`` bounds its
+    rounding error.
+    """
+    k, nv = G.shape
+    r, size = np.empty(k), np.empty(k)
+    for i in range(k):
+        acc, mag = -h[i], abs(h[i])
+        for j in range(nv):
+            acc += G[i, j] * u[j]
+            mag += abs(G[i, j] * u[j])
+        r[i], size[i] = max(acc, 0.0), mag
+    residual, scale = 0.0, 0.0
+    for a in range(nv):
+        if not lo[a] <= u[a] <= hi[a]:  # also False for NaN
+            return False
+        g, sigma = 0.0, 0.0
+        for b in range(nv):
+            g += Q[a, b] * (u[b] - u_ref[b])
+            sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
+        for i in range(k):
+            if r[i] > 0.0:
+                g += w * r[i] * G[i, a]
+                sigma += w * abs(G[i, a]) * size[i]
+        if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
+            residual = max(residual, abs(g))
+        scale = max(scale, sigma)
+    return residual <= tol * (1.0 + scale)
 
 
 @kernel
@@ -351,8 +430,13 @@ def _penalty_newton(Q, u_ref, G, h, lo, hi, w, max_iter=30):  # pragma: no cover
 
     Bertsekas' method for simple bounds: from the clipped ``u_ref``, a Newton step on the joints
     not held at a bound by the gradient, on the quadratic piece of the current violated rows,
-    then a projected Armijo backtracking. The objective is a convex piecewise quadratic, so it
-    ends, typically after 2–5 steps, on the minimiser. Only a warm start (module doc).
+    then a projected Armijo backtracking. A joint within ``ε = min(10⁻⁶, ‖u − clip(u − ∇)‖∞)``
+    of a bound its gradient pushes against counts as held (Bertsekas' ε-active set) and takes a
+    diagonally scaled gradient step ``−∇_j / H_jj`` instead: with exact activity, a joint a hair
+    inside its bound gets a Newton component through it, the projection cancels that component
+    and what is left need not descend (measured: stalls on 1 of 520 fallback states). The
+    objective is a convex piecewise quadratic, so it ends, typically after 2–5 steps, on the
+    minimiser.
     """
     k, nv = G.shape
     u, trial = np.empty(nv), np.empty(nv)
@@ -377,11 +461,15 @@ def _penalty_newton(Q, u_ref, G, h, lo, hi, w, max_iter=30):  # pragma: no cover
                     grad[a] += w * r * G[i, a]
                     for b in range(nv):
                         H[a, b] += w * G[i, a] * G[i, b]
+        eps = 0.0  # ε-active set: ε = min(10⁻⁶, ‖u − clip(u − ∇)‖∞)
         for j in range(nv):
-            free[j] = not ((u[j] <= lo[j] and grad[j] > 0.0) or (u[j] >= hi[j] and grad[j] < 0.0))
+            eps = max(eps, abs(u[j] - min(max(u[j] - grad[j], lo[j]), hi[j])))
+        eps = min(eps, 1e-6)
+        for j in range(nv):
+            free[j] = not ((u[j] <= lo[j] + eps and grad[j] > 0.0) or (u[j] >= hi[j] - eps and grad[j] < 0.0))
         # Newton step on the free joints: Cholesky H_FF = L Lᵀ, then L Lᵀ step_F = −grad_F.
         for a in range(nv):
-            step[a] = 0.0
+            step[a] = -grad[a] / H[a, a]
             if not free[a]:
                 continue
             for b in range(a + 1):

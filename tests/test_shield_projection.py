@@ -54,12 +54,12 @@ def _least_violation(G, h, lo, hi, starts):
                         options=dict(ftol=1e-15, gtol=1e-12, maxiter=2000)).fun for x0 in starts)
 
 
-def test_fallback_reaches_the_least_violation_on_shield_states():
-    # Fallback states of the 6-DOF shield (two hands lunging at the arm, random reference): the
-    # fallback's violation ‖(G u − h)⁺‖² is the smallest the box allows: to 1 % on at least 95 %
-    # of the states, to 20 % (or 1e-4, an overshoot of 0.01 m²) on all. Where it is off, the
-    # finite slack weight traded a small violation for distance to u_ref (measured: 4 states in
-    # 158, the worst at 2.2e-5 vs 9e-7).
+@pytest.fixture(scope="module")
+def fallback_problems():
+    """``(u_ref, G, h, lo, hi)`` of fallback states of the 6-DOF shield, and its number of rows.
+
+    Two hands lunging at the arm, a random reference; at least 30 states.
+    """
     import gymnasium as gym
 
     import agents
@@ -85,20 +85,151 @@ def test_fallback_reaches_the_least_violation_on_shield_states():
         if len(problems) >= 60:
             break
     assert len(problems) >= 30
-    proj = SafeProjection(robot.nq, env.algorithm._projection.m)
-    ratios, iterations = [], []
+    return problems, env.algorithm._projection.m
+
+
+def test_fallback_reaches_the_least_violation_on_shield_states(fallback_problems):
+    # The fallback's violation ‖(G u − h)⁺‖² is the smallest the box allows: to 1 % on at least
+    # 95 % of the states, to 20 % (or 1e-4, an overshoot of 0.01 m²) on all. Where it is off, the
+    # finite slack weight traded a small violation for distance to u_ref (measured: 4 states in
+    # 158, the worst at 2.2e-5 vs 9e-7).
+    problems, m = fallback_problems
+    nv = problems[0][0].shape[0]
+    proj = SafeProjection(nv, m)
+    ratios, paths = [], []
     for u_ref, G, h, lo, hi in problems:
-        res = proj.solve(u_ref, G, h, lo, hi, np.zeros(robot.nq))
+        res = proj.solve(u_ref, G, h, lo, hi, np.zeros(nv))
         assert res.status == "fallback" and np.all(res.u >= lo) and np.all(res.u <= hi)
-        iterations.append(proj._slack._solver.info.iter)
-        best = _least_violation(G, h, lo, hi, [res.u, u_ref, np.zeros(robot.nq), lo, hi])
+        paths.append(res.path)
+        best = _least_violation(G, h, lo, hi, [res.u, u_ref, np.zeros(nv), lo, hi])
         violation = _violation(G, h, res.u)
         assert violation <= 1.2 * best + 1e-4  # ‖overshoot‖ within ~0.01 m² where it is tiny anyway
         ratios.append((violation + 1e-12) / (best + 1e-12))
     assert np.mean(np.array(ratios) <= 1.01) >= 0.95
-    # The penalty-form start is the slack QP's minimiser: OSQP accepts it after one iteration
-    # (from the previous solution it needed 100–400; measured: 1 on every state).
-    assert np.mean(np.array(iterations) == 1) >= 0.9
+    # The penalty-form start is the slack QP's minimiser and its KKT test passes: OSQP is not
+    # called (measured: certified on every fallback state of the benchmark).
+    assert np.mean(np.array(paths) == "slack certificate") >= 0.9
+
+
+def _slack_qp_reference(u_ref, G, h, lo, hi, w):
+    """The fallback's slack QP (Q = I) by a fresh OSQP at eps 1e-10 with polishing: its ``u``."""
+    import osqp
+    import scipy.sparse as sp
+
+    k, nv = G.shape
+    P = sp.block_diag([sp.eye(nv), w * sp.eye(k)], format="csc")
+    A = sp.csc_matrix(np.block([[G, -np.eye(k)], [np.zeros((k, nv)), np.eye(k)], [np.eye(nv), np.zeros((nv, k))]]))
+    qp = osqp.OSQP()
+    qp.setup(sp.triu(P, format="csc"), np.concatenate([-u_ref, np.zeros(k)]), A,
+             np.concatenate([np.full(k, -np.inf), np.zeros(k), lo]), np.concatenate([h, np.full(k, np.inf), hi]),
+             eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100000, verbose=False)
+    result = qp.solve()
+    assert result.info.status == "solved"
+    return result.x[:nv]
+
+
+def _penalty_minimiser_by_enumeration(u_ref, G, h, lo, hi, w):
+    """The slack QP's ``u`` (Q = I) by enumerating the pieces of ``F = ½‖u − u_ref‖² + ½w‖(Gu − h)⁺‖²``.
+
+    For every set of violated rows and every joint at ``lo``, at ``hi`` or free, the stationary
+    point of that quadratic piece; the minimiser is one of them, and every other one inside the
+    box costs at least as much, so it is the in-box candidate of least ``F``. (OSQP from a cold
+    start does not solve these badly scaled problems: it stops at max_iter or reports them
+    infeasible.)
+    """
+    import itertools
+
+    k, nv = G.shape
+
+    def cost(u):
+        r = np.maximum(G @ u - h, 0.0)
+        return 0.5 * (u - u_ref) @ (u - u_ref) + 0.5 * w * r @ r
+
+    best, best_cost = None, np.inf
+    for rows in itertools.product([False, True], repeat=k):
+        Gs, hs = G[list(rows)], h[list(rows)]
+        H, b = np.eye(nv) + w * Gs.T @ Gs, u_ref + w * Gs.T @ hs
+        for held in itertools.product([0, 1, 2], repeat=nv):  # 0 free, 1 at lo, 2 at hi
+            u = np.where(np.array(held) == 1, lo, hi)
+            free = np.array(held) == 0
+            if free.any():
+                u[free] = np.linalg.solve(H[np.ix_(free, free)], b[free] - H[np.ix_(free, ~free)] @ u[~free])
+            if np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12) and cost(np.clip(u, lo, hi)) < best_cost:
+                best, best_cost = np.clip(u, lo, hi), cost(np.clip(u, lo, hi))
+    return best
+
+
+def _random_infeasible(rng, nv=4, k=5):
+    """A random ``(u_ref, G, h, lo, hi)`` whose rows the box [−1, 1] cannot satisfy (usually)."""
+    return rng.uniform(-2, 2, nv), rng.normal(size=(k, nv)), rng.normal(size=k) - 2.5, -np.ones(nv), np.ones(nv)
+
+
+def test_certified_fallback_is_the_slack_qp_solution(fallback_problems):
+    # Where the KKT certificate replaces OSQP (module doc), u is the slack QP's solution: the
+    # same u as a reference to 1e-7 rad/s² and the same violation ‖(G u − h)⁺‖². References: on
+    # the shield's states a tightly solved, polished OSQP (measured: ≤ 7e-11 from the certified
+    # u on the benchmark's 1026 fallback states); on random ones, enumeration of the pieces.
+    problems, m = fallback_problems
+    rng = np.random.default_rng(11)
+    cases = [(SafeProjection(problems[0][0].shape[0], m), problems, _slack_qp_reference),
+             (SafeProjection(3, 6), [_random_infeasible(rng, 3, 5) for _ in range(60)],
+              _penalty_minimiser_by_enumeration)]
+    for proj, batch, reference in cases:
+        certified = 0
+        for u_ref, G, h, lo, hi in batch:
+            res = proj.solve(u_ref, G, h, lo, hi, np.zeros_like(u_ref))
+            assert res.status == "fallback"
+            if res.path != "slack certificate":
+                continue
+            certified += 1
+            ref = reference(u_ref, G, h, lo, hi, proj._w)
+            np.testing.assert_allclose(res.u, ref, rtol=0, atol=1e-7)
+            assert abs(_violation(G, h, res.u) - _violation(G, h, ref)) <= 1e-9 * (1.0 + _violation(G, h, ref))
+        assert certified >= 0.9 * len(batch)
+
+
+def test_uncertified_fallback_is_solved_by_osqp(monkeypatch):
+    # With a certificate that never passes, the slack QP goes to OSQP as before, from the same
+    # start, and OSQP's solution is the certified one (within OSQP's eps).
+    from shields import projection
+
+    rng = np.random.default_rng(4)
+    problems = [_random_infeasible(rng) for _ in range(30)]
+    certified = [SafeProjection(4, 6).solve(*p, np.zeros(4)) for p in problems]
+    monkeypatch.setattr(projection, "_CERTIFICATE", -1.0)
+    proj = SafeProjection(4, 6)
+    for p, cert in zip(problems, certified):
+        res = proj.solve(*p, np.zeros(4))
+        assert cert.path == "slack certificate" and res.path == "slack osqp"
+        assert res.status == "fallback" and res.osqp_status == cert.osqp_status
+        np.testing.assert_allclose(res.u, cert.u, atol=1e-4)
+
+
+def test_kkt_certificate_rejects_points_that_are_not_the_minimiser():
+    from shields.projection import _kkt_certified, _penalty_newton
+
+    rng = np.random.default_rng(8)
+    w, Q = 1e7, np.eye(4)
+    for _ in range(20):
+        u_ref, G, h, lo, hi = _random_infeasible(rng)
+        u = _penalty_newton(Q, u_ref, G, h, lo, hi, w)
+        assert _kkt_certified(Q, u_ref, G, h, lo, hi, w, u, 1e-9)
+        free = np.flatnonzero((u > lo) & (u < hi))
+        if len(free):  # moved off the minimiser along a free joint
+            moved = u.copy()
+            moved[free[0]] += 1e-5 if moved[free[0]] < 0 else -1e-5
+            assert not _kkt_certified(Q, u_ref, G, h, lo, hi, w, moved, 1e-9)
+        held = np.flatnonzero(u == hi)
+        if len(held):  # a joint at a bound its gradient does not push against
+            wrong_hi = hi.copy()
+            wrong_hi[held[0]] += 1.0
+            assert not _kkt_certified(Q, u_ref, G, h, lo, wrong_hi, w, u, 1e-9)
+        outside = u.copy()
+        outside[0] = hi[0] + 1e-9
+        assert not _kkt_certified(Q, u_ref, G, h, lo, hi, w, outside, 1e-9)
+        nan = u.copy()
+        nan[1] = np.nan
+        assert not _kkt_certified(Q, u_ref, G, h, lo, hi, w, nan, 1e-9)
 
 
 def test_penalty_newton_finds_the_penalty_minimum():
@@ -125,6 +256,20 @@ def test_penalty_newton_finds_the_penalty_minimum():
                        options=dict(ftol=1e-15, gtol=1e-10, maxiter=5000))
         assert np.all(u >= lo) and np.all(u <= hi)
         assert f(u)[0] <= ref.fun + 1e-9 * (1.0 + abs(ref.fun))
+
+
+def test_penalty_newton_does_not_stall_next_to_a_bound():
+    # With exact activity the Newton step left u at [−1, 0.251] here: joint 0 a hair inside its
+    # bound got a Newton component through it, the projection cancelled it, and what was left did
+    # not descend. With Bertsekas' ε-active set it ends on the minimiser, which the certificate
+    # accepts.
+    from shields.projection import _kkt_certified, _penalty_newton
+
+    u_ref, G, h = np.array([1.3, -0.4]), np.array([[1.1, 3.2], [-0.2, -0.8]]), np.array([-1.5, -1.5])
+    lo, hi, w, Q = -np.ones(2), np.ones(2), 1e3, np.eye(2)
+    u = _penalty_newton(Q, u_ref, G, h, lo, hi, w)
+    assert _kkt_certified(Q, u_ref, G, h, lo, hi, w, u, 1e-12)
+    np.testing.assert_allclose(u, _penalty_minimiser_by_enumeration(u_ref, G, h, lo, hi, w), atol=1e-9)
 
 
 def test_box_projection_is_returned_only_when_it_is_the_solution():
