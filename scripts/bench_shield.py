@@ -4,10 +4,11 @@ The states are those of shielded NeutralHold rollouts (6-DOF arm, two hands, the
 human lunging at the arm, a random reference policy) at the steps where the shield is active,
 so the numbers are for the case that matters. Build and solve times are the shield's own stage
 timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
-indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the OSQP
-projection, fallback included). In the same run, the baseline: SciPy SLSQP solving what the
-shield solves at each state, eq. (14) where ``Ω ∩ U_S`` is non-empty and the fallback's slack QP
-where it is empty (with the least violation each reaches); and env steps/s shielded vs
+indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the
+projection, fallback included, whichever path produced ``u``: a KKT-certified closed form or
+OSQP, counted in ``path_fractions``). In the same run, the baseline: SciPy SLSQP solving what
+the shield solves at each state, eq. (14) where ``Ω ∩ U_S`` is non-empty and the fallback's
+slack QP where it is empty (with the least violation each reaches); and env steps/s shielded vs
 unshielded (stepped in alternating blocks).
 
 Usage: ``python scripts/bench_shield.py --seed 0 --steps 2000 --json results/bench_shield.json``
@@ -206,8 +207,8 @@ def main(argv=None):
         slsqp_over_osqp_median_solved=_ratio(pairs_solved),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
-        # What produced u (ShieldDiagnostics.path): "slack certificate" is a fallback whose
-        # penalty-form minimiser passed the KKT test, OSQP not called (shields/projection.py).
+        # What produced u (ShieldDiagnostics.path): "box projection", "active set" and "slack
+        # certificate" are KKT-certified solutions, OSQP not called (shields/projection.py).
         path_fractions={p: paths.count(p) / len(paths) for p in sorted(set(paths))},
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )

@@ -1,10 +1,10 @@
-"""Projection onto ``Ω ∩ U_S`` (paper eq. 14) with OSQP, never trusting an unsolved result.
+"""Projection onto ``Ω ∩ U_S`` (paper eq. 14): certified closed forms, else OSQP; never an unsolved result.
 
     u* = argmin_u ‖u − u_ref‖²_Q   s.t.  G u ≤ h  (U_S, eq. 12),   lo ≤ u ≤ hi  (Ω ∩ Γ-interval).
 
 The OSQP workspace is set up once with a *fixed* sparsity pattern: ``max_rows`` dense rows for
-``G`` (unused rows get ``G = 0, h = +∞``) stacked on the identity for the box; every call does
-one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
+``G`` (unused rows get ``G = 0, h = +∞``) stacked on the identity for the box; a call that needs
+OSQP does one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
 (:class:`_Workspace`).
 
 Warm start. ADMM's iteration count depends on its starting point: from the previous step's
@@ -14,38 +14,50 @@ weights 1 and ``w`` differ by 10⁷). Every solve therefore starts from the mini
 projected Newton method (:func:`_penalty_newton`; Bertsekas, "Projected Newton methods for
 optimization problems with simple constraints", 1982), with the multipliers it implies
 (``y = w (G u − h)⁺`` for the rows, ``−∇`` for the box). For the fallback the penalty form *is*
-its QP (eliminate the slacks), so the start is its solution, and is returned as such when its
-optimality is certified (below); for the primary (unit rows, ``w = 10⁹``) it is within ``y/w``
-of the optimum, OSQP stops after a few iterations and its polish returns the active-set
-solution. For the primary the start only saves iterations: the result is OSQP's, with OSQP's
-status. When ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
-``G u ≤ h`` (``u_ref`` left only the joint-limit box, about half of the active steps), that
-clipped input is the exact solution (the box projection is separable in a diagonal norm, and
-optimal on the superset) and is returned as ``"solved"`` without calling OSQP.
+its QP (eliminate the slacks), so the start is its solution; for the primary (unit rows,
+``w = 10⁹``) it is within ``y/w`` of the optimum and violates the rows with positive multipliers.
 
-Certified fallback. With the slacks eliminated (``s = (G u − h)⁺`` is optimal for any ``u``), the
-fallback's QP (item 2 below) is ``min F(u) = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box:
-convex, C¹, strongly convex with modulus ``μ = λ_min(Q)``. At the Newton point ``u`` let
-``e_j = ∇_j F(u)``, except ``e_j = 0`` where joint ``j`` is held at a bound by its gradient
-(``u_j = lo_j, ∇_j ≥ 0`` or ``u_j = hi_j, ∇_j ≤ 0``). Then ``u`` exactly minimises ``F − eᵀu``
-over the box, and the strong monotonicity of ``∇F`` gives ``‖u − u*‖₂ ≤ ‖e‖₂ / μ`` for the
-minimiser ``u*``. In the slack QP's own terms, ``z = [u; (G u − h)⁺]`` with the warm start's
-multipliers (``w s`` for the rows, 0 for ``s ≥ 0``, ``−(∇F − e)`` for the box) is primal
-feasible, complementary and of the right signs exactly, and its stationarity residual is ``e``:
-the dual-residual test by which OSQP itself declares "solved". :func:`_kkt_certified` applies it
-with ``‖e‖∞ ≤ 10⁻¹² (1 + σ)``, ``σ`` the largest magnitude ``∇F`` is summed from (so that
-``10⁻¹⁶ σ`` bounds the rounding of the computed ``e``: measured ``≤ 2.5·10⁻¹⁶ σ``), where this
-workspace lets OSQP stop at ``10⁻⁵ (1 + ‖Aᵀy‖∞)``; on one of the benchmark's 1026 fallback
-states OSQP's single iteration from this start returned a point 1.3 rad/s² away with a higher
-cost. When the test passes ``u`` is returned without calling OSQP; when it fails, OSQP solves
-the slack QP from that start as before. Measured on the benchmark's fallback states: certified
-on all, ``σ ≤ 3·10⁶`` (so ``‖u − u*‖₂ ≤ 10⁻⁵`` rad/s² guaranteed, ``≤ 7·10⁻¹¹`` against OSQP at
-``eps = 10⁻¹⁰`` with polishing). :attr:`ProjectionResult.path` says which path was taken.
+Certified solutions. Where a candidate can be *proved* optimal by the KKT conditions of its QP —
+sufficient for these convex problems — it is returned without calling OSQP; where the proof
+fails, OSQP solves the QP from the start above as before. :attr:`ProjectionResult.path` says
+which path produced ``u``. The tests are those by which OSQP itself declares "solved" (primal
+feasibility, and a dual residual ``e``: the stationarity residual with the box multipliers
+chosen optimally, i.e. ``∇_j`` except at a bound its gradient pushes against), but with
+``‖e‖∞ ≤ 10⁻¹² (1 + σ)``, ``σ`` the largest magnitude the gradient is summed from (so that
+``10⁻¹⁶ σ`` bounds the rounding of the computed ``e``; measured ``≤ 2.5·10⁻¹⁶ σ``), where OSQP
+stops at ``eps (1 + ‖Aᵀy‖∞)`` with ``eps = 10⁻⁶`` (primary) and ``10⁻⁵`` (fallback). With
+multipliers of the right signs, ``u`` then exactly minimises the QP's cost minus ``eᵀu`` over its
+feasible set, and strong monotonicity gives ``‖u − u*‖₂ ≤ ‖e‖₂ / λ_min(Q)``.
+
+* Box projection: when ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
+  ``G u ≤ h`` (``u_ref`` left only the joint-limit box, about a quarter of the active steps),
+  that clipped input is the exact solution (the box projection is separable in a diagonal norm,
+  and optimal on the superset).
+* Active set (primary, :func:`_active_set_solution`): the penalty start's violated rows ``A``
+  and held joints ``B`` are taken as the active set; the equality-constrained QP on it gives
+  ``u`` and row multipliers ``λ``, accepted when ``λ ≥ 0``, ``u`` lies in the box and satisfies
+  every row within ``tolerance`` (the test OSQP's solutions must pass), and ``e`` is as small
+  as above. Complementarity holds by construction (``λ = 0`` off ``A``, the rows of ``A`` are
+  equalities, up to a rounding residual — measured ``≤ 1.5·10⁻¹⁴`` — by which ``h`` is shifted
+  for ``u`` to be optimal). Measured on the states of two benchmark runs that need a QP: 445
+  of 465 certified, within 7·10⁻¹⁴ of OSQP at ``eps = 10⁻¹⁰`` with polishing; OSQP solves the
+  rest.
+* Slack certificate (fallback, :func:`_kkt_certified`): with the slacks eliminated
+  (``s = (G u − h)⁺`` is optimal for any ``u``) the slack QP of item 2 below is
+  ``min F(u) = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, which the Newton point
+  minimises; ``z = [u; (G u − h)⁺]`` with the start's multipliers (``w s`` for the rows, 0 for
+  ``s ≥ 0``, ``−(∇F − e)`` for the box) is primal feasible, complementary and of the right
+  signs exactly, and its stationarity residual is ``e``. Measured on the fallback states of two
+  benchmark runs (1025): certified on all, ``σ ≤ 3·10⁶`` (so ``‖u − u*‖₂ ≤ 10⁻⁵`` rad/s²
+  guaranteed), within 7·10⁻¹¹ of OSQP at ``eps = 10⁻¹⁰`` with polishing; on one of them the
+  fallback workspace's single OSQP iteration from this start had returned a point 1.3 rad/s²
+  away with a higher cost.
 
 Status handling (a shield that returns an unsolved iterate is a safety bug):
 
-1. ``"solved"``: OSQP reports solved and the solution satisfies the constraints within
-   ``tolerance``; it is clipped into the box.
+1. ``"solved"``: a certified box projection or active-set solution (above), or OSQP reports
+   solved and the solution satisfies the constraints within ``tolerance``; it is clipped into
+   the box.
 2. ``"fallback"`` otherwise (``U_S`` and the box do not intersect, or OSQP did not deliver): the
    slack-relaxed QP, one slack per row,
 
@@ -56,10 +68,10 @@ Status handling (a shield that returns an unsolved iterate is a safety bug):
    m² — and then stays close to ``u_ref``. Its certified minimiser is returned (above); else it
    is solved in its own persistent workspace (OSQP's scaling on: the weights 1 and ``w`` need
    it; ``10·eps``), and OSQP's solution, clipped into the box, is returned when OSQP reports it
-   solved. ADMM can stall on such lexicographic weights (OSQP
-   stops at ``max_iter`` on badly scaled instances); then the returned input is whichever of
-   OSQP's last iterate (clipped) and maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller
-   violation ``‖(G u − h)⁺‖²``, evaluated exactly: never worse than braking, and always finite.
+   solved. ADMM can stall on such lexicographic weights (OSQP stops at ``max_iter`` on badly
+   scaled instances); then the returned input is whichever of OSQP's last iterate (clipped) and
+   maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller violation ``‖(G u − h)⁺‖²``,
+   evaluated exactly: never worse than braking, and always finite.
    (Preferring braking over a *solved* slack solution whenever it violates the linearised rows
    less let the hand reach the arm in a closed-loop stress run: the rows are a one-period
    model, and braking gives up the evasive motion the slack solution keeps. One slack shared by
@@ -84,21 +96,23 @@ _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 #: Penalty weight (relative to ``max(Q)``) of the primary's warm start on unit rows: the start
 #: violates an active row by ``y/w``, i.e. 10⁻⁵ rad/s² for a multiplier of 10⁴.
 _PRIMARY_PENALTY = 1e9
-#: Threshold of the fallback's optimality certificate, relative to the size of the terms of the
-#: gradient (:func:`_kkt_certified`): about 5000 times their rounding error (module doc).
+#: Threshold of the KKT certificates' stationarity residual, relative to the size of the terms of
+#: the gradient (:func:`_kkt_certified`, :func:`_active_set_solution`): about 5000 times their
+#: rounding error (module doc).
 _CERTIFICATE = 1e-12
-_ROW_INFEASIBLE, _BOX_SOLVES, _QP, _CERTIFIED = 0, 1, 2, 3  # cases of _primary_data
+_ROW_INFEASIBLE, _BOX_SOLVES, _QP, _SLACK_CERTIFIED, _ACTIVE_SET = 0, 1, 2, 3, 4  # cases of _primary_data
 
 
 class ProjectionResult(NamedTuple):
     """Result of :meth:`SafeProjection.solve`: ``u`` and ``status`` (``"solved"``/``"fallback"``).
 
-    ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` (solved in
-    closed form, OSQP not called) or ``"row infeasible in box"`` (primary QP skipped).
-    ``path`` says what produced ``u``: ``"box projection"``, ``"osqp"`` (the primary QP), or for
-    a fallback ``"slack certificate"`` (the certified minimiser of the slack QP, OSQP not
-    called), ``"slack osqp"`` (OSQP solved the slack QP), ``"slack osqp iterate"`` or
-    ``"braking"`` (OSQP did not solve it; module doc, item 2).
+    ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` /
+    ``"active set"`` (solved in closed form and certified, OSQP not called) or ``"row infeasible
+    in box"`` (primary QP skipped). ``path`` says what produced ``u``: ``"box projection"``,
+    ``"active set"``, ``"osqp"`` (OSQP solved the primary QP), or for a fallback ``"slack
+    certificate"`` (the certified minimiser of the slack QP, OSQP not called), ``"slack osqp"``
+    (OSQP solved the slack QP), ``"slack osqp iterate"`` or ``"braking"`` (OSQP did not solve
+    it; module doc, item 2).
     """
 
     u: np.ndarray
@@ -250,7 +264,7 @@ class SafeProjection:
         case = _primary_data(G, h, lo, hi, u_ref, self.Q, self._diagonal, self._w_primary, self.tolerance, m,
                              self._q, self._A_val, self._l, self._u, self._x, self._y, self._w,
                              _CERTIFICATE, self._slack_buffers)
-        if case == _CERTIFIED:
+        if case == _SLACK_CERTIFIED:
             return ProjectionResult(self._x2[: self.nv].copy(), "fallback", "row infeasible in box",
                                     "slack certificate")
         if case == _ROW_INFEASIBLE:  # _primary_data has written the slack QP's data
@@ -258,6 +272,8 @@ class SafeProjection:
             return ProjectionResult(u, "fallback", "row infeasible in box", path)
         if case == _BOX_SOLVES:
             return ProjectionResult(self._x.copy(), "solved", "box projection", "box projection")
+        if case == _ACTIVE_SET:
+            return ProjectionResult(self._x.copy(), "solved", "active set", "active set")
         x, solved, status = self._qp.solve(self._q, self._A_val, self._l, self._u, self._x, self._y)
         if solved and x is not None:
             u = np.minimum(np.maximum(x, lo), hi)
@@ -289,27 +305,160 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
                   certificate_tol, slack):  # pragma: no cover - compiled
     """Data and warm start of the primary workspace, in place; returns which case applies.
 
-    ``_ROW_INFEASIBLE``/``_CERTIFIED``: a row is infeasible in the box (:func:`_unit_rows`); the
-    fallback's data is written instead (:func:`_slack_data` with weight ``w_slack`` into the
-    buffers ``slack``), saving the fallback a call, and ``_CERTIFIED`` if its start is certified
-    optimal (its ``u`` is then the fallback's solution).
+    ``_ROW_INFEASIBLE``/``_SLACK_CERTIFIED``: a row is infeasible in the box (:func:`_unit_rows`);
+    the fallback's data is written instead (:func:`_slack_data` with weight ``w_slack`` into the
+    buffers ``slack``), saving the fallback a call, and ``_SLACK_CERTIFIED`` if its start is
+    certified optimal (its ``u`` is then the fallback's solution).
     ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
     solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
-    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``;
+    ``_ACTIVE_SET``: the same data, but the start's active set gave a certified solution
+    (:func:`_active_set_solution`), which is in ``x``. ``certificate_tol``: the certificates'
+    threshold (``_CERTIFICATE``).
     """
     k, nv = G.shape
     G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
     if not feasible:
         if _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, certificate_tol, slack[0], slack[1], slack[2], slack[3],
                        slack[4], slack[5]):
-            return _CERTIFIED
+            return _SLACK_CERTIFIED
         return _ROW_INFEASIBLE
     for j in range(nv):
         x[j] = min(max(u_ref[j], lo[j]), hi[j])
     if diagonal and _satisfies(G, h, x, 0.0):
         return _BOX_SOLVES
     _write_data(G_unit, h_unit, lo, hi, u_ref, Q, w, m, m, False, q, Ax, lower, upper, x, y)
+    if _active_set_solution(Q, u_ref, G_unit, h_unit, G, h, lo, hi, tolerance, certificate_tol, x):
+        return _ACTIVE_SET
     return _QP
+
+
+@kernel
+def _active_set_solution(Q, u_ref, G, h, G_rows, h_rows, lo, hi, tolerance, certificate_tol,
+                         x):  # pragma: no cover - compiled
+    """Eq. (14) on the active set of the penalty start ``x``; written to ``x`` if its KKT conditions hold.
+
+    The active set: the rows ``A`` of ``G u ≤ h`` (unit rows) that ``x`` violates and the joints
+    ``B`` it holds at a bound. With ``u_B`` at those bounds, the stationary point of
+    ``½‖u − u_ref‖²_Q`` on ``G_A u = h_A`` is ``u_F = v − M λ`` with ``M = Q_FF⁻¹ G_AFᵀ``,
+    ``v = Q_FF⁻¹ (Q u_ref − Q_·B u_B)_F`` and ``(G_AF M) λ = G_AF v − (h_A − G_AB u_B)``. It is
+    accepted (returns ``True``) when it satisfies the KKT conditions of eq. (14) (module doc):
+    ``λ ≥ 0``, ``u_F`` in the box, every row of ``G_rows u ≤ h_rows`` within ``tolerance`` (the
+    test OSQP's solutions pass), and the stationarity residual of ``Q(u − u_ref) + G_Aᵀλ`` as in
+    :func:`_kkt_certified`. Returns ``False`` (``x`` unchanged) otherwise, or if ``|A| > |F|``
+    or a factorisation fails.
+    """
+    k, nv = G.shape
+    u, is_free = x.copy(), np.empty(nv, dtype=np.bool_)
+    free, act = np.empty(nv, dtype=np.int64), np.empty(k, dtype=np.int64)
+    nf, na = 0, 0
+    for j in range(nv):
+        is_free[j] = lo[j] < u[j] < hi[j]
+        if is_free[j]:
+            free[nf] = j
+            nf += 1
+        else:
+            u[j] = lo[j] if u[j] <= lo[j] else hi[j]
+    for i in range(k):
+        acc = -h[i]
+        for j in range(nv):
+            acc += G[i, j] * u[j]
+        if acc > 0.0:
+            act[na] = i
+            na += 1
+    if na > nf:
+        return False
+    # [M, v] = Q_FF⁻¹ [G_AFᵀ, (Q u_ref − Q_·B u_B)_F]
+    Q_FF, Mv = np.empty((nf, nf)), np.empty((nf, na + 1))
+    for a in range(nf):
+        j = free[a]
+        for b in range(nf):
+            Q_FF[a, b] = Q[j, free[b]]
+        for p in range(na):
+            Mv[a, p] = G[act[p], j]
+        acc = 0.0
+        for b in range(nv):
+            acc += Q[j, b] * (u_ref[b] if is_free[b] else u_ref[b] - u[b])
+        Mv[a, na] = acc
+    if not _cholesky_solve(Q_FF, Mv):
+        return False
+    # (G_AF M) λ = G_AF v − (h_A − G_AB u_B)
+    S, lam = np.empty((na, na)), np.empty((na, 1))
+    for p in range(na):
+        i = act[p]
+        for r in range(na):
+            acc = 0.0
+            for a in range(nf):
+                acc += G[i, free[a]] * Mv[a, r]
+            S[p, r] = acc
+        acc = -h[i]
+        for a in range(nf):
+            acc += G[i, free[a]] * Mv[a, na]
+        for j in range(nv):
+            if not is_free[j]:
+                acc += G[i, j] * u[j]
+        lam[p, 0] = acc
+    if not _cholesky_solve(S, lam):
+        return False
+    for p in range(na):
+        if not lam[p, 0] >= 0.0:  # also False for NaN
+            return False
+    for a in range(nf):
+        acc = Mv[a, na]
+        for p in range(na):
+            acc -= Mv[a, p] * lam[p, 0]
+        u[free[a]] = acc
+        if not lo[free[a]] <= acc <= hi[free[a]]:
+            return False
+    residual, scale = 0.0, 0.0
+    for a in range(nv):
+        g, sigma = 0.0, 0.0
+        for b in range(nv):
+            g += Q[a, b] * (u[b] - u_ref[b])
+            sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
+        for p in range(na):
+            g += G[act[p], a] * lam[p, 0]
+            sigma += abs(G[act[p], a] * lam[p, 0])
+        if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
+            residual = max(residual, abs(g))
+        scale = max(scale, sigma)
+    if not (residual <= certificate_tol * (1.0 + scale) and _satisfies(G_rows, h_rows, u, tolerance)):
+        return False
+    x[:] = u
+    return True
+
+
+@kernel
+def _cholesky_solve(M, B):  # pragma: no cover - compiled
+    """``B ← M⁻¹ B`` for a symmetric positive definite ``M``, in place (``M`` becomes its Cholesky factor).
+
+    Returns ``False`` (``B`` unchanged) when a pivot is not positive, relative to ``10⁻¹²`` of
+    its diagonal entry: ``M`` is not (numerically) positive definite.
+    """
+    n = M.shape[0]
+    for a in range(n):
+        for b in range(a + 1):
+            acc = M[a, b]
+            for c in range(b):
+                acc -= M[a, c] * M[b, c]
+            if a == b:
+                if not acc > 1e-12 * abs(M[a, a]):
+                    return False
+                M[a, a] = np.sqrt(acc)
+            else:
+                M[a, b] = acc / M[b, b]
+    for col in range(B.shape[1]):
+        for a in range(n):
+            acc = B[a, col]
+            for c in range(a):
+                acc -= M[a, c] * B[c, col]
+            B[a, col] = acc / M[a, a]
+        for a in range(n - 1, -1, -1):
+            acc = B[a, col]
+            for c in range(a + 1, n):
+                acc -= M[c, a] * B[c, col]
+            B[a, col] = acc / M[a, a]
+    return True
 
 
 @kernel

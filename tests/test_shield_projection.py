@@ -55,10 +55,11 @@ def _least_violation(G, h, lo, hi, starts):
 
 
 @pytest.fixture(scope="module")
-def fallback_problems():
-    """``(u_ref, G, h, lo, hi)`` of fallback states of the 6-DOF shield, and its number of rows.
+def shield_problems():
+    """``(u_ref, G, h, lo, hi)`` of active states of the 6-DOF shield, by kind, and its number of rows.
 
-    Two hands lunging at the arm, a random reference; at least 30 states.
+    Two hands lunging at the arm, a random reference. Kinds: ``"fallback"`` (at least 30 states)
+    and ``"qp"`` (solved, and not by the box projection: eq. 14 with active rows).
     """
     import gymnasium as gym
 
@@ -69,31 +70,32 @@ def fallback_problems():
     env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=agents.make_human(
         "approach", hand="both", approach_time=1.0, retreat_time=1.0)))
     robot, scale = env.algorithm.robot, env.unwrapped.action_scale
-    problems = []
+    problems: dict[str, list] = {"fallback": [], "qp": []}
     for episode in range(20):
         env.reset(seed=episode)
         env.action_space.seed(episode)
         for _ in range(200):
             view, action = env.unwrapped.controller_view(), env.action_space.sample()
             _, diag = env.algorithm.filter(view, action * scale)
-            if diag.status == "fallback":
+            kind = "fallback" if diag.status == "fallback" else "qp" if diag.path in ("active set", "osqp") else None
+            if kind:
                 lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
-                problems.append((action * scale, *diag.constraint, lo, hi))
+                problems[kind].append((action * scale, *diag.constraint, lo, hi))
             *_, term, trunc, _ = env.step(action)
             if term or trunc:
                 break
-        if len(problems) >= 60:
+        if len(problems["fallback"]) >= 60:
             break
-    assert len(problems) >= 30
+    assert len(problems["fallback"]) >= 30 and len(problems["qp"]) >= 20
     return problems, env.algorithm._projection.m
 
 
-def test_fallback_reaches_the_least_violation_on_shield_states(fallback_problems):
+def test_fallback_reaches_the_least_violation_on_shield_states(shield_problems):
     # The fallback's violation ‖(G u − h)⁺‖² is the smallest the box allows: to 1 % on at least
     # 95 % of the states, to 20 % (or 1e-4, an overshoot of 0.01 m²) on all. Where it is off, the
     # finite slack weight traded a small violation for distance to u_ref (measured: 4 states in
     # 158, the worst at 2.2e-5 vs 9e-7).
-    problems, m = fallback_problems
+    problems, m = shield_problems[0]["fallback"], shield_problems[1]
     nv = problems[0][0].shape[0]
     proj = SafeProjection(nv, m)
     ratios, paths = [], []
@@ -164,12 +166,12 @@ def _random_infeasible(rng, nv=4, k=5):
     return rng.uniform(-2, 2, nv), rng.normal(size=(k, nv)), rng.normal(size=k) - 2.5, -np.ones(nv), np.ones(nv)
 
 
-def test_certified_fallback_is_the_slack_qp_solution(fallback_problems):
+def test_certified_fallback_is_the_slack_qp_solution(shield_problems):
     # Where the KKT certificate replaces OSQP (module doc), u is the slack QP's solution: the
     # same u as a reference to 1e-7 rad/s² and the same violation ‖(G u − h)⁺‖². References: on
     # the shield's states a tightly solved, polished OSQP (measured: ≤ 7e-11 from the certified
     # u on the benchmark's 1026 fallback states); on random ones, enumeration of the pieces.
-    problems, m = fallback_problems
+    problems, m = shield_problems[0]["fallback"], shield_problems[1]
     rng = np.random.default_rng(11)
     cases = [(SafeProjection(problems[0][0].shape[0], m), problems, _slack_qp_reference),
              (SafeProjection(3, 6), [_random_infeasible(rng, 3, 5) for _ in range(60)],
@@ -186,6 +188,76 @@ def test_certified_fallback_is_the_slack_qp_solution(fallback_problems):
             np.testing.assert_allclose(res.u, ref, rtol=0, atol=1e-7)
             assert abs(_violation(G, h, res.u) - _violation(G, h, ref)) <= 1e-9 * (1.0 + _violation(G, h, ref))
         assert certified >= 0.9 * len(batch)
+
+
+def _qp_reference(u_ref, G, h, lo, hi, Q):
+    """Eq. (14) by a fresh OSQP at eps 1e-10 with polishing (unit rows): its ``u``."""
+    import osqp
+    import scipy.sparse as sp
+
+    k, nv = G.shape
+    norm = np.linalg.norm(G, axis=1)
+    qp = osqp.OSQP()
+    qp.setup(sp.triu(sp.csc_matrix(Q), format="csc"), -Q @ u_ref, sp.csc_matrix(np.vstack([G / norm[:, None],
+             np.eye(nv)])), np.concatenate([np.full(k, -np.inf), lo]), np.concatenate([h / norm, hi]),
+             eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100000, verbose=False)
+    result = qp.solve()
+    assert result.info.status == "solved" and result.info.status_polish == 1
+    return result.x
+
+
+def test_active_set_solution_is_the_qp_solution(shield_problems):
+    # Where the active set of the penalty start gives a KKT-certified solution of eq. (14)
+    # (module doc), it is the QP's solution: OSQP's, tightly solved and polished, to 1e-7 rad/s²
+    # (measured: ≤ 7e-14 on the benchmark's states). Shield states (Q = I) and random ones with
+    # a coupled Q; where the certificate fails, OSQP's solution is returned instead.
+    problems, m = shield_problems[0]["qp"], shield_problems[1]
+    rng = np.random.default_rng(2)
+    random_problems = []
+    for _ in range(100):
+        G, u0 = rng.normal(size=(4, 3)), rng.uniform(-0.5, 0.5, 3)
+        random_problems.append((rng.uniform(-3, 3, 3), G, G @ u0 + rng.uniform(0, 1, 4), -np.ones(3), np.ones(3)))
+    B = rng.normal(size=(3, 3))
+    cases = [(np.eye(problems[0][0].shape[0]), m, problems), (B @ B.T + 0.5 * np.eye(3), 5, random_problems)]
+    for Q, rows, batch in cases:
+        proj = SafeProjection(len(Q), rows, Q=Q)
+        paths = []
+        for u_ref, G, h, lo, hi in batch:
+            res = proj.solve(u_ref, G, h, lo, hi, np.zeros_like(u_ref))
+            assert res.status == "solved"
+            paths.append(res.path)
+            if res.path == "active set":
+                np.testing.assert_allclose(res.u, _qp_reference(u_ref, G, h, lo, hi, Q), rtol=0, atol=1e-7)
+                assert np.all(G @ res.u <= h + 1e-9) and np.all(res.u >= lo) and np.all(res.u <= hi)
+            else:
+                assert res.path in ("osqp", "box projection")
+        assert paths.count("active set") >= 0.8 * (paths.count("active set") + paths.count("osqp")), paths
+
+
+def test_active_set_is_refused_unless_its_kkt_conditions_hold():
+    # min ½‖u − u_ref‖² on the box [−5, 5]² and the row u₀ ≤ 1, from different starts: only the
+    # right active set is accepted, and a refused one leaves the start as it was.
+    from shields.projection import _CERTIFICATE, _active_set_solution
+
+    G, h, lo, hi = np.array([[1.0, 0.0]]), np.array([1.0]), -5 * np.ones(2), 5 * np.ones(2)
+
+    def attempt(u_ref, start):
+        x = np.array(start, dtype=float)
+        ok = _active_set_solution(np.eye(2), np.array(u_ref, float), G, h, G, h, lo, hi, 1e-6, _CERTIFICATE, x)
+        return ok, x
+
+    ok, x = attempt([2.0, 3.0], [1.0 + 1e-9, 3.0])  # the row is active with λ = 1
+    assert ok
+    np.testing.assert_array_equal(x, [1.0, 3.0])
+    ok, x = attempt([2.0, 3.0], [0.5, 3.0])  # row taken as inactive: u = u_ref violates it
+    assert not ok
+    np.testing.assert_array_equal(x, [0.5, 3.0])
+    assert not attempt([0.0, 0.0], [1.5, 0.0])[0]  # row taken as active: λ = −1 < 0
+    assert not attempt([0.0, 0.0], [0.0, 5.0])[0]  # joint 1 held at hi, but its gradient pulls it in
+    assert not attempt([0.0, 9.0], [0.0, 3.0])[0]  # joint 1 taken as free: u₁ = 9 leaves the box
+    ok, x = attempt([0.0, 9.0], [0.0, 6.0])  # a start outside the box holds the joint at its bound
+    assert ok
+    np.testing.assert_array_equal(x, [0.0, 5.0])
 
 
 def test_uncertified_fallback_is_solved_by_osqp(monkeypatch):
