@@ -125,7 +125,7 @@ def _slack_qp_reference(u_ref, G, h, lo, hi, w):
     qp.setup(sp.triu(P, format="csc"), np.concatenate([-u_ref, np.zeros(k)]), A,
              np.concatenate([np.full(k, -np.inf), np.zeros(k), lo]), np.concatenate([h, np.full(k, np.inf), hi]),
              eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100000, verbose=False)
-    result = qp.solve()
+    result = qp.solve(raise_error=True)
     assert result.info.status == "solved"
     return result.x[:nv]
 
@@ -201,7 +201,7 @@ def _qp_reference(u_ref, G, h, lo, hi, Q):
     qp.setup(sp.triu(sp.csc_matrix(Q), format="csc"), -Q @ u_ref, sp.csc_matrix(np.vstack([G / norm[:, None],
              np.eye(nv)])), np.concatenate([np.full(k, -np.inf), lo]), np.concatenate([h / norm, hi]),
              eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100000, verbose=False)
-    result = qp.solve()
+    result = qp.solve(raise_error=True)
     assert result.info.status == "solved" and result.info.status_polish == 1
     return result.x
 
