@@ -1,10 +1,10 @@
-"""Projection onto ``Ω ∩ U_S`` (paper eq. 14) with OSQP, never trusting an unsolved result.
+"""Projection onto ``Ω ∩ U_S`` (paper eq. 14): certified closed forms, else OSQP; never an unsolved result.
 
     u* = argmin_u ‖u − u_ref‖²_Q   s.t.  G u ≤ h  (U_S, eq. 12),   lo ≤ u ≤ hi  (Ω ∩ Γ-interval).
 
 The OSQP workspace is set up once with a *fixed* sparsity pattern: ``max_rows`` dense rows for
-``G`` (unused rows get ``G = 0, h = +∞``) stacked on the identity for the box; every call does
-one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
+``G`` (unused rows get ``G = 0, h = +∞``) stacked on the identity for the box; a call that needs
+OSQP does one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
 (:class:`_Workspace`).
 
 Warm start. ADMM's iteration count depends on its starting point: from the previous step's
@@ -14,19 +14,50 @@ weights 1 and ``w`` differ by 10⁷). Every solve therefore starts from the mini
 projected Newton method (:func:`_penalty_newton`; Bertsekas, "Projected Newton methods for
 optimization problems with simple constraints", 1982), with the multipliers it implies
 (``y = w (G u − h)⁺`` for the rows, ``−∇`` for the box). For the fallback the penalty form *is*
-its QP (eliminate the slacks), so the start is usually optimal and OSQP stops after its
-first iteration (measured: on every fallback state of the benchmark); for the primary (unit
-rows, ``w = 10⁹``) it is within ``y/w`` of the optimum, OSQP stops after a few iterations and
-its polish returns the active-set solution. The start only saves iterations: the result is
-OSQP's, with OSQP's status, as before. When ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
-``G u ≤ h`` (``u_ref`` left only the joint-limit box, about half of the active steps), that
-clipped input is the exact solution (the box projection is separable in a diagonal norm, and
-optimal on the superset) and is returned as ``"solved"`` without calling OSQP.
+its QP (eliminate the slacks), so the start is its solution; for the primary (unit rows,
+``w = 10⁹``) it is within ``y/w`` of the optimum and violates the rows with positive multipliers.
+
+Certified solutions. Where a candidate can be *proved* optimal by the KKT conditions of its QP —
+sufficient for these convex problems — it is returned without calling OSQP; where the proof
+fails, OSQP solves the QP from the start above as before. :attr:`ProjectionResult.path` says
+which path produced ``u``. The tests are those by which OSQP itself declares "solved" (primal
+feasibility, and a dual residual ``e``: the stationarity residual with the box multipliers
+chosen optimally, i.e. ``∇_j`` except at a bound its gradient pushes against), but with
+``‖e‖∞ ≤ 10⁻¹² (1 + σ)``, ``σ`` the largest magnitude the gradient is summed from (so that
+``10⁻¹⁶ σ`` bounds the rounding of the computed ``e``; measured ``≤ 2.5·10⁻¹⁶ σ``), where OSQP
+stops at ``eps (1 + ‖Aᵀy‖∞)`` with ``eps = 10⁻⁶`` (primary) and ``10⁻⁵`` (fallback). With
+multipliers of the right signs, ``u`` then exactly minimises the QP's cost minus ``eᵀu`` over its
+feasible set, and strong monotonicity gives ``‖u − u*‖₂ ≤ ‖e‖₂ / λ_min(Q)``.
+
+* Box projection: when ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
+  ``G u ≤ h`` (``u_ref`` left only the joint-limit box, about a quarter of the active steps),
+  that clipped input is the exact solution (the box projection is separable in a diagonal norm,
+  and optimal on the superset).
+* Active set (primary, :func:`_active_set_solution`): the penalty start's violated rows ``A``
+  and held joints ``B`` are taken as the active set; the equality-constrained QP on it gives
+  ``u`` and row multipliers ``λ``, accepted when ``λ ≥ 0``, ``u`` lies in the box and satisfies
+  every row within ``tolerance`` (the test OSQP's solutions must pass), and ``e`` is as small
+  as above. Complementarity holds by construction (``λ = 0`` off ``A``, the rows of ``A`` are
+  equalities, up to a rounding residual — measured ``≤ 1.5·10⁻¹⁴`` — by which ``h`` is shifted
+  for ``u`` to be optimal). Measured on the states of two benchmark runs that need a QP: 445
+  of 465 certified, within 7·10⁻¹⁴ of OSQP at ``eps = 10⁻¹⁰`` with polishing; OSQP solves the
+  rest.
+* Slack certificate (fallback, :func:`_kkt_certified`): with the slacks eliminated
+  (``s = (G u − h)⁺`` is optimal for any ``u``) the slack QP of item 2 below is
+  ``min F(u) = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, which the Newton point
+  minimises; ``z = [u; (G u − h)⁺]`` with the start's multipliers (``w s`` for the rows, 0 for
+  ``s ≥ 0``, ``−(∇F − e)`` for the box) is primal feasible, complementary and of the right
+  signs exactly, and its stationarity residual is ``e``. Measured on the fallback states of two
+  benchmark runs (1025): certified on all, ``σ ≤ 3·10⁶`` (so ``‖u − u*‖₂ ≤ 10⁻⁵`` rad/s²
+  guaranteed), within 7·10⁻¹¹ of OSQP at ``eps = 10⁻¹⁰`` with polishing; on one of them the
+  fallback workspace's single OSQP iteration from this start had returned a point 1.3 rad/s²
+  away with a higher cost.
 
 Status handling (a shield that returns an unsolved iterate is a safety bug):
 
-1. ``"solved"``: OSQP reports solved and the solution satisfies the constraints within
-   ``tolerance``; it is clipped into the box.
+1. ``"solved"``: a certified box projection or active-set solution (above), or OSQP reports
+   solved and the solution satisfies the constraints within ``tolerance``; it is clipped into
+   the box.
 2. ``"fallback"`` otherwise (``U_S`` and the box do not intersect, or OSQP did not deliver): the
    slack-relaxed QP, one slack per row,
 
@@ -34,12 +65,13 @@ Status handling (a shield that returns an unsolved iterate is a safety bug):
 
    which is always feasible. With ``w = slack_weight · max(Q)`` large it minimises the violation
    of ``U_S`` inside the box — for the sampled rows the predicted φ overshoot of every pair, in
-   m² — and then stays close to ``u_ref``. It has its own persistent workspace (OSQP's scaling
-   on: the weights 1 and ``w`` need it; ``10·eps``). Its solution, clipped into the box, is
-   returned when OSQP reports it solved. ADMM can stall on such lexicographic weights (OSQP
-   stops at ``max_iter`` on badly scaled instances); then the returned input is whichever of
-   OSQP's last iterate (clipped) and maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller
-   violation ``‖(G u − h)⁺‖²``, evaluated exactly: never worse than braking, and always finite.
+   m² — and then stays close to ``u_ref``. Its certified minimiser is returned (above); else it
+   is solved in its own persistent workspace (OSQP's scaling on: the weights 1 and ``w`` need
+   it; ``10·eps``), and OSQP's solution, clipped into the box, is returned when OSQP reports it
+   solved. ADMM can stall on such lexicographic weights (OSQP stops at ``max_iter`` on badly
+   scaled instances); then the returned input is whichever of OSQP's last iterate (clipped) and
+   maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller violation ``‖(G u − h)⁺‖²``,
+   evaluated exactly: never worse than braking, and always finite.
    (Preferring braking over a *solved* slack solution whenever it violates the linearised rows
    less let the hand reach the arm in a closed-loop stress run: the rows are a one-period
    model, and braking gives up the evasive motion the slack solution keeps. One slack shared by
@@ -64,19 +96,29 @@ _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 #: Penalty weight (relative to ``max(Q)``) of the primary's warm start on unit rows: the start
 #: violates an active row by ``y/w``, i.e. 10⁻⁵ rad/s² for a multiplier of 10⁴.
 _PRIMARY_PENALTY = 1e9
-_ROW_INFEASIBLE, _BOX_SOLVES, _QP = 0, 1, 2  # cases of _primary_data
+#: Threshold of the KKT certificates' stationarity residual, relative to the size of the terms of
+#: the gradient (:func:`_kkt_certified`, :func:`_active_set_solution`): about 5000 times their
+#: rounding error (module doc).
+_CERTIFICATE = 1e-12
+_ROW_INFEASIBLE, _BOX_SOLVES, _QP, _SLACK_CERTIFIED, _ACTIVE_SET = 0, 1, 2, 3, 4  # cases of _primary_data
 
 
 class ProjectionResult(NamedTuple):
     """Result of :meth:`SafeProjection.solve`: ``u`` and ``status`` (``"solved"``/``"fallback"``).
 
-    ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` (solved in
-    closed form, OSQP not called) or ``"row infeasible in box"`` (primary QP skipped).
+    ``osqp_status`` is OSQP's status text of the primary QP, or ``"box projection"`` /
+    ``"active set"`` (solved in closed form and certified, OSQP not called) or ``"row infeasible
+    in box"`` (primary QP skipped). ``path`` says what produced ``u``: ``"box projection"``,
+    ``"active set"``, ``"osqp"`` (OSQP solved the primary QP), or for a fallback ``"slack
+    certificate"`` (the certified minimiser of the slack QP, OSQP not called), ``"slack osqp"``
+    (OSQP solved the slack QP), ``"slack osqp iterate"`` or ``"braking"`` (OSQP did not solve
+    it; module doc, item 2).
     """
 
     u: np.ndarray
     status: str
     osqp_status: str
+    path: str
 
 
 def _settings(eps: float, well_scaled: bool) -> dict:
@@ -220,66 +262,252 @@ class SafeProjection:
         G = np.ascontiguousarray(G, dtype=float)
         h = np.minimum(np.asarray(h, dtype=float), _INF)  # +inf → OSQP_INFTY (no row)
         case = _primary_data(G, h, lo, hi, u_ref, self.Q, self._diagonal, self._w_primary, self.tolerance, m,
-                             self._q, self._A_val, self._l, self._u, self._x, self._y, self._w, self._slack_buffers)
+                             self._q, self._A_val, self._l, self._u, self._x, self._y, self._w,
+                             _CERTIFICATE, self._slack_buffers)
+        if case == _SLACK_CERTIFIED:
+            return ProjectionResult(self._x2[: self.nv].copy(), "fallback", "row infeasible in box",
+                                    "slack certificate")
         if case == _ROW_INFEASIBLE:  # _primary_data has written the slack QP's data
-            u = self._fallback(u_ref, G, h, lo, hi, brake, written=True)
-            return ProjectionResult(u, "fallback", "row infeasible in box")
+            u, path = self._fallback(u_ref, G, h, lo, hi, brake, written=True)
+            return ProjectionResult(u, "fallback", "row infeasible in box", path)
         if case == _BOX_SOLVES:
-            return ProjectionResult(self._x.copy(), "solved", "box projection")
+            return ProjectionResult(self._x.copy(), "solved", "box projection", "box projection")
+        if case == _ACTIVE_SET:
+            return ProjectionResult(self._x.copy(), "solved", "active set", "active set")
         x, solved, status = self._qp.solve(self._q, self._A_val, self._l, self._u, self._x, self._y)
         if solved and x is not None:
             u = np.minimum(np.maximum(x, lo), hi)
             if _satisfies(G, h, u, self.tolerance):
-                return ProjectionResult(u, "solved", status)
-        return ProjectionResult(self._fallback(u_ref, G, h, lo, hi, brake), "fallback", status)
+                return ProjectionResult(u, "solved", status, "osqp")
+        u, path = self._fallback(u_ref, G, h, lo, hi, brake)
+        return ProjectionResult(u, "fallback", status, path)
 
-    def _fallback(self, u_ref, G, h, lo, hi, brake, written: bool = False) -> np.ndarray:
-        """Slack-QP input (module doc, item 2): OSQP's, or braking if that violates less."""
-        if not written:
-            _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, *self._slack_buffers)
+    def _fallback(self, u_ref, G, h, lo, hi, brake, written: bool = False) -> tuple[np.ndarray, str]:
+        """Slack-QP input and its path (module doc, item 2): certified, OSQP's, or braking if that violates less.
+
+        ``written``: the slack QP's data are in place and its start is not certified.
+        """
+        if not written and _slack_data(G, h, lo, hi, u_ref, self.Q, self._w, self.m, _CERTIFICATE,
+                                       *self._slack_buffers):
+            return self._x2[: self.nv].copy(), "slack certificate"
         x, solved, _status = self._slack.solve(self._q2, self._A2_val, self._l2, self._u2, self._x2, self._y2)
         u = None if x is None else np.minimum(np.maximum(x[: self.nv], lo), hi)
         if solved and u is not None:
-            return u
+            return u, "slack osqp"
         u_brake = np.clip(np.nan_to_num(brake), lo, hi)
         if u is not None and _violation(G, h, u) <= _violation(G, h, u_brake):
-            return u
-        return u_brake
+            return u, "slack osqp iterate"
+        return u_brake, "braking"
 
 
 @kernel
 def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lower, upper, x, y, w_slack,
-                  slack):  # pragma: no cover - compiled
+                  certificate_tol, slack):  # pragma: no cover - compiled
     """Data and warm start of the primary workspace, in place; returns which case applies.
 
-    ``_ROW_INFEASIBLE``: a row is infeasible in the box (:func:`_unit_rows`); the fallback's
-    data is written instead (:func:`_slack_data` with weight ``w_slack`` into the buffers
-    ``slack``), saving the fallback a call.
+    ``_ROW_INFEASIBLE``/``_SLACK_CERTIFIED``: a row is infeasible in the box (:func:`_unit_rows`);
+    the fallback's data is written instead (:func:`_slack_data` with weight ``w_slack`` into the
+    buffers ``slack``), saving the fallback a call, and ``_SLACK_CERTIFIED`` if its start is
+    certified optimal (its ``u`` is then the fallback's solution).
     ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
     solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
-    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``;
+    ``_ACTIVE_SET``: the same data, but the start's active set gave a certified solution
+    (:func:`_active_set_solution`), which is in ``x``. ``certificate_tol``: the certificates'
+    threshold (``_CERTIFICATE``).
     """
     k, nv = G.shape
     G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
     if not feasible:
-        _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, slack[0], slack[1], slack[2], slack[3], slack[4], slack[5])
+        if _slack_data(G, h, lo, hi, u_ref, Q, w_slack, m, certificate_tol, slack[0], slack[1], slack[2], slack[3],
+                       slack[4], slack[5]):
+            return _SLACK_CERTIFIED
         return _ROW_INFEASIBLE
     for j in range(nv):
         x[j] = min(max(u_ref[j], lo[j]), hi[j])
     if diagonal and _satisfies(G, h, x, 0.0):
         return _BOX_SOLVES
     _write_data(G_unit, h_unit, lo, hi, u_ref, Q, w, m, m, False, q, Ax, lower, upper, x, y)
+    if _active_set_solution(Q, u_ref, G_unit, h_unit, G, h, lo, hi, tolerance, certificate_tol, x):
+        return _ACTIVE_SET
     return _QP
 
 
 @kernel
-def _slack_data(G, h, lo, hi, u_ref, Q, w, m, q, Ax, lower, upper, x, y):  # pragma: no cover - compiled
-    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place.
+def _active_set_solution(Q, u_ref, G, h, G_rows, h_rows, lo, hi, tolerance, certificate_tol,
+                         x):  # pragma: no cover - compiled
+    """Eq. (14) on the active set of the penalty start ``x``; written to ``x`` if its KKT conditions hold.
+
+    The active set: the rows ``A`` of ``G u ≤ h`` (unit rows) that ``x`` violates and the joints
+    ``B`` it holds at a bound. With ``u_B`` at those bounds, the stationary point of
+    ``½‖u − u_ref‖²_Q`` on ``G_A u = h_A`` is ``u_F = v − M λ`` with ``M = Q_FF⁻¹ G_AFᵀ``,
+    ``v = Q_FF⁻¹ (Q u_ref − Q_·B u_B)_F`` and ``(G_AF M) λ = G_AF v − (h_A − G_AB u_B)``. It is
+    accepted (returns ``True``) when it satisfies the KKT conditions of eq. (14) (module doc):
+    ``λ ≥ 0``, ``u_F`` in the box, every row of ``G_rows u ≤ h_rows`` within ``tolerance`` (the
+    test OSQP's solutions pass), and the stationarity residual of ``Q(u − u_ref) + G_Aᵀλ`` as in
+    :func:`_kkt_certified`. Returns ``False`` (``x`` unchanged) otherwise, or if ``|A| > |F|``
+    or a factorisation fails.
+    """
+    k, nv = G.shape
+    u, is_free = x.copy(), np.empty(nv, dtype=np.bool_)
+    free, act = np.empty(nv, dtype=np.int64), np.empty(k, dtype=np.int64)
+    nf, na = 0, 0
+    for j in range(nv):
+        is_free[j] = lo[j] < u[j] < hi[j]
+        if is_free[j]:
+            free[nf] = j
+            nf += 1
+        else:
+            u[j] = lo[j] if u[j] <= lo[j] else hi[j]
+    for i in range(k):
+        acc = -h[i]
+        for j in range(nv):
+            acc += G[i, j] * u[j]
+        if acc > 0.0:
+            act[na] = i
+            na += 1
+    if na > nf:
+        return False
+    # [M, v] = Q_FF⁻¹ [G_AFᵀ, (Q u_ref − Q_·B u_B)_F]
+    Q_FF, Mv = np.empty((nf, nf)), np.empty((nf, na + 1))
+    for a in range(nf):
+        j = free[a]
+        for b in range(nf):
+            Q_FF[a, b] = Q[j, free[b]]
+        for p in range(na):
+            Mv[a, p] = G[act[p], j]
+        acc = 0.0
+        for b in range(nv):
+            acc += Q[j, b] * (u_ref[b] if is_free[b] else u_ref[b] - u[b])
+        Mv[a, na] = acc
+    if not _cholesky_solve(Q_FF, Mv):
+        return False
+    # (G_AF M) λ = G_AF v − (h_A − G_AB u_B)
+    S, lam = np.empty((na, na)), np.empty((na, 1))
+    for p in range(na):
+        i = act[p]
+        for r in range(na):
+            acc = 0.0
+            for a in range(nf):
+                acc += G[i, free[a]] * Mv[a, r]
+            S[p, r] = acc
+        acc = -h[i]
+        for a in range(nf):
+            acc += G[i, free[a]] * Mv[a, na]
+        for j in range(nv):
+            if not is_free[j]:
+                acc += G[i, j] * u[j]
+        lam[p, 0] = acc
+    if not _cholesky_solve(S, lam):
+        return False
+    for p in range(na):
+        if not lam[p, 0] >= 0.0:  # also False for NaN
+            return False
+    for a in range(nf):
+        acc = Mv[a, na]
+        for p in range(na):
+            acc -= Mv[a, p] * lam[p, 0]
+        u[free[a]] = acc
+        if not lo[free[a]] <= acc <= hi[free[a]]:
+            return False
+    residual, scale = 0.0, 0.0
+    for a in range(nv):
+        g, sigma = 0.0, 0.0
+        for b in range(nv):
+            g += Q[a, b] * (u[b] - u_ref[b])
+            sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
+        for p in range(na):
+            g += G[act[p], a] * lam[p, 0]
+            sigma += abs(G[act[p], a] * lam[p, 0])
+        if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
+            residual = max(residual, abs(g))
+        scale = max(scale, sigma)
+    if not (residual <= certificate_tol * (1.0 + scale) and _satisfies(G_rows, h_rows, u, tolerance)):
+        return False
+    x[:] = u
+    return True
+
+
+@kernel
+def _cholesky_solve(M, B):  # pragma: no cover - compiled
+    """``B ← M⁻¹ B`` for a symmetric positive definite ``M``, in place (``M`` becomes its Cholesky factor).
+
+    Returns ``False`` (``B`` unchanged) when a pivot is not positive, relative to ``10⁻¹²`` of
+    its diagonal entry: ``M`` is not (numerically) positive definite.
+    """
+    n = M.shape[0]
+    for a in range(n):
+        for b in range(a + 1):
+            acc = M[a, b]
+            for c in range(b):
+                acc -= M[a, c] * M[b, c]
+            if a == b:
+                if not acc > 1e-12 * abs(M[a, a]):
+                    return False
+                M[a, a] = np.sqrt(acc)
+            else:
+                M[a, b] = acc / M[b, b]
+    for col in range(B.shape[1]):
+        for a in range(n):
+            acc = B[a, col]
+            for c in range(a):
+                acc -= M[a, c] * B[c, col]
+            B[a, col] = acc / M[a, a]
+        for a in range(n - 1, -1, -1):
+            acc = B[a, col]
+            for c in range(a + 1, n):
+                acc -= M[c, a] * B[c, col]
+            B[a, col] = acc / M[a, a]
+    return True
+
+
+@kernel
+def _slack_data(G, h, lo, hi, u_ref, Q, w, m, certificate_tol, q, Ax, lower, upper, x,
+                y):  # pragma: no cover - compiled
+    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place; whether the start is certified.
 
     ``q = [−Q u_ref; 0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant),
-    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``.
+    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``. Returns
+    :func:`_kkt_certified` of the start's ``u = x[:nv]`` with threshold ``certificate_tol``.
     """
     _write_data(G, h, lo, hi, u_ref, Q, w, m, 2 * m, True, q, Ax, lower, upper, x, y)
+    return _kkt_certified(Q, u_ref, G, h, lo, hi, w, x[: G.shape[1]], certificate_tol)
+
+
+@kernel
+def _kkt_certified(Q, u_ref, G, h, lo, hi, w, u, tol):  # pragma: no cover - compiled
+    """Whether ``u`` minimises ``F = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over ``[lo, hi]`` (module doc).
+
+    ``u`` must lie in the box and the stationarity residual ``e`` (``∇F`` without the components
+    of joints held at a bound by their gradient) satisfy ``‖e‖∞ ≤ tol · (1 + ‖σ‖∞)``, where
+    ``σ_j = Σ_b |Q_jb| (|u_b| + |u_ref,b|) + w Σ_i |G_ij| (Σ_l |G_il u_l| + |h_i|)`` (violated
+    rows ``i``) bounds the magnitudes ``∇_j F`` is computed from, so ``10⁻¹⁶ σ_j`` bounds its
+    rounding error.
+    """
+    k, nv = G.shape
+    r, size = np.empty(k), np.empty(k)
+    for i in range(k):
+        acc, mag = -h[i], abs(h[i])
+        for j in range(nv):
+            acc += G[i, j] * u[j]
+            mag += abs(G[i, j] * u[j])
+        r[i], size[i] = max(acc, 0.0), mag
+    residual, scale = 0.0, 0.0
+    for a in range(nv):
+        if not lo[a] <= u[a] <= hi[a]:  # also False for NaN
+            return False
+        g, sigma = 0.0, 0.0
+        for b in range(nv):
+            g += Q[a, b] * (u[b] - u_ref[b])
+            sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
+        for i in range(k):
+            if r[i] > 0.0:
+                g += w * r[i] * G[i, a]
+                sigma += w * abs(G[i, a]) * size[i]
+        if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
+            residual = max(residual, abs(g))
+        scale = max(scale, sigma)
+    return residual <= tol * (1.0 + scale)
 
 
 @kernel
@@ -351,8 +579,13 @@ def _penalty_newton(Q, u_ref, G, h, lo, hi, w, max_iter=30):  # pragma: no cover
 
     Bertsekas' method for simple bounds: from the clipped ``u_ref``, a Newton step on the joints
     not held at a bound by the gradient, on the quadratic piece of the current violated rows,
-    then a projected Armijo backtracking. The objective is a convex piecewise quadratic, so it
-    ends, typically after 2–5 steps, on the minimiser. Only a warm start (module doc).
+    then a projected Armijo backtracking. A joint within ``ε = min(10⁻⁶, ‖u − clip(u − ∇)‖∞)``
+    of a bound its gradient pushes against counts as held (Bertsekas' ε-active set) and takes a
+    diagonally scaled gradient step ``−∇_j / H_jj`` instead: with exact activity, a joint a hair
+    inside its bound gets a Newton component through it, the projection cancels that component
+    and what is left need not descend (measured: stalls on 1 of 520 fallback states). The
+    objective is a convex piecewise quadratic, so it ends, typically after 2–5 steps, on the
+    minimiser.
     """
     k, nv = G.shape
     u, trial = np.empty(nv), np.empty(nv)
@@ -377,11 +610,15 @@ def _penalty_newton(Q, u_ref, G, h, lo, hi, w, max_iter=30):  # pragma: no cover
                     grad[a] += w * r * G[i, a]
                     for b in range(nv):
                         H[a, b] += w * G[i, a] * G[i, b]
+        eps = 0.0  # ε-active set: ε = min(10⁻⁶, ‖u − clip(u − ∇)‖∞)
         for j in range(nv):
-            free[j] = not ((u[j] <= lo[j] and grad[j] > 0.0) or (u[j] >= hi[j] and grad[j] < 0.0))
+            eps = max(eps, abs(u[j] - min(max(u[j] - grad[j], lo[j]), hi[j])))
+        eps = min(eps, 1e-6)
+        for j in range(nv):
+            free[j] = not ((u[j] <= lo[j] + eps and grad[j] > 0.0) or (u[j] >= hi[j] - eps and grad[j] < 0.0))
         # Newton step on the free joints: Cholesky H_FF = L Lᵀ, then L Lᵀ step_F = −grad_F.
         for a in range(nv):
-            step[a] = 0.0
+            step[a] = -grad[a] / H[a, a]
             if not free[a]:
                 continue
             for b in range(a + 1):
