@@ -251,6 +251,60 @@ class StateConstraint(Protocol):
         ...
 
 
+class _CapsuleAxes:
+    """Capsule axes and joint Jacobians along a joint trajectory: one Pinocchio pass per step.
+
+    The axis end points are fixed in their parent joints' frames (read once from the robot's
+    capsules at its neutral pose; the payload's are given in its joint frame), so each step needs
+    one ``computeJointJacobians`` (forward kinematics and the world-frame joint Jacobian) and the
+    placements of the capsules' joints — no velocity terms, no per-step Python objects. The
+    Pinocchio data is this object's own.
+
+    Args:
+        robot: robot model.
+        capsules: capsule indices (link capsules; the payload, if any, is appended last).
+        payload: carried workpiece capsule, or ``None``.
+    """
+
+    def __init__(self, robot: RobotModel, capsules: np.ndarray, payload: Payload | None):
+        kin = robot.kinematics(robot.neutral, np.zeros(robot.nq), payload)
+        parents = (*robot.capsule_joints, int(payload.joint)) if payload is not None else robot.capsule_joints
+        self._model = robot.pin_model
+        self._data = self._model.createData()
+        pin.forwardKinematics(self._model, self._data, robot.neutral)
+        self._joints, slot = np.unique(np.asarray(parents)[capsules], return_inverse=True)
+        self._slot = slot.reshape(-1)  # capsule k uses joint placement self._joints[self._slot[k]]
+        local = np.ones((capsules.size, 4, 2))  # homogeneous end points [a b] in the joint frame
+        for i, k in enumerate(capsules):
+            joint = self._data.oMi[int(parents[k])]
+            local[i, :3, 0] = joint.actInv(kin.capsules.a[k])
+            local[i, :3, 1] = joint.actInv(kin.capsules.b[k])
+        self._local = local
+        #: (K, n) 1 where a dof moves the capsule.
+        self.support = kin.support[capsules]
+        #: (K,) capsule radii [m].
+        self.radius = kin.capsules.radius[capsules]
+
+    def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """End points ``a``, ``b`` ``(h, K, 3)`` [m] and Jacobians ``(h, 6, n)`` at the ``h`` poses ``theta``.
+
+        Jacobian column ``j`` is joint ``j``'s unit twist in the world frame at the world origin
+        (rows 0–2 linear, 3–5 angular), as :attr:`rsis_gym.robot.Kinematics.jacobians`; mask it
+        with :attr:`support` per capsule.
+        """
+        m, d, joints = self._model, self._data, self._joints.tolist()
+        h = theta.shape[0]
+        jac = np.empty((h, 6, theta.shape[1]))
+        placement = np.empty((h, len(joints), 4, 4))
+        for q in range(h):
+            jac[q] = pin.computeJointJacobians(m, d, theta[q])  # also places the joints (d.oMi)
+            oMi = d.oMi.tolist()
+            for i, j in enumerate(joints):
+                placement[q, i] = oMi[j].homogeneous
+        ends = placement[:, self._slot] @ self._local  # (h, K, 4, 2)
+        return ends[..., :3, 0], ends[..., :3, 1], jac
+
+
 class CapsuleSphereCollision:
     """Robot capsules vs predicted human spheres (eq. 22c): ``‖c_k(θ^q) − p^q_i‖ − r_k − r_i − clearance ≥ 0``.
 
@@ -261,7 +315,7 @@ class CapsuleSphereCollision:
     ``(capsule, part)``.
 
     Args:
-        robot: robot model (its Pinocchio data is used; do not share one model between threads).
+        robot: robot model.
         prediction: the predicted human spheres, horizon ``h``.
         clearance: ``d_min + margin`` in [m]: a scalar, per step and part ``(h, n_parts)``, or per
             step, capsule and part ``(h, len(capsules), n_parts)`` (steps ``1…h``).
@@ -300,18 +354,14 @@ class CapsuleSphereCollision:
             raise ProblemError("clearance must be finite and ≥ 0 [m]")
         #: ``(h, n_capsules, n_parts)`` clearance of steps ``1…h`` [m].
         self.clearance = clr
-        self._zero = np.zeros(robot.nq)
-        kin = robot.kinematics(robot.neutral, self._zero, payload)
-        self._row_support = np.repeat(kin.support[caps], n_parts, axis=0)  # (K·P, n): dofs moving each row
+        self._axes = _CapsuleAxes(robot, caps, payload)
+        self._row_support = np.repeat(self._axes.support, n_parts, axis=0)  # (K·P, n): dofs moving each row
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(h, K·P)`` [m] and gradients ``(h, K·P, n)`` at steps 1…h."""
         h = theta.shape[0]
-        kins = [self.robot.kinematics(theta[q], self._zero, self.payload) for q in range(h)]
-        caps = self.capsules
-        a = np.stack([k.capsules.a[caps] for k in kins])  # (h, K, 3)
-        b = np.stack([k.capsules.b[caps] for k in kins])
-        rad = kins[0].capsules.radius[caps]
+        a, b, jac = self._axes(theta)  # (h, K, 3) twice, (h, 6, n)
+        rad = self._axes.radius
         p = self.prediction.position[1 : h + 1]  # (h, P, 3)
         sp_ = segment_point(a[:, :, None], b[:, :, None], p[:, None])  # (h, K, P)
         values = sp_.distance - rad[None, :, None] - self.prediction.radius[None, None, :] - self.clearance[:h]
@@ -320,7 +370,6 @@ class CapsuleSphereCollision:
         normal = diff / dist  # (h, K, P, 3); zero if the centre lies on the axis
         # ∂d/∂θ = nᵀ J_c with J_c = J_lin − [c]× J_ang (world-origin twists, kin.jacobians), i.e.
         # nᵀ J_lin + (c × n)ᵀ J_ang, masked to the capsule's chain — all steps in two products.
-        jac = np.stack([k.jacobians[:6] for k in kins])  # (h, 6, n)
         c = sp_.closest
         lever = c[..., _NEXT] * normal[..., _PREV] - c[..., _PREV] * normal[..., _NEXT]  # c × n
         n_flat = normal.reshape(h, -1, 3)
@@ -411,21 +460,17 @@ class CapsuleAbovePlane:
         self.clearance = np.asarray(clearance, dtype=float)
         if not np.isfinite(self.clearance).all():
             raise ProblemError("clearance must be finite")
-        self._zero = np.zeros(robot.nq)
-        kin = robot.kinematics(robot.neutral, self._zero, payload)
-        self._support = np.repeat(kin.support[self.capsules], 2, axis=0)  # rows: (a, b) per capsule
+        self._axes = _CapsuleAxes(robot, self.capsules, payload)
+        self._support = np.repeat(self._axes.support, 2, axis=0)  # rows: (a, b) per capsule
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(h, 2K)`` [m] and gradients ``(h, 2K, n)`` at steps 1…h."""
         h = theta.shape[0]
-        kins = [self.robot.kinematics(theta[q], self._zero, self.payload) for q in range(h)]
-        caps = self.capsules
-        ends = np.stack([np.stack((k.capsules.a[caps], k.capsules.b[caps]), axis=1) for k in kins])  # (h, K, 2, 3)
-        ends = ends.reshape(h, -1, 3)
-        radius = np.repeat(kins[0].capsules.radius[caps], 2)
+        a, b, jac = self._axes(theta)  # (h, K, 3) twice, (h, 6, n)
+        ends = np.stack((a, b), axis=2).reshape(h, -1, 3)  # rows (a, b) per capsule
+        radius = np.repeat(self._axes.radius, 2)
         clearance = np.broadcast_to(self.clearance, (h, self.rows)) if self.clearance.ndim < 2 else self.clearance[:h]
         values = ends[..., 2] - radius[None] - self.height - clearance
-        jac = np.stack([k.jacobians[:6] for k in kins])  # (h, 6, n)
         # z row of J_p = J_lin − [p]× J_ang:  J_lin,z + p_y J_ang,x − p_x J_ang,y
         grads = (jac[:, None, 2] + ends[..., 1, None] * jac[:, None, 3] - ends[..., 0, None] * jac[:, None, 4])
         grads = grads * self._support[None]

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from planners import (
+    CapsuleAbovePlane,
+    CapsuleSphereCollision,
     FrameHalfspace,
     HumanPrediction,
     InfeasibleStartError,
@@ -11,6 +13,7 @@ from planners import (
     TrajectoryProblem,
 )
 from planners.problem import acceleration_operator
+from rsis_gym.geometry import capsule_sphere_distance
 from rsis_gym.state import HumanBounds, HumanEstimate, Payload
 
 SQ2 = np.sqrt(2.0) / 2.0
@@ -88,6 +91,29 @@ def test_collision_linearisation_matches_finite_differences(arm, with_payload):
     # Columns of the fixed start pose θ^0 are structurally zero.
     assert np.all(analytic[:, : arm.nq] == 0.0)
     assert problem.rows_per_step == (7 if with_payload else 6) * 2
+
+
+@pytest.mark.parametrize("with_payload", [False, True])
+def test_capsule_constraints_place_the_capsules_of_robot_kinematics(arm, with_payload):
+    """The batched Pinocchio pass puts every capsule (and the payload) where ``RobotModel.kinematics`` does."""
+    rng = np.random.default_rng(3)
+    h = 4
+    theta = np.clip(arm.neutral + rng.uniform(-1.0, 1.0, size=(h, arm.nq)), arm.limits.lower, arm.limits.upper)
+    pos = rng.uniform([0.2, -0.5, 0.0], [0.7, 0.5, 0.6], size=(h + 1, 2, 3))
+    radius = np.array([0.06, 0.1])
+    payload = Payload(joint=arm.nq, a=np.array([0.14, 0.0, 0.0]), b=np.array([0.17, 0.0, 0.02]), radius=0.035)
+    payload = payload if with_payload else None
+    caps = np.arange(1, arm.n_capsules + with_payload)
+    collision = CapsuleSphereCollision(arm, HumanPrediction(pos, radius), 0.07, caps, payload)
+    table = CapsuleAbovePlane(arm, caps, 0.1, 0.02, payload)
+    values, _ = collision.evaluate(theta)
+    above, _ = table.evaluate(theta)
+    for q in range(h):
+        c = arm.kinematics(theta[q], np.zeros(arm.nq), payload).capsules
+        d, _ = capsule_sphere_distance(c.a[caps, None], c.b[caps, None], c.radius[caps, None], pos[q + 1][None], radius)
+        np.testing.assert_allclose(values[q], (d - 0.07).reshape(-1), atol=1e-12)
+        z = np.stack([c.a[caps, 2], c.b[caps, 2]], axis=1).reshape(-1) - np.repeat(c.radius[caps], 2)
+        np.testing.assert_allclose(above[q], z - 0.1 - 0.02, atol=1e-12)
 
 
 def test_cost_is_eq22a_and_its_gradient(arm):
