@@ -84,6 +84,26 @@ def test_cfs_slsqp_and_ipopt_reach_the_same_local_optimum(planar, arm, case):
         np.testing.assert_allclose(r.trajectory, results[0].trajectory, atol=1e-3)
 
 
+@pytest.mark.parametrize("case", ["planar_crossing", "arm_crossing", "arm_crossing_h20"])
+def test_small_descent_stops_within_the_stated_gap_of_the_converged_cost(planar, arm, case):
+    """The default rule (relative descent ≤ 10⁻³) ends within 0.15 % of the fully converged cost, sooner."""
+    problem = {"planar_crossing": lambda: planar_crossing(planar), "arm_crossing": lambda: arm_crossing(arm, h=6),
+               "arm_crossing_h20": lambda: arm_crossing(arm, h=20)}[case]()
+    early = CFS().solve(problem)
+    full = CFS(cost_tolerance=1e-12, step_tolerance=1e-10, max_iterations=300).solve(problem)
+    assert early.converged and full.converged and early.feasible
+    # (1 − 1e-6): the planar iterates reach feasibility from outside, where the later ones gain a
+    # little cost as their violation shrinks below the 1e-4 feasibility tolerance.
+    assert full.cost * (1 - 1e-6) <= early.cost <= full.cost * (1 + 1.5e-3)
+    assert early.iterations <= full.iterations
+    # It stopped because the last descent between feasible iterates was small, and not before.
+    descents = -np.diff(early.cost_history)
+    assert descents[-1] <= 1e-3 * early.cost
+    feasible = np.array(early.violation_history) <= 1e-4
+    before = [d for k, d in enumerate(descents[:-1]) if feasible[k] and feasible[k + 1]]
+    assert all(d > 1e-3 * c for d, c in zip(before, early.cost_history[2:]))
+
+
 def test_not_converged_returns_last_feasible_iterate_flagged(planar):
     problem, x0 = fig7(planar)
     full = CFS().solve(problem, x0)
