@@ -14,6 +14,13 @@ per-iteration cost, not a fixed overhead.
 The cost target (within 5 %) is checked where both CFS and the other solver converged; a solver
 stopped by its iteration limit counts as not ``ok`` and its time is a lower bound.
 
+Stopping rules (printed with the table): CFS stops when the descent of J between two feasible
+iterates is at most ``cost_tolerance`` (10⁻³) of J or the step is at most ``step_tolerance``
+(10⁻⁴ rad) — the paper's "descent of cost is small"; SLSQP at its ``ftol`` (10⁻⁶), IPOPT at
+``tol`` (10⁻⁶) and ``constr_viol_tol``. So that the looser CFS rule is visible, every scenario is
+also solved by a fully converged CFS (``cost_tolerance`` 10⁻¹², not timed in the table) and the
+CFS row reports its largest cost gap to that solution (``vs converged``).
+
 Solvers: ``cfs`` (OSQP, persistent workspace), ``slsqp`` (SciPy, BFGS), ``ipopt`` (CasADi,
 L-BFGS: the standard choice with first derivatives only) and ``ipopt-h`` (IPOPT with the exact
 cost Hessian and zero constraint curvature — the second-order information CFS uses). IPOPT's
@@ -78,6 +85,20 @@ def make_problem(robot: RobotModel, h: int, rng: np.random.Generator) -> Traject
     raise RuntimeError("could not draw a crossing scenario")
 
 
+def converged_cfs() -> CFS:
+    """CFS run to convergence (reference for the default CFS's early stop)."""
+    return CFS(cost_tolerance=1e-12, step_tolerance=1e-10, max_iterations=300)
+
+
+def stopping_rules(objs: dict) -> str:
+    """One line per solver: what ends its iterations."""
+    cfs = objs["cfs"].options
+    ipopt = objs["ipopt"]
+    return (f"stopping rules: cfs |ΔJ| ≤ {cfs.cost_tolerance:g}·J between feasible iterates or step ≤ "
+            f"{cfs.step_tolerance:g} rad (≤ {cfs.max_iterations} QPs); slsqp ftol {objs['slsqp'].ftol:g}; "
+            f"ipopt/ipopt-h tol {ipopt.tol:g}, constr_viol_tol {ipopt.constr_viol_tol:g}")
+
+
 def solvers():
     return {
         "cfs": CFS(),
@@ -102,6 +123,9 @@ def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
         "converged": int(sum(r["converged"] for r in rows)),
         "trials": len(rows),
     }
+    if "converged_cost" in rows[0]:
+        out["cost_gap_to_converged_max"] = float(max(r["cost"] / r["converged_cost"] - 1.0 for r in rows))
+        out["converged_iterations_median"] = float(np.median([r["converged_iterations"] for r in rows]))
     if "convexify" in rows[0]:
         out["convexify_median_s"] = float(np.median([r["convexify"] for r in rows]))
         out["qp_median_s"] = float(np.median([r["qp"] for r in rows]))
@@ -138,6 +162,7 @@ def main(argv=None) -> int:
     with tqdm(total=total, desc="solves", file=sys.stderr) as bar:
         for h in args.horizons:
             objs = solvers()  # one CFS per horizon: its OSQP workspace is reused across trials
+            reference = converged_cfs()
             for i, problem in enumerate(problems[h]):
                 for name in args.solvers:
                     if not runs(h, i, name):
@@ -147,6 +172,8 @@ def main(argv=None) -> int:
                                violation=res.max_violation, converged=res.converged and res.feasible)
                     if name == "cfs":
                         row.update(convexify=res.convexify_time, qp=res.qp_time)
+                        full = reference.solve(problem)
+                        row.update(converged_cost=full.cost, converged_iterations=full.iterations)
                     if name.startswith("ipopt"):
                         row["setup"] = objs[name].setup_time
                     results[h][name].append(row)
@@ -156,8 +183,8 @@ def main(argv=None) -> int:
     print(f"\nlrmate200id7l, sphere crossing the path, T = {DURATION} s, d_min = {D_MIN} m + margin {MARGIN} m, "
           f"{args.trials} scenarios per h (seed {args.seed})\n")
     head = f"{'h':>3} {'solver':>8} {'median ms':>10} {'iters':>6} {'cost':>9} {'Δcost':>8} {'max viol':>9} {'ok':>5}"
-    print(head + "   CFS split convexify / QP / other, per iteration")
-    print("-" * (len(head) + 49))
+    print(head + "   CFS split convexify / QP / other, per iteration; cost gap to a converged CFS")
+    print("-" * (len(head) + 88))
     for h in args.horizons:
         for s in args.solvers:
             r = table[h][s]
@@ -165,12 +192,15 @@ def main(argv=None) -> int:
                     f"{r['cost_median']:>9.4f} {100 * r['cost_gap_to_cfs_max']:>7.3f}% {r['max_violation']:>9.1e} "
                     f"{r['converged']:>2}/{r['trials']:<2}")
             if s == "cfs":
-                line += (f"   {1e3 * r['convexify_median_s']:.1f} / {1e3 * r['qp_median_s']:.1f} / "
-                         f"{1e3 * r['other_median_s']:.1f} ms, {1e3 * r['per_iteration_median_s']:.2f} ms")
+                line += (f"   {1e3 * r['convexify_median_s']:.2f} / {1e3 * r['qp_median_s']:.2f} / "
+                         f"{1e3 * r['other_median_s']:.2f} ms, {1e3 * r['per_iteration_median_s']:.3f} ms; "
+                         f"vs converged {100 * r['cost_gap_to_converged_max']:+.3f}% "
+                         f"({r['converged_iterations_median']:.0f} it)")
             if "setup_median_s" in r:
                 line += f"   (nlpsol build {1e3 * r['setup_median_s']:.0f} ms, not counted)"
             print(line)
     ratios = {}
+    print("\n" + stopping_rules(solvers()))
     print("\nspeed-up of CFS (ratio of median solve times on the same scenarios, and the smallest per-scenario ratio):")
     for h in args.horizons:
         ratios[h] = {}
