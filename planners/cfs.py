@@ -119,6 +119,7 @@ class _Workspace:
             warm_starting=True, max_iter=int(options.osqp_max_iter), adaptive_rho=True,
         )
         self.problem = problem
+        self._cost_update: dict[str, np.ndarray] = {}
 
     def _fill_bounds(self, problem: TrajectoryProblem) -> None:
         _, vlo, vhi = problem.linear_constraints()
@@ -128,11 +129,14 @@ class _Workspace:
         self.l[k : k + blo.size], self.u[k : k + bhi.size] = blo, bhi
 
     def load(self, problem: TrajectoryProblem) -> None:
-        """Switch to another problem of the same structure (new cost, bounds)."""
+        """Switch to another problem of the same structure (new cost, bounds).
+
+        The new ``P`` goes into OSQP with the first QP's rows, so one KKT refactorisation covers both.
+        """
         if problem is self.problem:
             return
         self._fill_bounds(problem)
-        self.qp.update(Px=problem.quadratic_cost_upper.data, q=problem.quadratic_cost().q)
+        self._cost_update = {"Px": problem.quadratic_cost_upper.data, "q": problem.quadratic_cost().q}
         self.problem = problem
 
     def set_convex_feasible_set(self, x: np.ndarray, lin: Linearization) -> None:
@@ -144,8 +148,9 @@ class _Workspace:
         self.l[self._n_fixed_rows :] = lower.reshape(-1)
 
     def solve(self, x: np.ndarray):
-        """Update the QP with the current rows and solve it, warm-started at ``x``."""
-        self.qp.update(Ax=self._values[self._order], l=self.l, u=self.u)
+        """Update the QP with the current rows (and a new problem's cost) and solve it, warm-started at ``x``."""
+        self.qp.update(Ax=self._values[self._order], l=self.l, u=self.u, **self._cost_update)
+        self._cost_update = {}
         self.qp.warm_start(x=x)
         return self.qp.solve(raise_error=False)  # the status is checked by the caller
 
