@@ -55,12 +55,14 @@ def load_run(run: Path) -> dict:
 
 
 def label_of(run: Path) -> str:
-    """``PPO, shield ssa`` (+ ``residual expert ×0.3``) from the run's ``summary.json``, else the directory name."""
+    """``PPO, shield ssa, seed 0`` (+ ``residual expert ×0.3``) from the run's ``summary.json``, else the directory name."""
     path = run / "summary.json"
     if not path.is_file():
         return run.name
     s = json.loads(path.read_text())
     label = f"{s['algo'].upper()}, shield {s['shield']}"
+    if "seed" in s:
+        label += f", seed {s['seed']}"
     if s.get("residual"):
         label += f", residual {s['residual']['base']} ×{s['residual']['scale']:g}"
     return label
@@ -107,6 +109,7 @@ def plot(runs: list[Path], labels: list[str], out: Path, window: int) -> list[di
                      transform=axes[2].transAxes)
     for ax in axes:
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8)

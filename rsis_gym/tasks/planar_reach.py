@@ -32,7 +32,10 @@ class PlanarReach(Task):
             workspace_high=(2.4, 2.4, 0.1),
         ),
         d_min=0.1,
-        max_episode_steps=200,
+        # 20 s: when the obstacle hand sits between the arm and the left hand, a safe reach has to
+        # wait until it moves on (the waypoint human pauses 0.5 s per waypoint at 0.5 m/s). With
+        # 10 s the same shielded PPO policy succeeded in 0.84 of the seeds 1000–1049, with 20 s 0.90.
+        max_episode_steps=400,
         hand_regions=(
             HandRegion((0.9, 0.6, 0.0), (1.7, 1.4, 0.0)),
             HandRegion((0.9, -1.4, 0.0), (1.8, 0.2, 0.0)),
