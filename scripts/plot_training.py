@@ -55,7 +55,7 @@ def load_run(run: Path) -> dict:
 
 
 def label_of(run: Path) -> str:
-    """``PPO, shield ssa, seed 0`` (+ ``residual expert ×0.3``) from the run's ``summary.json``, else the directory name."""
+    """``PPO, shield ssa, seed 0`` (+ ``residual expert ×0.3``) from ``summary.json``, else the directory name."""
     path = run / "summary.json"
     if not path.is_file():
         return run.name
