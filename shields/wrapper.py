@@ -13,11 +13,14 @@ alone: less conservative while the prediction is confident, and only as safe as 
 
 Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max φ [m²]),
 ``shield_correction`` (‖u − u_ref‖ [rad/s²]), ``shield_status`` (``"inactive"``, ``"solved"``,
-``"fallback"``), ``shield_time`` (s).
+``"fallback"``), ``shield_time`` (s; wall time, so it differs between two runs of the same seed:
+``timing=False`` leaves it out, e.g. for Gymnasium's ``check_env``, which compares the infos of two
+such runs).
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import gymnasium as gym
@@ -30,8 +33,11 @@ from shields.exceptions import ShieldConfigError, ShieldInputError
 from shields.feasibility import check_feasibility
 
 
-class SafeSetShield(gym.Wrapper):
+class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Wrap an rsis env so that every action is projected onto ``Ω ∩ U_S`` (eq. 14).
+
+    The constructor's arguments are recorded in ``env.spec``, so ``gym.make(env.spec)`` rebuilds
+    the shielded env (Gymnasium's ``check_env`` does).
 
     Args:
         env: an rsis env (its ``unwrapped`` has ``robot``, ``controller_view()``,
@@ -42,7 +48,9 @@ class SafeSetShield(gym.Wrapper):
             infeasible ones. ``False`` accepts them (the shield then has no such guarantee).
         predictor: optional human predictor whose ``velocity_set()`` bounds the humans' next
             velocities (module doc); updated from the controller's view every step, reset with
-            the env. Its period ``dt`` must equal the env's control period.
+            the env. Its period ``dt`` must equal the env's control period. The shield keeps its
+            own copy (``self.predictor``), so that envs rebuilt from the spec get theirs.
+        timing: add ``shield_time`` to every step's info (module doc).
         **params: other :class:`shields.ShieldParams` fields (``D``, ``k_phi``, ``eta``, ``Q``…).
 
     Raises:
@@ -52,8 +60,11 @@ class SafeSetShield(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, d_min: float | None = None, check: bool = True, predictor: Any = None,
-                 **params):
+                 timing: bool = True, **params):
+        gym.utils.RecordConstructorArgs.__init__(self, d_min=d_min, check=check, predictor=predictor, timing=timing,
+                                                 **params)
         super().__init__(env)
+        self.timing = bool(timing)
         base: Any = env.unwrapped
         missing = [a for a in ("controller_view", "robot", "action_scale") if not hasattr(base, a)]
         if missing:
@@ -82,7 +93,7 @@ class SafeSetShield(gym.Wrapper):
                 raise ShieldConfigError(
                     f"predictor.dt = {dt} s must equal the env's control period {base.control_dt} s"
                 )
-        self.predictor = predictor
+        self.predictor = copy.deepcopy(predictor)
         self._base = base
         self._nq = base.robot.nq
         self._scale = np.asarray(base.action_scale, dtype=float)[: self._nq]
@@ -119,8 +130,9 @@ class SafeSetShield(gym.Wrapper):
             shield_phi=diag.phi,
             shield_correction=diag.correction,
             shield_status=diag.status,
-            shield_time=diag.time,
         )
+        if self.timing:
+            info["shield_time"] = diag.time
         return obs, reward, terminated, truncated, info
 
 

@@ -87,3 +87,39 @@ def test_reset_gives_the_filter_fresh_solver_state():
     fresh = SafeSetAlgorithm(env.algorithm.robot, d_min=env.unwrapped.d_min, max_parts=env.algorithm.params.max_parts)
     for view, u_ref in recorded:
         np.testing.assert_array_equal(env.algorithm.filter(view, u_ref)[0], fresh.filter(view, u_ref)[0])
+
+
+@pytest.mark.parametrize("env_id", ["rsis/PlanarReach-v0", "rsis/PickPlace-v0"])
+def test_shielded_env_passes_gymnasium_check_env_without_timing(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    # With timing, two runs of the same seed differ in their wall time, and check_env says so.
+    with pytest.raises(AssertionError, match="info"):
+        check_env(SafeSetShield(gym.make(env_id)), skip_render_check=True)
+    env = SafeSetShield(gym.make(env_id), timing=False)
+    check_env(env, skip_render_check=True)
+    env.reset(seed=0)
+    *_, info = env.step(env.action_space.sample())
+    assert "shield_time" not in info and set(KEYS) - {"shield_time"} <= set(info)
+
+
+def test_spec_rebuilds_the_shield_with_its_own_predictor():
+    from planners.prediction import ConstantVelocityPredictor
+
+    base = gym.make("rsis/NeutralHold-v0", human="approach")
+    template = ConstantVelocityPredictor(base.unwrapped.control_dt, base.unwrapped.core.bounds)
+    env = SafeSetShield(base, predictor=template, k_phi=0.9, timing=False)
+    rebuilt = gym.make(env.spec)
+    assert isinstance(rebuilt, SafeSetShield) and rebuilt.algorithm.params.k_phi == 0.9 and not rebuilt.timing
+    assert len({id(template), id(env.predictor), id(rebuilt.predictor)}) == 3  # nothing shared
+    phis = []
+    for e in (env, rebuilt):
+        e.reset(seed=3)
+        e.action_space.seed(3)
+        phis.append([])
+        for _ in range(60):
+            *_, term, trunc, info = e.step(e.action_space.sample())
+            phis[-1].append(info["shield_phi"])
+            if term or trunc:
+                break
+    assert phis[0] == phis[1] and len(phis[0]) > 10 and max(phis[0]) > -np.inf
