@@ -20,15 +20,20 @@ from planners.prediction import ConstantVelocityPredictor
 SHIELDS = ("none", "ssa", "ssa-predicted")
 
 
-def shield_env(env: gym.Env, shield: str) -> gym.Env:
+def shield_env(env: gym.Env, shield: str, **params) -> gym.Env:
     """``env`` wrapped in the shield named ``shield`` (a member of :data:`SHIELDS`).
 
+    ``params`` go to :class:`shields.SafeSetShield` (e.g. ``discretization``, ``k_phi``); none
+    with ``"none"``.
+
     Raises:
-        ValueError: ``shield`` is not a member of :data:`SHIELDS`.
+        ValueError: ``shield`` is not a member of :data:`SHIELDS`, or ``params`` with ``"none"``.
     """
     if shield not in SHIELDS:
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
     if shield == "none":
+        if params:
+            raise ValueError(f"shield 'none' takes no shield parameters, got {sorted(params)}")
         return env
     from shields import SafeSetShield
 
@@ -36,4 +41,4 @@ def shield_env(env: gym.Env, shield: str) -> gym.Env:
     if shield == "ssa-predicted":
         base = env.unwrapped
         predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds)  # type: ignore[attr-defined]
-    return SafeSetShield(env, predictor=predictor)
+    return SafeSetShield(env, predictor=predictor, **params)

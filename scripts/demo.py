@@ -41,40 +41,30 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import rsis_gym  # noqa: E402, F401 - registers the envs
-from planners.prediction import ConstantVelocityPredictor  # noqa: E402
+from planners.residual import make_base_policy  # noqa: E402
+from planners.shielding import shield_env  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
-from shields import SafeSetShield  # noqa: E402
 
 COLUMNS = ["success_rate", "contact_steps", "episodes_with_contact", "violation_steps", "min_distance",
            "mean_time_to_success", "shield_activity", "compute_ms_per_step"]
 
 
 def make_policy(name: str, env: gym.Env):
-    """The reference controller by name."""
-    if name == "expert":
-        from planners.expert import PickPlaceExpert
-
-        return PickPlaceExpert(env)
-    if name == "rsis":
-        from planners import RSISPolicy
-
-        return RSISPolicy(env)
-    raise SystemExit(f"unknown --policy {name!r}; expected 'expert' or 'rsis'")
+    """The controller by name (``rsis`` or ``expert``, built by :func:`planners.residual.make_base_policy`)."""
+    if name not in ("rsis", "expert"):
+        raise SystemExit(f"unknown --policy {name!r}; expected 'rsis' or 'expert'")
+    return make_base_policy(name, env)
 
 
-#: Mode → whether the shield is on, and whether it uses the constant-velocity predictor's set.
-MODES = {"unshielded": (False, False), "ssa": (True, False), "ssa-predicted": (True, True)}
+#: Mode → its shield (:data:`planners.shielding.SHIELDS`).
+MODES = {"unshielded": "none", "ssa": "ssa", "ssa-predicted": "ssa-predicted"}
 
 
 def run(mode: str, args, render_first: bool):
     """All episodes of one mode (a key of :data:`MODES`)."""
     env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
                    render_width=400, render_height=320)
-    shielded, predicted = MODES[mode]
-    if shielded:
-        base = env.unwrapped
-        predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds) if predicted else None
-        env = SafeSetShield(env, predictor=predictor)
+    env = shield_env(env, MODES[mode])
     policy = make_policy(args.policy, env)
     results = []
     for i in tqdm(range(args.episodes), desc=f"{mode:13s}", leave=False):

@@ -35,16 +35,13 @@ def rollout(shield, seed, steps, predicted=False):
 
     import agents
     import rsis_gym  # noqa: F401
-    from planners.prediction import ConstantVelocityPredictor
-    from shields import SafeSetShield
+    from planners.shielding import shield_env
 
     human = agents.make_human("approach", hand="right", delay=2.0, approach_time=7.0, retreat_time=6.0,
                               repeat=False)
     env = gym.make("rsis/NeutralHold-v0", human=human, control_dt=0.1, d_min=0.2, max_episode_steps=steps)
     if shield is not None:
-        base = env.unwrapped
-        predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds) if predicted else None
-        env = SafeSetShield(env, discretization=shield, predictor=predictor)
+        env = shield_env(env, "ssa-predicted" if predicted else "ssa", discretization=shield)
     env.reset(seed=seed)
     rec = dict(t=[], dev=[], dist=[], active=[], collision=[])
     for k in range(steps):

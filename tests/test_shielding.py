@@ -42,3 +42,10 @@ def test_predicted_shield_uses_the_predictors_set_and_stays_safe():
         out[name] = (np.array(actions), contacts)
     assert out["ssa"][1] == out["ssa-predicted"][1] == 0
     assert not np.allclose(out["ssa"][0], out["ssa-predicted"][0])
+
+
+def test_shield_parameters_are_passed_on_and_refused_without_a_shield():
+    env = shield_env(gym.make("rsis/PlanarReach-v0"), "ssa", discretization="paper", k_phi=0.5)
+    assert env.algorithm.params.discretization == "paper" and env.algorithm.params.k_phi == 0.5
+    with pytest.raises(ValueError, match=r"shield 'none' takes no shield parameters, got \['k_phi'\]"):
+        shield_env(gym.make("rsis/PlanarReach-v0"), "none", k_phi=0.5)
