@@ -306,15 +306,16 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
     """Data and warm start of the primary workspace, in place; returns which case applies.
 
     ``_ROW_INFEASIBLE``/``_SLACK_CERTIFIED``: a row is infeasible in the box (:func:`_unit_rows`);
-    the fallback's data is written instead (:func:`_slack_data` with weight ``w_slack`` into the
-    buffers ``slack``), saving the fallback a call, and ``_SLACK_CERTIFIED`` if its start is
-    certified optimal (its ``u`` is then the fallback's solution).
+    the fallback's start is computed instead (:func:`_slack_data` with weight ``w_slack`` into the
+    buffers ``slack``), saving the fallback a call: ``_SLACK_CERTIFIED`` if it is certified
+    optimal (its ``u`` is then the fallback's solution), else ``_ROW_INFEASIBLE`` with the slack
+    QP's data written too.
     ``_BOX_SOLVES``: ``Q`` is diagonal and the clipped ``u_ref`` satisfies the rows; it is the
-    solution (module doc) and in ``x``. ``_QP``: ``q = −Q u_ref``, ``A = [G_unit; I]`` (CSC
-    values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the penalty-form start ``(x, y)``;
-    ``_ACTIVE_SET``: the same data, but the start's active set gave a certified solution
-    (:func:`_active_set_solution`), which is in ``x``. ``certificate_tol``: the certificates'
-    threshold (``_CERTIFICATE``).
+    solution (module doc) and in ``x``. ``_ACTIVE_SET``: the start's active set gave a certified
+    solution (:func:`_active_set_solution`), which is in ``x``. ``_QP``: ``q = −Q u_ref``,
+    ``A = [G_unit; I]`` (CSC values), the bounds ``[−∞, h_unit] × [lo, hi]`` and the
+    penalty-form start ``(x, y)``, for OSQP. ``certificate_tol``: the certificates' threshold
+    (``_CERTIFICATE``).
     """
     k, nv = G.shape
     G_unit, h_unit, feasible = _unit_rows(G, h, lo, hi, tolerance)
@@ -327,9 +328,10 @@ def _primary_data(G, h, lo, hi, u_ref, Q, diagonal, w, tolerance, m, q, Ax, lowe
         x[j] = min(max(u_ref[j], lo[j]), hi[j])
     if diagonal and _satisfies(G, h, x, 0.0):
         return _BOX_SOLVES
-    _write_data(G_unit, h_unit, lo, hi, u_ref, Q, w, m, m, False, q, Ax, lower, upper, x, y)
+    _penalty_start(Q, u_ref, G_unit, h_unit, lo, hi, w, m, False, x, y)
     if _active_set_solution(Q, u_ref, G_unit, h_unit, G, h, lo, hi, tolerance, certificate_tol, x):
         return _ACTIVE_SET
+    _write_qp(G_unit, h_unit, lo, hi, u_ref, Q, m, m, q, Ax, lower, upper)  # only OSQP needs them
     return _QP
 
 
@@ -344,8 +346,8 @@ def _active_set_solution(Q, u_ref, G, h, G_rows, h_rows, lo, hi, tolerance, cert
     ``v = Q_FF⁻¹ (Q u_ref − Q_·B u_B)_F`` and ``(G_AF M) λ = G_AF v − (h_A − G_AB u_B)``. It is
     accepted (returns ``True``) when it satisfies the KKT conditions of eq. (14) (module doc):
     ``λ ≥ 0``, ``u_F`` in the box, every row of ``G_rows u ≤ h_rows`` within ``tolerance`` (the
-    test OSQP's solutions pass), and the stationarity residual of ``Q(u − u_ref) + G_Aᵀλ`` as in
-    :func:`_kkt_certified`. Returns ``False`` (``x`` unchanged) otherwise, or if ``|A| > |F|``
+    test OSQP's solutions pass), and the stationarity test of ``Q(u − u_ref) + G_Aᵀλ``
+    (:func:`_stationary`). Returns ``False`` (``x`` unchanged) otherwise, or if ``|A| > |F|``
     or a factorisation fails.
     """
     k, nv = G.shape
@@ -410,22 +412,40 @@ def _active_set_solution(Q, u_ref, G, h, G_rows, h_rows, lo, hi, tolerance, cert
         u[free[a]] = acc
         if not lo[free[a]] <= acc <= hi[free[a]]:
             return False
+    mu = np.zeros(k)  # the rows' multipliers: λ on A, 0 elsewhere
+    for p in range(na):
+        mu[act[p]] = lam[p, 0]
+    if not (_stationary(Q, u_ref, G, mu, np.abs(mu), lo, hi, u, certificate_tol)
+            and _satisfies(G_rows, h_rows, u, tolerance)):
+        return False
+    x[:] = u
+    return True
+
+
+@kernel
+def _stationary(Q, u_ref, G, mu, weight, lo, hi, u, tol):  # pragma: no cover - compiled
+    """The stationarity test of both certificates (module doc) for ``u`` in the box and row multipliers ``mu``.
+
+    ``e``: the gradient ``Q(u − u_ref) + Gᵀmu``, without the components of joints held at a
+    bound by it (their box multipliers take them up); accepted when ``‖e‖∞ ≤ tol · (1 + ‖σ‖∞)``
+    with ``σ_j = Σ_b |Q_jb| (|u_b| + |u_ref,b|) + Σ_i |G_ij| weight_i``, a bound on the magnitudes
+    ``e_j`` is computed from (``weight_i ≥ |mu_i|``), so that ``10⁻¹⁶ σ_j`` bounds its rounding.
+    """
+    k, nv = G.shape
     residual, scale = 0.0, 0.0
     for a in range(nv):
         g, sigma = 0.0, 0.0
         for b in range(nv):
             g += Q[a, b] * (u[b] - u_ref[b])
             sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
-        for p in range(na):
-            g += G[act[p], a] * lam[p, 0]
-            sigma += abs(G[act[p], a] * lam[p, 0])
+        for i in range(k):
+            if weight[i] > 0.0:
+                g += mu[i] * G[i, a]
+                sigma += abs(G[i, a]) * weight[i]
         if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
             residual = max(residual, abs(g))
         scale = max(scale, sigma)
-    if not (residual <= certificate_tol * (1.0 + scale) and _satisfies(G_rows, h_rows, u, tolerance)):
-        return False
-    x[:] = u
-    return True
+    return residual <= tol * (1.0 + scale)
 
 
 @kernel
@@ -464,14 +484,18 @@ def _cholesky_solve(M, B):  # pragma: no cover - compiled
 @kernel
 def _slack_data(G, h, lo, hi, u_ref, Q, w, m, certificate_tol, q, Ax, lower, upper, x,
                 y):  # pragma: no cover - compiled
-    """Data and warm start of the fallback's slack QP over ``z = [u; s]``, in place; whether the start is certified.
+    """Warm start of the fallback's slack QP over ``z = [u; s]``, and its data unless the start is certified.
 
-    ``q = [−Q u_ref; 0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant),
-    the bounds ``[−∞, h] × [0, ∞] × [lo, hi]`` and the penalty-form start ``(x, y)``. Returns
-    :func:`_kkt_certified` of the start's ``u = x[:nv]`` with threshold ``certificate_tol``.
+    The penalty-form start ``(x, y)``; then, if :func:`_kkt_certified` (threshold
+    ``certificate_tol``) does not accept its ``u = x[:nv]``, the data OSQP needs: ``q = [−Q u_ref;
+    0]``, ``A``'s ``u`` columns ``[G; 0; I]`` (its slack columns are constant) and the bounds
+    ``[−∞, h] × [0, ∞] × [lo, hi]``. Returns whether the start is certified.
     """
-    _write_data(G, h, lo, hi, u_ref, Q, w, m, 2 * m, True, q, Ax, lower, upper, x, y)
-    return _kkt_certified(Q, u_ref, G, h, lo, hi, w, x[: G.shape[1]], certificate_tol)
+    _penalty_start(Q, u_ref, G, h, lo, hi, w, m, True, x, y)
+    if _kkt_certified(Q, u_ref, G, h, lo, hi, w, x[: G.shape[1]], certificate_tol):
+        return True
+    _write_qp(G, h, lo, hi, u_ref, Q, m, 2 * m, q, Ax, lower, upper)  # only OSQP needs them
+    return False
 
 
 @kernel
@@ -485,38 +509,27 @@ def _kkt_certified(Q, u_ref, G, h, lo, hi, w, u, tol):  # pragma: no cover - com
     rounding error.
     """
     k, nv = G.shape
-    r, size = np.empty(k), np.empty(k)
+    for a in range(nv):
+        if not lo[a] <= u[a] <= hi[a]:  # also False for NaN
+            return False
+    mu, weight = np.zeros(k), np.zeros(k)  # the rows' multipliers w (G u − h)⁺, and their size bound
     for i in range(k):
         acc, mag = -h[i], abs(h[i])
         for j in range(nv):
             acc += G[i, j] * u[j]
             mag += abs(G[i, j] * u[j])
-        r[i], size[i] = max(acc, 0.0), mag
-    residual, scale = 0.0, 0.0
-    for a in range(nv):
-        if not lo[a] <= u[a] <= hi[a]:  # also False for NaN
-            return False
-        g, sigma = 0.0, 0.0
-        for b in range(nv):
-            g += Q[a, b] * (u[b] - u_ref[b])
-            sigma += abs(Q[a, b]) * (abs(u[b]) + abs(u_ref[b]))
-        for i in range(k):
-            if r[i] > 0.0:
-                g += w * r[i] * G[i, a]
-                sigma += w * abs(G[i, a]) * size[i]
-        if not ((u[a] <= lo[a] and g >= 0.0) or (u[a] >= hi[a] and g <= 0.0)):
-            residual = max(residual, abs(g))
-        scale = max(scale, sigma)
-    return residual <= tol * (1.0 + scale)
+        if acc > 0.0:
+            mu[i], weight[i] = w * acc, w * mag
+    return _stationary(Q, u_ref, G, mu, weight, lo, hi, u, tol)
 
 
 @kernel
-def _write_data(G, h, lo, hi, u_ref, Q, w, m, box_row, slack, q, Ax, lower, upper, x, y):  # pragma: no cover
-    """Write one workspace's QP data and warm start in place.
+def _write_qp(G, h, lo, hi, u_ref, Q, m, box_row, q, Ax, lower, upper):  # pragma: no cover - compiled
+    """Write one workspace's QP data in place (its warm start is :func:`_penalty_start`'s).
 
     ``q[:nv] = −Q u_ref``, ``G`` into ``A``'s ``u`` columns, the row bounds ``h`` (unused rows
-    ``∞``), the box ``[lo, hi]`` from row ``box_row`` on, and the penalty-form start ``(x, y)``
-    (``slack``: over ``z = [u; s]``, as in the fallback).
+    ``∞``) and the box ``[lo, hi]`` from row ``box_row`` on: every entry an update changes, so
+    OSQP's data are whole after any call.
     """
     k, nv = G.shape
     for a in range(nv):
@@ -529,7 +542,6 @@ def _write_data(G, h, lo, hi, u_ref, Q, w, m, box_row, slack, q, Ax, lower, uppe
         upper[i] = h[i] if i < k else _INF
     for j in range(nv):
         lower[box_row + j], upper[box_row + j] = lo[j], hi[j]
-    _penalty_start(Q, u_ref, G, h, lo, hi, w, m, slack, x, y)
 
 
 @kernel
