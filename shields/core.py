@@ -88,7 +88,7 @@ class SafeSetAlgorithm:
         self._capsules = np.array(moving, dtype=int)
         self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
         self._max_rows = (len(moving) + 1) * int(self.params.max_parts)
-        self._projection = SafeProjection(robot.nq, self._max_rows, self.params.Q)
+        self.reset()  # the OSQP workspaces
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
         parts = int(self.params.max_parts)
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
