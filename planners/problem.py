@@ -22,6 +22,7 @@ point), so every solver — CFS (:mod:`planners.cfs`), SLSQP and IPOPT (:mod:`pl
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -251,14 +252,64 @@ class StateConstraint(Protocol):
         ...
 
 
+class _JointPoses:
+    """Every joint's world placement and the joint Jacobian at each pose of a trajectory.
+
+    One Pinocchio ``computeJointJacobians`` per pose. The capsule constraints of a problem are
+    linearised at the same iterate, so the result for the last trajectory is kept and returned
+    again for equal poses: one pass per CFS iteration, however many constraints read it. Shared
+    per robot model and thread (:meth:`of`), each instance with its own Pinocchio data; callers
+    must not modify the returned arrays.
+    """
+
+    _local = threading.local()
+    _kept = 8  # models per thread whose instance is kept
+
+    def __init__(self, model: pin.Model):
+        self.model, self._data = model, model.createData()
+        self._theta: np.ndarray | None = None
+        self._result: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
+
+    @classmethod
+    def of(cls, robot: RobotModel) -> _JointPoses:
+        """The instance for ``robot``'s Pinocchio model in this thread."""
+        cache: dict = cls._local.__dict__.setdefault("by_model", {})
+        poses = cache.get(id(robot.pin_model))
+        if poses is None or poses.model is not robot.pin_model:
+            if len(cache) >= cls._kept:
+                cache.pop(next(iter(cache)))
+            poses = cache[id(robot.pin_model)] = cls(robot.pin_model)
+        return poses
+
+    def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Placements ``(h, njoints, 4, 4)`` (homogeneous) and Jacobians ``(h, 6, n)`` at the ``h`` poses ``theta``.
+
+        Jacobian column ``j`` is joint ``j``'s unit twist in the world frame at the world origin
+        (rows 0–2 linear, 3–5 angular), as :attr:`rsis_gym.robot.Kinematics.jacobians`.
+        """
+        last = self._theta
+        if last is not None and last.shape == theta.shape and np.array_equal(last, theta):
+            return self._result
+        m, d = self.model, self._data
+        h = theta.shape[0]
+        jac = np.empty((h, 6, theta.shape[1]))
+        placement = np.empty((h, m.njoints, 4, 4))
+        for q in range(h):
+            jac[q] = pin.computeJointJacobians(m, d, theta[q])  # also places the joints (d.oMi)
+            for j, joint in enumerate(d.oMi.tolist()):
+                placement[q, j] = joint.homogeneous
+        self._theta, self._result = np.array(theta, dtype=float), (placement, jac)
+        return self._result
+
+
 class _CapsuleAxes:
     """Capsule axes and joint Jacobians along a joint trajectory: one Pinocchio pass per step.
 
     The axis end points are fixed in their parent joints' frames (read once from the robot's
     capsules at its neutral pose; the payload's are given in its joint frame), so each step needs
-    one ``computeJointJacobians`` (forward kinematics and the world-frame joint Jacobian) and the
-    placements of the capsules' joints — no velocity terms, no per-step Python objects. The
-    Pinocchio data is this object's own.
+    only the placements of the capsules' joints and the joint Jacobian (:class:`_JointPoses`,
+    shared with the problem's other capsule constraints) — no velocity terms, no per-step Python
+    objects.
 
     Args:
         robot: robot model.
@@ -269,14 +320,13 @@ class _CapsuleAxes:
     def __init__(self, robot: RobotModel, capsules: np.ndarray, payload: Payload | None):
         kin = robot.kinematics(robot.neutral, np.zeros(robot.nq), payload)
         parents = (*robot.capsule_joints, int(payload.joint)) if payload is not None else robot.capsule_joints
-        self._model = robot.pin_model
-        self._data = self._model.createData()
-        pin.forwardKinematics(self._model, self._data, robot.neutral)
-        self._joints, slot = np.unique(np.asarray(parents)[capsules], return_inverse=True)
-        self._slot = slot.reshape(-1)  # capsule k uses joint placement self._joints[self._slot[k]]
+        self._robot = robot
+        data = robot.pin_model.createData()
+        pin.forwardKinematics(robot.pin_model, data, robot.neutral)
+        self._joint = np.asarray(parents, dtype=int)[capsules]  # capsule k's placement: joint self._joint[k]
         local = np.ones((capsules.size, 4, 2))  # homogeneous end points [a b] in the joint frame
         for i, k in enumerate(capsules):
-            joint = self._data.oMi[int(parents[k])]
+            joint = data.oMi[int(parents[k])]
             local[i, :3, 0] = joint.actInv(kin.capsules.a[k])
             local[i, :3, 1] = joint.actInv(kin.capsules.b[k])
         self._local = local
@@ -292,16 +342,8 @@ class _CapsuleAxes:
         (rows 0–2 linear, 3–5 angular), as :attr:`rsis_gym.robot.Kinematics.jacobians`; mask it
         with :attr:`support` per capsule.
         """
-        m, d, joints = self._model, self._data, self._joints.tolist()
-        h = theta.shape[0]
-        jac = np.empty((h, 6, theta.shape[1]))
-        placement = np.empty((h, len(joints), 4, 4))
-        for q in range(h):
-            jac[q] = pin.computeJointJacobians(m, d, theta[q])  # also places the joints (d.oMi)
-            oMi = d.oMi.tolist()
-            for i, j in enumerate(joints):
-                placement[q, i] = oMi[j].homogeneous
-        ends = placement[:, self._slot] @ self._local  # (h, K, 4, 2)
+        placement, jac = _JointPoses.of(self._robot)(theta)
+        ends = placement[:, self._joint] @ self._local  # (h, K, 4, 2)
         return ends[..., :3, 0], ends[..., :3, 1], jac
 
 

@@ -116,6 +116,35 @@ def test_capsule_constraints_place_the_capsules_of_robot_kinematics(arm, with_pa
         np.testing.assert_allclose(above[q], z - 0.1 - 0.02, atol=1e-12)
 
 
+def test_capsule_constraints_share_one_pinocchio_pass_per_iterate(arm, monkeypatch):
+    """Both capsule constraints at one iterate cost one pass; a new iterate or another thread gets its own."""
+    import threading
+
+    import planners.problem as problem
+
+    calls = []
+    real = problem.pin.computeJointJacobians
+    monkeypatch.setattr(problem.pin, "computeJointJacobians", lambda *a: calls.append(1) or real(*a))
+    h = 3
+    theta = arm.neutral + np.random.default_rng(11).uniform(-0.3, 0.3, size=(h, arm.nq))  # not seen before
+    caps = np.arange(1, arm.n_capsules)
+    pos = np.tile([[[0.5, 0.0, 0.3]]], (h + 1, 1, 1))
+    collision = CapsuleSphereCollision(arm, HumanPrediction(pos, np.array([0.1])), 0.07, caps)
+    table = CapsuleAbovePlane(arm, caps, 0.1, 0.02)
+    first = collision.evaluate(theta)
+    table.evaluate(theta)
+    assert len(calls) == h
+    moved = theta + 0.05
+    changed = collision.evaluate(moved)
+    table.evaluate(moved)
+    assert len(calls) == 2 * h and not np.allclose(changed[0], first[0])
+    out = []
+    worker = threading.Thread(target=lambda: out.append(problem._JointPoses.of(arm)))
+    worker.start()
+    worker.join()
+    assert out[0] is not problem._JointPoses.of(arm)
+
+
 def test_cost_is_eq22a_and_its_gradient(arm):
     rng = np.random.default_rng(3)
     h, ts, w1, w2 = 4, 0.1, 2.0, 1e-3
