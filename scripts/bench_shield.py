@@ -187,15 +187,15 @@ def main(argv=None):
 
     out = dict(
         robot=robot.name, hands=2, steps=args.steps, seed=args.seed,
-        kinematics=stat(t_kin), build_U_S=stat(t_build), solve_osqp=stat(t_solve),
-        solve_osqp_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
-        solve_osqp_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
+        kinematics=stat(t_kin), build_U_S=stat(t_build), solve_shield=stat(t_solve),
+        solve_shield_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
+        solve_shield_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
         build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(np.array(t_slsqp)[~np.isnan(t_slsqp)]),
         filter_total=stat(t_total),
         # SLSQP solves what the shield solves: eq. (14) where it has a solution, the fallback's
         # slack QP where it has none (_slsqp_fallback).
-        slsqp_over_osqp_median=_ratio([(a, b) for a, b in zip(t_solve, t_slsqp) if not np.isnan(b)]),
-        slsqp_over_osqp_median_fallback=_ratio([(a, b) for a, b, st in zip(t_solve, t_slsqp, statuses)
+        slsqp_over_shield_median=_ratio([(a, b) for a, b in zip(t_solve, t_slsqp) if not np.isnan(b)]),
+        slsqp_over_shield_median_fallback=_ratio([(a, b) for a, b, st in zip(t_solve, t_slsqp, statuses)
                                                 if st == "fallback" and not np.isnan(b)]),
         slsqp_fallback_success_fraction=(float(np.mean([ok for *_, ok in fallback_violation]))
                                          if fallback_violation else None),
@@ -204,7 +204,7 @@ def main(argv=None):
              float(np.median([b for _, b, _ in fallback_violation]))] if fallback_violation else None
         ),
         # Only the states where U_S ∩ box is non-empty and both solvers solve eq. (14).
-        slsqp_over_osqp_median_solved=_ratio(pairs_solved),
+        slsqp_over_shield_median_solved=_ratio(pairs_solved),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
         # What produced u (ShieldDiagnostics.path): "box projection", "active set" and "slack

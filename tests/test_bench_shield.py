@@ -17,8 +17,8 @@ def test_bench_shield_writes_its_numbers(tmp_path):
     subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_shield.py"), "--steps", "60", "--env-steps", "20",
                     "--json", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300, check=True)
     data = json.loads(out.read_text())
-    assert {"build_U_S", "solve_osqp", "build_plus_solve", "solve_slsqp", "slsqp_over_osqp_median",
-            "slsqp_over_osqp_median_fallback", "env_shielded_over_unshielded"} <= set(data)
+    assert {"build_U_S", "solve_shield", "build_plus_solve", "solve_slsqp", "slsqp_over_shield_median",
+            "slsqp_over_shield_median_fallback", "env_shielded_over_unshielded"} <= set(data)
     assert data["solved_fraction"] + data["fallback_fraction"] == 1.0
     assert data["max_solution_difference_vs_slsqp"] < 1e-4  # both solve eq. (14) to the same input
 
