@@ -1,4 +1,4 @@
-"""Benchmark the SSA shield: build U_S and solve eq. (14) per control step; OSQP vs SciPy SLSQP.
+"""Benchmark the SSA shield: build U_S and solve eq. (14) per control step; the shield vs SciPy SLSQP.
 
 The states are those of shielded NeutralHold rollouts (6-DOF arm, two hands, the "approach"
 human lunging at the arm, a random reference policy) at the steps where the shield is active,
@@ -151,7 +151,7 @@ def main(argv=None):
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, paths, diffs = [], [], [], [], [], [], [], []
-    pairs_solved = []  # (OSQP, SLSQP) solve times where the QP is feasible and both solve it
+    pairs_solved = []  # (shield, SLSQP) solve times where the QP is feasible and both solve it
     fallback_violation = []  # (shield, SLSQP, SLSQP success) on the fallback states
     for view, u_ref in tqdm(states, desc="timing", leave=False):
         # The shield's own stage timers (ShieldDiagnostics.build_time / solve_time), called in
