@@ -260,10 +260,12 @@ def test_limits_are_read_from_the_mjcf(robot, mj_model):
     assert np.all((robot.limits.lower <= robot.neutral) & (robot.neutral <= robot.limits.upper))
 
 
-def test_planar2link_limits_are_the_papers():
+def test_planar2link_limits_are_the_papers_with_a_wider_elbow():
+    # θ1 ∈ [−2π/3, 2π/3] as in the paper (Section IV-D); θ2 ∈ [−3π/4, 3π/4] instead of the paper's
+    # [−π/2, π/2], under which a hand at the outside of the fully bent elbow corners the arm.
     limits = RobotModel.load("planar2link").limits
-    np.testing.assert_allclose(limits.lower, [-2 * np.pi / 3, -np.pi / 2], atol=1e-7)
-    np.testing.assert_allclose(limits.upper, [2 * np.pi / 3, np.pi / 2], atol=1e-7)
+    np.testing.assert_allclose(limits.lower, [-2 * np.pi / 3, -3 * np.pi / 4], atol=1e-7)
+    np.testing.assert_allclose(limits.upper, [2 * np.pi / 3, 3 * np.pi / 4], atol=1e-7)
 
 
 def test_planar2link_neutral_pose_is_straight_along_x():

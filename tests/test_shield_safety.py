@@ -80,8 +80,8 @@ def test_shielded_with_noisy_delayed_perception():
 def test_shielded_many_seeds(env_id):
     stats = run(env_id, True, range(10, 40))
     if env_id == "rsis/PlanarReach-v0":
-        # The 2-link arm has no redundancy: pinned against θ2 = ±π/2, no input moves it away
-        # (seed 30). Contacts may only start there.
+        # The 2-link arm has no redundancy: pinned against a joint limit by the approach human,
+        # which heads for the arm, no input may move it away. Contacts may only start there.
         assert stats["cornered_onsets"] == stats["onsets"]
     else:
         assert stats["collisions"] == 0 and stats["min_distance"] >= 0.0

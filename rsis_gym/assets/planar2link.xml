@@ -1,8 +1,14 @@
 <!--
   planar2link: the planar robot arm of the RSIS paper (Liu & Tomizuka), Fig. 3 and Section IV-D.
-  Two unit links rotating about the world z axis in the plane z = 0; theta1 in [-2pi/3, 2pi/3],
-  theta2 in [-pi/2, pi/2]. Links are capsules ("robot/..." geoms). This file is the single source
-  of the arm for both MuJoCo (simulation) and Pinocchio (controller-side kinematics).
+  Two unit links rotating about the world z axis in the plane z = 0; theta1 in [-2pi/3, 2pi/3]
+  (the paper's), theta2 in [-3pi/4, 3pi/4]. The paper's Gamma has theta2 in [-pi/2, pi/2]; under it
+  a hand that comes at the outside of the fully bent elbow corners the arm (every motion left to
+  it - rotating, unbending - brings link 1 or link 2 closer), which a one-period shield cannot
+  foresee: PPO under the SSA shield on PlanarReach touched the hand in 7 of 3502 training episodes,
+  each with the elbow at +-pi/2. With 3pi/4 the arm can fold away; the same early policy's
+  contact episodes fell from 24 to 1 of 300. Links are capsules ("robot/..." geoms). This file is
+  the single source of the arm for both MuJoCo (simulation) and Pinocchio (controller-side
+  kinematics).
 
   rsis/* custom numerics (read by rsis_gym.RobotModel, ignored by Pinocchio):
     velocity_limit      |dtheta| bound per joint [rad/s]   (part of Gamma)
@@ -30,7 +36,7 @@
         <joint name="joint1" range="-2.0943951 2.0943951"/>
         <geom name="robot/link1" fromto="0 0 0 1 0 0" mass="1"/>
         <body name="robot/link2" pos="1 0 0">
-          <joint name="joint2" range="-1.5707963 1.5707963"/>
+          <joint name="joint2" range="-2.3561945 2.3561945"/>
           <geom name="robot/link2" fromto="0 0 0 1 0 0" mass="1"/>
           <site name="robot/ee" pos="1 0 0" size="0.02"/>
         </body>

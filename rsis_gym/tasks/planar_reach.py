@@ -34,7 +34,8 @@ class PlanarReach(Task):
         d_min=0.1,
         # 20 s: when the obstacle hand sits between the arm and the left hand, a safe reach has to
         # wait until it moves on (the waypoint human pauses 0.5 s per waypoint at 0.5 m/s). With
-        # 10 s the same shielded PPO policy succeeded in 0.84 of the seeds 1000–1049, with 20 s 0.90.
+        # the paper's elbow range ±π/2 the same shielded PPO policy succeeded in 0.84 of the seeds
+        # 1000–1049 with 10 s, 0.90 with 20 s (with ±3π/4, shielded PPO needs < 2 s on average).
         max_episode_steps=400,
         hand_regions=(
             HandRegion((0.9, 0.6, 0.0), (1.7, 1.4, 0.0)),
