@@ -33,13 +33,9 @@ import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 
-from rsis_gym.geometry import segment_point
+from planners._kernels import all_finite, box_and_step_violation, capsule_sphere_rows, quadratic_value
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import HumanBounds, HumanEstimate, Payload
-
-# Cyclic index shifts for cross products: (u × v) = u[_NEXT] v[_PREV] − u[_PREV] v[_NEXT].
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
 
 # --------------------------------------------------------------------------------------------
 # Exceptions
@@ -112,9 +108,11 @@ class PlanResult:
         iterations: outer iterations (CFS: QPs solved; SLSQP/IPOPT: their iteration count).
         solve_time: wall time of the solve [s].
         convexify_time: time spent evaluating constraints and their gradients [s].
-        qp_time: CFS only, time spent in OSQP [s].
+        qp_time: CFS only, time spent in the QP solver (DAQP or OSQP, see ``qp_solver``) [s].
         cost_history: cost of each accepted iterate (CFS: starting with the initial guess).
         violation_history: max violation of each accepted iterate (CFS).
+        qp_solver: CFS only, the QP backend: ``"daqp"`` or ``"osqp"``; ``"daqp+osqp×k"`` when OSQP
+            re-solved ``k`` QPs that DAQP did not certify.
     """
 
     trajectory: np.ndarray
@@ -130,6 +128,7 @@ class PlanResult:
     qp_time: float = 0.0
     cost_history: tuple[float, ...] = ()
     violation_history: tuple[float, ...] = ()
+    qp_solver: str = ""
 
 
 # --------------------------------------------------------------------------------------------
@@ -288,7 +287,7 @@ class _JointPoses:
         (rows 0–2 linear, 3–5 angular), as :attr:`rsis_gym.robot.Kinematics.jacobians`.
         """
         last = self._theta
-        if last is not None and last.shape == theta.shape and np.array_equal(last, theta):
+        if last is not None and last.shape == theta.shape and (last == theta).all():
             return self._result
         m, d = self.model, self._data
         h = theta.shape[0]
@@ -296,8 +295,7 @@ class _JointPoses:
         placement = np.empty((h, m.njoints, 4, 4))
         for q in range(h):
             jac[q] = pin.computeJointJacobians(m, d, theta[q])  # also places the joints (d.oMi)
-            for j, joint in enumerate(d.oMi.tolist()):
-                placement[q, j] = joint.homogeneous
+            placement[q] = [joint.homogeneous for joint in d.oMi.tolist()]  # one copy per step
         self._theta, self._result = np.array(theta, dtype=float), (placement, jac)
         return self._result
 
@@ -323,17 +321,23 @@ class _CapsuleAxes:
         self._robot = robot
         data = robot.pin_model.createData()
         pin.forwardKinematics(robot.pin_model, data, robot.neutral)
-        self._joint = np.asarray(parents, dtype=int)[capsules]  # capsule k's placement: joint self._joint[k]
+        #: (K,) capsule k's axis is fixed in the frame of joint ``joint[k]``.
+        self.joint = np.asarray(parents, dtype=np.int64)[capsules]
         local = np.ones((capsules.size, 4, 2))  # homogeneous end points [a b] in the joint frame
         for i, k in enumerate(capsules):
             joint = data.oMi[int(parents[k])]
             local[i, :3, 0] = joint.actInv(kin.capsules.a[k])
             local[i, :3, 1] = joint.actInv(kin.capsules.b[k])
-        self._local = local
+        #: (K, 4, 2) homogeneous axis end points ``[a b]`` in their joints' frames [m].
+        self.local = local
         #: (K, n) 1 where a dof moves the capsule.
-        self.support = kin.support[capsules]
+        self.support = np.ascontiguousarray(kin.support[capsules], dtype=float)
         #: (K,) capsule radii [m].
-        self.radius = kin.capsules.radius[capsules]
+        self.radius = np.ascontiguousarray(kin.capsules.radius[capsules], dtype=float)
+
+    def poses(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint placements ``(h, njoints, 4, 4)`` and Jacobians ``(h, 6, n)`` (:class:`_JointPoses`, shared)."""
+        return _JointPoses.of(self._robot)(theta)
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """End points ``a``, ``b`` ``(h, K, 3)`` [m] and Jacobians ``(h, 6, n)`` at the ``h`` poses ``theta``.
@@ -342,8 +346,8 @@ class _CapsuleAxes:
         (rows 0–2 linear, 3–5 angular), as :attr:`rsis_gym.robot.Kinematics.jacobians`; mask it
         with :attr:`support` per capsule.
         """
-        placement, jac = _JointPoses.of(self._robot)(theta)
-        ends = placement[:, self._joint] @ self._local  # (h, K, 4, 2)
+        placement, jac = self.poses(theta)
+        ends = placement[:, self.joint] @ self.local  # (h, K, 4, 2)
         return ends[..., :3, 0], ends[..., :3, 1], jac
 
 
@@ -395,29 +399,23 @@ class CapsuleSphereCollision:
         if not (np.isfinite(clr).all() and (clr >= 0).all()):
             raise ProblemError("clearance must be finite and ≥ 0 [m]")
         #: ``(h, n_capsules, n_parts)`` clearance of steps ``1…h`` [m].
-        self.clearance = clr
+        self.clearance = np.array(clr, dtype=float, order="C")  # writeable copies: one compiled signature
         self._axes = _CapsuleAxes(robot, caps, payload)
-        self._row_support = np.repeat(self._axes.support, n_parts, axis=0)  # (K·P, n): dofs moving each row
+        self._centre = np.array(prediction.position[1:], order="C")  # steps 1…h
+        self._sphere_radius = np.array(prediction.radius)
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Values ``(h, K·P)`` [m] and gradients ``(h, K·P, n)`` at steps 1…h."""
+        """Values ``(h, K·P)`` [m] and gradients ``(h, K·P, n)`` at steps 1…h.
+
+        One Pinocchio pass places the joints (shared with the problem's other capsule
+        constraints); the segment–point distances, normals and ``nᵀ J_c`` rows are one compiled
+        loop (:func:`planners._kernels.capsule_sphere_rows`).
+        """
         h = theta.shape[0]
-        a, b, jac = self._axes(theta)  # (h, K, 3) twice, (h, 6, n)
-        rad = self._axes.radius
-        p = self.prediction.position[1 : h + 1]  # (h, P, 3)
-        sp_ = segment_point(a[:, :, None], b[:, :, None], p[:, None])  # (h, K, P)
-        values = sp_.distance - rad[None, :, None] - self.prediction.radius[None, None, :] - self.clearance[:h]
-        diff = sp_.closest - p[:, None]
-        dist = np.maximum(sp_.distance, 1e-12)[..., None]
-        normal = diff / dist  # (h, K, P, 3); zero if the centre lies on the axis
-        # ∂d/∂θ = nᵀ J_c with J_c = J_lin − [c]× J_ang (world-origin twists, kin.jacobians), i.e.
-        # nᵀ J_lin + (c × n)ᵀ J_ang, masked to the capsule's chain — all steps in two products.
-        c = sp_.closest
-        lever = c[..., _NEXT] * normal[..., _PREV] - c[..., _PREV] * normal[..., _NEXT]  # c × n
-        n_flat = normal.reshape(h, -1, 3)
-        grads = n_flat @ jac[:, :3] + lever.reshape(h, -1, 3) @ jac[:, 3:6]  # (h, K·P, n)
-        grads *= self._row_support[None]
-        return values.reshape(h, -1), grads
+        placement, jac = self._axes.poses(theta)
+        axes = self._axes
+        return capsule_sphere_rows(placement, axes.joint, axes.local, jac, axes.support, axes.radius,
+                                   self._centre[:h], self._sphere_radius, self.clearance[:h])
 
 
 class _FramePoint:
@@ -618,6 +616,7 @@ class TrajectoryProblem:
     _cost: QuadraticCost = field(init=False, repr=False)
     _linear: LinearConstraints = field(init=False, repr=False)
     _bounds: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
+    _step_bound: np.ndarray = field(init=False, repr=False)
     _all_constraints: tuple[StateConstraint, ...] = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -679,6 +678,7 @@ class TrajectoryProblem:
                 )
         object.__setattr__(self, "_cost", _build_cost(ref, ts, self.w1, self.w2, S, v0))
         object.__setattr__(self, "_linear", _build_velocity_rows(h, n, ts, vmax))
+        object.__setattr__(self, "_step_bound", ts * vmax)  # the velocity rows' bound on θ^{q+1} − θ^q
         blo = np.tile(lo, h + 1)
         bhi = np.tile(hi, h + 1)
         blo[:n] = bhi[:n] = ref[0]
@@ -729,11 +729,11 @@ class TrajectoryProblem:
             ProblemError: wrong size or NaN/inf.
         """
         x = np.asarray(x, dtype=float)
-        if x.shape not in ((self.size,), self.reference.shape):
+        if not ((x.ndim == 1 and x.size == self.size) or x.shape == self.reference.shape):
             raise ProblemError(
                 f"trajectory must have shape ({self.size},) or {self.reference.shape}, got {x.shape}"
             )
-        if not np.isfinite(x).all():
+        if not all_finite(x):
             raise ProblemError("trajectory must be finite, got NaN/inf")
         return x.reshape(-1)
 
@@ -770,10 +770,19 @@ class TrajectoryProblem:
         n_rows = self._linear.A.shape[0] + self.size + self.n_nonconvex
         return (self.size, n_rows, P.indptr.tobytes(), P.indices.tobytes(), self.horizon, self.rows_per_step, self.n)
 
+    @cached_property
+    def quadratic_cost_dense(self) -> np.ndarray:
+        """``P`` as a dense (read-only) array, for dense QP solvers and small products (cached)."""
+        P = self._cost.P.toarray()
+        P.flags.writeable = False
+        return P
+
     def cost(self, x: np.ndarray) -> float:
         """``J(θ) = w1 ‖θ − r‖²_S + w2 ‖θ‖²_R`` (eq. 22a)."""
         x = self.vector(x)
         P, q, c = self._cost
+        if self.size <= 256:  # dense, one compiled loop: a fifth of a sparse product's time at this size
+            return quadratic_value(x, self.quadratic_cost_dense, q, c)
         return float(0.5 * x @ (P @ x) + q @ x + c)
 
     def cost_gradient(self, x: np.ndarray) -> np.ndarray:
@@ -797,9 +806,12 @@ class TrajectoryProblem:
         theta = self.vector(x).reshape(self.reference.shape)[1:]
         if not self._all_constraints:
             return Linearization(np.zeros((self.horizon, 0)), np.zeros((self.horizon, 0, self.n)), 0.0)
-        parts = [c.evaluate(theta) for c in self._all_constraints]
-        values = np.concatenate([p[0] for p in parts], axis=1)
-        grads = np.concatenate([p[1] for p in parts], axis=1)
+        if len(self._all_constraints) == 1:
+            values, grads = self._all_constraints[0].evaluate(theta)
+        else:
+            parts = [c.evaluate(theta) for c in self._all_constraints]
+            values = np.concatenate([p[0] for p in parts], axis=1)
+            grads = np.concatenate([p[1] for p in parts], axis=1)
         return Linearization(values, grads, time.perf_counter() - t0)
 
     def nonconvex_values(self, x: np.ndarray) -> np.ndarray:
@@ -829,13 +841,15 @@ class TrajectoryProblem:
         return LinearConstraints(J, lower.reshape(-1), np.full(lower.size, np.inf))
 
     def max_violation(self, x: np.ndarray, lin: Linearization | None = None) -> float:
-        """Largest violation of any constraint: bounds/boundary/velocity [rad], collision [m]."""
+        """Largest violation of any constraint: bounds/boundary/velocity [rad], collision [m].
+
+        The velocity rows ``−t_s θ̇̄ ≤ θ^{q+1} − θ^q ≤ t_s θ̇̄`` are evaluated as
+        ``|θ^{q+1} − θ^q| − t_s θ̇̄`` in one compiled loop with the bounds (the same numbers as
+        :meth:`linear_constraints`, without a sparse product: CFS calls this once per iterate).
+        """
         x = self.vector(x)
         lo, hi = self._bounds
-        A, alo, ahi = self._linear
-        Ax = A @ x
-        viol = max(0.0, float(np.max(lo - x)), float(np.max(x - hi)), float(np.max(alo - Ax)),
-                   float(np.max(Ax - ahi)))
+        viol = box_and_step_violation(x, lo, hi, self._step_bound)
         if self._all_constraints:
             lin = self.linearize(x) if lin is None else lin
             viol = max(viol, float(-lin.values.min()))
