@@ -1,8 +1,9 @@
 """Long-term, efficiency-oriented planning (paper Sections III-C, V, VII-B).
 
 Modules, one idea each: :mod:`~planners.problem` (the trajectory problem of eq. 21/22, its
-constraints and errors), :mod:`~planners.cfs` (the Convex Feasible Set algorithm, eq. 19–20,
-with OSQP), :mod:`~planners.baselines` (SQP and IPOPT on the same problem),
+constraints and errors), :mod:`~planners.cfs` (the Convex Feasible Set algorithm, eq. 19–20)
+and :mod:`~planners.cfs_qp` (its QP, by DAQP or OSQP), :mod:`~planners.baselines` (SQP and
+IPOPT on the same problem),
 :mod:`~planners.reference` (pick-and-place phase references, Fig. 12), :mod:`~planners.tracking`
 (the tracking controller), :mod:`~planners.rsis_policy` (the parallel planner, Fig. 4–5),
 :mod:`~planners.ik` and :mod:`~planners.expert` (IK and the scripted reference policies).

@@ -1,11 +1,12 @@
-"""The Convex Feasible Set algorithm (paper Section V-B, eq. 19–20) with OSQP.
+"""The Convex Feasible Set algorithm (paper Section V-B, eq. 19–20) with a dense or sparse QP solver.
 
 Starting from ``θ^(0)`` (the reference), CFS repeats
 
 1. *convexify*: linearise every non-convex constraint around the iterate,
    ``g(θ^(k)) + ∇g(θ^(k))(θ − θ^(k)) ≥ 0`` (eq. 19b) — with the joint-limit and velocity
    constraints this is the convex feasible set ``F(θ^(k))``;
-2. *solve* the QP ``θ^(k+1) = argmin_{θ ∈ F(θ^(k))} J(θ)`` (eq. 20) with OSQP,
+2. *solve* the QP ``θ^(k+1) = argmin_{θ ∈ F(θ^(k))} J(θ)`` (eq. 20) with DAQP (dense active set,
+   small problems) or OSQP (sparse, larger ones), see :mod:`planners.cfs_qp`,
 
 until "either the solution converges or the descent of cost is small" (Section V-B): the step
 ``‖θ^(k+1) − θ^(k)‖_∞`` falls below ``step_tolerance``, or the descent between two consecutive
@@ -27,9 +28,10 @@ feasible iterate until the true constraints hold again, which keeps the accepted
 feasible and their cost non-increasing. An iterate counts as feasible when its largest
 violation is at most ``feasibility_tolerance``.
 
-The QP has a fixed sparsity (``A = [velocity rows; I; ∇g]``) so one OSQP workspace is kept and
-updated in place (``update(Px, q, Ax, l, u)``, warm-started) for every iteration and for every
-later problem of the same structure (replanning).
+Only the collision rows of the QP change between iterations, so one QP workspace is kept and
+updated in place for every iteration and for every later problem of the same structure
+(replanning). A QP that DAQP does not certify is solved again by OSQP (counted in
+:attr:`PlanResult.qp_solver`); a QP that neither solves ends CFS with status ``"qp_<status>"``.
 """
 
 from __future__ import annotations
@@ -38,13 +40,16 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
-from planners.problem import Linearization, PlanResult, ProblemError, TrajectoryProblem
+from planners.cfs_qp import CFSQP, DaqpQP, OsqpQP
+from planners.problem import PlanResult, ProblemError, TrajectoryProblem
 
-_SOLVED = osqp.SolverStatus.OSQP_SOLVED
-_INF = 1e30  # OSQP_INFTY
+#: ``qp_solver="auto"`` takes DAQP up to this many free variables, OSQP above. Measured per QP on
+#: the bench problems (``scripts/bench_planners.py``, 6-DOF arm, h = 6…50): DAQP is 4.6× faster at
+#: 36 free variables, 2.1× at 120, 1.4× at 180 and within 15 % of OSQP from 240 to 300, where its
+#: dense ``O(rows · n²)`` work per QP catches up with OSQP's sparse factorisation.
+AUTO_DENSE_MAX_VARIABLES = 200
+_QP_SOLVERS = ("auto", "daqp", "osqp")
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,8 @@ class CFSOptions:
             as feasible [m for collisions, rad for joint constraints].
         safeguard: backtrack towards the last feasible iterate when a step leaves the feasible set.
         max_backtracks: step halvings before CFS gives up with status ``"stalled"``.
+        qp_solver: ``"daqp"`` (dense active set), ``"osqp"`` (sparse ADMM) or ``"auto"``: DAQP for
+            problems with at most :data:`AUTO_DENSE_MAX_VARIABLES` free variables, else OSQP.
         eps: OSQP ``eps_abs`` and ``eps_rel``.
         osqp_max_iter: OSQP iteration limit per QP.
         polishing: OSQP solution polishing (accurate active sets).
@@ -71,6 +78,7 @@ class CFSOptions:
     feasibility_tolerance: float = 1e-4
     safeguard: bool = True
     max_backtracks: int = 8
+    qp_solver: str = "auto"
     eps: float = 1e-6
     osqp_max_iter: int = 10000
     polishing: bool = True
@@ -84,81 +92,14 @@ class CFSOptions:
                 raise ProblemError(f"{name} must be a positive finite number, got {value!r}")
         if int(self.max_backtracks) < 0 or int(self.osqp_max_iter) < 1:
             raise ProblemError("max_backtracks must be ≥ 0 and osqp_max_iter ≥ 1")
-
-
-class _Workspace:
-    """One OSQP workspace for a problem structure: ``min ½θᵀPθ + qᵀθ  s.t.  l ≤ [V; I; G] θ ≤ u``."""
-
-    def __init__(self, problem: TrajectoryProblem, options: CFSOptions):
-        N = problem.size
-        P = problem.quadratic_cost_upper
-        V = problem.linear_constraints().A.tocoo()
-        h, m, n = problem.horizon, problem.rows_per_step, problem.n
-        # Non-convex rows: row (q−1)·m + i depends on the block of step q (q = 1…h).
-        g_rows = np.repeat(np.arange(h * m), n)
-        g_cols = ((np.arange(1, h + 1)[:, None, None] * n + np.arange(n)).repeat(m, axis=1)).reshape(-1)
-        rows = np.concatenate([V.row, V.shape[0] + np.arange(N), V.shape[0] + N + g_rows])
-        cols = np.concatenate([V.col, np.arange(N), g_cols])
-        self._constant = np.concatenate([V.data, np.ones(N)])
-        n_rows = V.shape[0] + N + h * m
-        # Encode each entry's position in the COO list as its value to find its CSC slot.
-        tag = sp.csc_matrix((np.arange(1, rows.size + 1, dtype=float), (rows, cols)), shape=(n_rows, N))
-        tag.sort_indices()
-        self._order = tag.data.astype(np.int64) - 1  # CSC slot → COO entry
-        self._n_fixed_rows = V.shape[0] + N
-        self.signature = problem.structure
-        self._values = np.concatenate([self._constant, np.zeros(h * m * n)])
-        A = sp.csc_matrix((self._values[self._order], tag.indices, tag.indptr), shape=(n_rows, N))
-        self.l = np.full(n_rows, -_INF)
-        self.u = np.full(n_rows, _INF)
-        self._fill_bounds(problem)
-        self.qp = osqp.OSQP()
-        self.qp.setup(
-            P, problem.quadratic_cost().q, A, self.l, self.u,
-            eps_abs=options.eps, eps_rel=options.eps, polishing=options.polishing, verbose=False,
-            warm_starting=True, max_iter=int(options.osqp_max_iter), adaptive_rho=True,
-        )
-        self.problem = problem
-        self._cost_update: dict[str, np.ndarray] = {}
-
-    def _fill_bounds(self, problem: TrajectoryProblem) -> None:
-        _, vlo, vhi = problem.linear_constraints()
-        blo, bhi = problem.variable_bounds()
-        k = vlo.size
-        self.l[:k], self.u[:k] = vlo, vhi
-        self.l[k : k + blo.size], self.u[k : k + bhi.size] = blo, bhi
-
-    def load(self, problem: TrajectoryProblem) -> None:
-        """Switch to another problem of the same structure (new cost, bounds).
-
-        The new ``P`` goes into OSQP with the first QP's rows, so one KKT refactorisation covers both.
-        """
-        if problem is self.problem:
-            return
-        self._fill_bounds(problem)
-        self._cost_update = {"Px": problem.quadratic_cost_upper.data, "q": problem.quadratic_cost().q}
-        self.problem = problem
-
-    def set_convex_feasible_set(self, x: np.ndarray, lin: Linearization) -> None:
-        """Rows ``∇g θ ≥ ∇g x − g`` of eq. (19b) at the iterate ``x`` (data only; QP not touched)."""
-        n = lin.gradients.shape[2]
-        theta = x.reshape(-1, n)[1:]
-        self._values[self._constant.size :] = lin.gradients.reshape(-1)
-        lower = np.einsum("qmn,qn->qm", lin.gradients, theta) - lin.values
-        self.l[self._n_fixed_rows :] = lower.reshape(-1)
-
-    def solve(self, x: np.ndarray):
-        """Update the QP with the current rows (and a new problem's cost) and solve it, warm-started at ``x``."""
-        self.qp.update(Ax=self._values[self._order], l=self.l, u=self.u, **self._cost_update)
-        self._cost_update = {}
-        self.qp.warm_start(x=x)
-        return self.qp.solve(raise_error=False)  # the status is checked by the caller
+        if self.qp_solver not in _QP_SOLVERS:
+            raise ProblemError(f"qp_solver must be one of {list(_QP_SOLVERS)}, got {self.qp_solver!r}")
 
 
 class CFS:
     """Convex Feasible Set solver for :class:`planners.TrajectoryProblem` (eq. 19–20).
 
-    Build once, call :meth:`solve` for each problem; the OSQP workspace is reused while the
+    Build once, call :meth:`solve` for each problem; the QP workspace is reused while the
     problem structure (size, horizon, constraint rows) stays the same.
 
     Args:
@@ -178,24 +119,50 @@ class CFS:
                 f"unknown CFS option(s) {sorted(unknown)}; expected {sorted(CFSOptions.__dataclass_fields__)}"
             )
         self.options = CFSOptions(**options)
-        self._workspace: _Workspace | None = None
+        self._workspace: CFSQP | None = None
+        self._fallback: OsqpQP | None = None
 
     def reset(self) -> None:
-        """Drop the OSQP workspace, so the next solve starts from nothing carried over.
+        """Drop the QP workspaces, so the next solve starts from nothing carried over.
 
-        Within a run, reusing the workspace warm-starts OSQP's duals and step size from the last
-        QP; a caller that must give the same answers whatever it solved before (an episode that
-        depends only on its seed) resets between runs.
+        Within a run, reusing a workspace warm-starts the QP solver from the last QP (DAQP's
+        working set, OSQP's duals and step size); a caller that must give the same answers whatever
+        it solved before (an episode that depends only on its seed) resets between runs.
         """
         self._workspace = None
+        self._fallback = None
 
-    def _workspace_for(self, problem: TrajectoryProblem) -> _Workspace:
+    def qp_solver_for(self, problem: TrajectoryProblem) -> str:
+        """The QP backend CFS uses first for ``problem``: ``"daqp"`` or ``"osqp"``."""
+        choice = self.options.qp_solver
+        if choice == "auto":
+            lo, hi = problem.variable_bounds()
+            return "daqp" if int(np.count_nonzero(lo != hi)) <= AUTO_DENSE_MAX_VARIABLES else "osqp"
+        return choice
+
+    def _workspace_for(self, problem: TrajectoryProblem) -> CFSQP:
         ws = self._workspace
-        if ws is not None and problem.structure == ws.signature:
+        if ws is not None and ws.fits(problem):
             ws.load(problem)
             return ws
-        self._workspace = _Workspace(problem, self.options)
+        if self.qp_solver_for(problem) == "daqp":
+            self._workspace = DaqpQP(problem)
+        else:
+            self._workspace = self._osqp(problem)
         return self._workspace
+
+    def _osqp(self, problem: TrajectoryProblem) -> OsqpQP:
+        opt = self.options
+        return OsqpQP(problem, opt.eps, opt.osqp_max_iter, opt.polishing)
+
+    def _fallback_for(self, problem: TrajectoryProblem) -> OsqpQP:
+        """The OSQP workspace that re-solves a QP DAQP did not certify."""
+        ws = self._fallback
+        if ws is not None and ws.fits(problem):
+            ws.load(problem)
+            return ws
+        self._fallback = self._osqp(problem)
+        return self._fallback
 
     def solve(self, problem: TrajectoryProblem, x0: np.ndarray | None = None) -> PlanResult:
         """Run CFS from ``x0`` (default: the reference).
@@ -206,7 +173,7 @@ class CFS:
 
         Returns:
             :class:`planners.PlanResult`. ``converged`` is ``False`` when the iteration limit was
-            hit (``status="max_iterations"``), a QP failed (``"qp_<osqp status>"``) or the
+            hit (``status="max_iterations"``), a QP failed (``"qp_<solver status>"``) or the
             safeguard could not restore feasibility (``"stalled"``); the trajectory is then the last
             feasible iterate. ``feasible`` is ``False`` (``status="infeasible"``) if no iterate ever
             was; the trajectory is then the last iterate.
@@ -216,7 +183,7 @@ class CFS:
         opt = self.options
         t_start = time.perf_counter()
         lo, hi = problem.variable_bounds()
-        fixed = lo == hi
+        fixed = np.flatnonzero(lo == hi)
         x = problem.initial_guess() if x0 is None else np.clip(problem.vector(x0), lo, hi)
         t_conv = 0.0
         t_qp = 0.0
@@ -230,20 +197,25 @@ class CFS:
         t0 = time.perf_counter()
         ws = self._workspace_for(problem)
         t_qp += time.perf_counter() - t0
-        status, converged, iterations = "max_iterations", False, 0
+        status, converged, iterations, fallbacks = "max_iterations", False, 0, 0
         while iterations < opt.max_iterations:
             iterations += 1
             t0 = time.perf_counter()
             ws.set_convex_feasible_set(x, lin)
             t1 = time.perf_counter()
             res = ws.solve(x)
+            if res.x is None and ws.name != "osqp":  # not certified: OSQP solves the same QP
+                fallbacks += 1
+                backup = self._fallback_for(problem)
+                backup.set_convex_feasible_set(x, lin)
+                res = backup.solve(x)
             t2 = time.perf_counter()
             t_conv += t1 - t0
             t_qp += t2 - t1
-            if res.info.status_val != _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
-                status = "qp_" + str(res.info.status).replace(" ", "_")
+            if res.x is None:
+                status = "qp_" + res.status
                 break
-            x_qp = np.clip(res.x, lo, hi)
+            x_qp = np.minimum(np.maximum(res.x, lo), hi)  # np.clip's result, at half its overhead
             x_qp[fixed] = lo[fixed]
             direction = x_qp - x
             step = float(np.abs(direction).max())
@@ -298,6 +270,7 @@ class CFS:
             solve_time=time.perf_counter() - t_start,
             convexify_time=t_conv,
             qp_time=t_qp,
+            qp_solver=ws.name + (f"+osqp×{fallbacks}" if fallbacks else ""),
             cost_history=tuple(costs),
             violation_history=tuple(viols),
         )

@@ -1,10 +1,19 @@
-"""CFS (eq. 19–20): feasible, monotone iterates; agreement with SLSQP and IPOPT; failure flags."""
+"""CFS (eq. 19–20): feasible, monotone iterates; agreement with SLSQP and IPOPT; failure flags.
+
+Every behaviour is checked with both QP backends (DAQP, OSQP).
+"""
 
 import numpy as np
 import pytest
 
 from planners import CFS, IPOPT, SLSQP, FrameHalfspace, HumanPrediction, ProblemError, TrajectoryProblem
 from planners.reference import linear_reference
+
+
+@pytest.fixture(params=["daqp", "osqp"])
+def qp_solver(request):
+    """The QP backend CFS runs with."""
+    return request.param
 
 
 def fig7(planar):
@@ -39,10 +48,11 @@ def arm_crossing(arm, h=6):
     return TrajectoryProblem(arm, ref, ts, HumanPrediction(pos[:, None], np.array([0.06])), d_min=0.05, margin=0.05)
 
 
-def test_fig7_iterates_stay_feasible_and_cost_does_not_increase(planar):
+def test_fig7_iterates_stay_feasible_and_cost_does_not_increase(planar, qp_solver):
     problem, x0 = fig7(planar)
     # Plain CFS (no safeguard): F(r) is an inner approximation here, so feasibility is structural.
-    result = CFS(safeguard=False).solve(problem, x0)
+    result = CFS(safeguard=False, qp_solver=qp_solver).solve(problem, x0)
+    assert result.qp_solver == qp_solver
     assert result.converged and result.status == "converged"
     assert max(result.violation_history) <= 1e-6
     assert np.all(np.diff(result.cost_history) <= 1e-9)
@@ -52,9 +62,9 @@ def test_fig7_iterates_stay_feasible_and_cost_does_not_increase(planar):
     assert g.min() == pytest.approx(0.0, abs=1e-6)
 
 
-def test_safeguarded_iterates_on_the_arm_are_feasible_and_monotone(arm):
+def test_safeguarded_iterates_on_the_arm_are_feasible_and_monotone(arm, qp_solver):
     problem = arm_crossing(arm, h=10)
-    result = CFS().solve(problem)  # starts at the (colliding) reference
+    result = CFS(qp_solver=qp_solver).solve(problem)  # starts at the (colliding) reference
     assert result.violation_history[0] > 0.05
     viol = np.array(result.violation_history)
     first = int(np.argmax(viol <= 1e-4))
@@ -66,14 +76,14 @@ def test_safeguarded_iterates_on_the_arm_are_feasible_and_monotone(arm):
 
 
 @pytest.mark.parametrize("case", ["fig7", "planar_crossing", "arm_crossing"])
-def test_cfs_slsqp_and_ipopt_reach_the_same_local_optimum(planar, arm, case):
+def test_cfs_slsqp_and_ipopt_reach_the_same_local_optimum(planar, arm, case, qp_solver):
     if case == "fig7":
         problem, x0 = fig7(planar)
     elif case == "planar_crossing":
         problem, x0 = planar_crossing(planar), None
     else:
         problem, x0 = arm_crossing(arm, h=6), None
-    results = [s.solve(problem, x0) for s in (CFS(), SLSQP(), IPOPT(), IPOPT(hessian="cost"))]
+    results = [s.solve(problem, x0) for s in (CFS(qp_solver=qp_solver), SLSQP(), IPOPT(), IPOPT(hessian="cost"))]
     for r in results:
         assert r.converged, (r.solver, r.status)
         assert r.max_violation <= 1e-4, r.solver
@@ -85,12 +95,12 @@ def test_cfs_slsqp_and_ipopt_reach_the_same_local_optimum(planar, arm, case):
 
 
 @pytest.mark.parametrize("case", ["planar_crossing", "arm_crossing", "arm_crossing_h20"])
-def test_small_descent_stops_within_the_stated_gap_of_the_converged_cost(planar, arm, case):
+def test_small_descent_stops_within_the_stated_gap_of_the_converged_cost(planar, arm, case, qp_solver):
     """The default rule (relative descent ≤ 10⁻³) ends within 0.15 % of the fully converged cost, sooner."""
     problem = {"planar_crossing": lambda: planar_crossing(planar), "arm_crossing": lambda: arm_crossing(arm, h=6),
                "arm_crossing_h20": lambda: arm_crossing(arm, h=20)}[case]()
-    early = CFS().solve(problem)
-    full = CFS(cost_tolerance=1e-12, step_tolerance=1e-10, max_iterations=300).solve(problem)
+    early = CFS(qp_solver=qp_solver).solve(problem)
+    full = CFS(cost_tolerance=1e-12, step_tolerance=1e-10, max_iterations=300, qp_solver=qp_solver).solve(problem)
     assert early.converged and full.converged and early.feasible
     # (1 − 1e-6): the planar iterates reach feasibility from outside, where the later ones gain a
     # little cost as their violation shrinks below the 1e-4 feasibility tolerance.
@@ -104,10 +114,10 @@ def test_small_descent_stops_within_the_stated_gap_of_the_converged_cost(planar,
     assert all(d > 1e-3 * c for d, c in zip(before, early.cost_history[2:]))
 
 
-def test_not_converged_returns_last_feasible_iterate_flagged(planar):
+def test_not_converged_returns_last_feasible_iterate_flagged(planar, qp_solver):
     problem, x0 = fig7(planar)
-    full = CFS().solve(problem, x0)
-    one = CFS(max_iterations=1).solve(problem, x0)
+    full = CFS(qp_solver=qp_solver).solve(problem, x0)
+    one = CFS(max_iterations=1, qp_solver=qp_solver).solve(problem, x0)
     assert not one.converged and one.status == "max_iterations"
     assert one.feasible and one.max_violation <= 1e-6
     assert one.cost == pytest.approx(one.cost_history[-1])
@@ -115,34 +125,34 @@ def test_not_converged_returns_last_feasible_iterate_flagged(planar):
     assert one.iterations == 1
 
 
-def test_no_feasible_iterate_is_flagged_not_raised(planar):
+def test_no_feasible_iterate_is_flagged_not_raised(planar, qp_solver):
     # A sphere that swallows the whole arm from step 1 on: nothing is feasible.
     ref = np.zeros((4, 2))
     pred = HumanPrediction.static(np.array([1.0, 0.0, 0.0]), 1.5, horizon=3)
     problem = TrajectoryProblem(planar, ref, 0.1, pred, d_min=0.05)
-    result = CFS(max_iterations=5).solve(problem)
+    result = CFS(max_iterations=5, qp_solver=qp_solver).solve(problem)
     assert not result.feasible and not result.converged
     assert result.status in ("infeasible",) or result.status.startswith("qp_")
     assert result.trajectory.shape == (4, 2) and np.all(np.isfinite(result.trajectory))
 
 
-def test_workspace_is_reused_for_problems_of_the_same_structure(planar):
+def test_workspace_is_reused_for_problems_of_the_same_structure(planar, qp_solver):
     problem = planar_crossing(planar)
-    cfs = CFS()
+    cfs = CFS(qp_solver=qp_solver)
     first = cfs.solve(problem)
     ws = cfs._workspace
     shifted = TrajectoryProblem(planar, problem.reference + 0.01, problem.ts, problem.prediction,
                                 d_min=problem.d_min, margin=problem.margin)
     again = cfs.solve(shifted)
     assert cfs._workspace is ws
-    fresh = CFS().solve(shifted)
+    fresh = CFS(qp_solver=qp_solver).solve(shifted)
     assert again.cost == pytest.approx(fresh.cost, rel=1e-6)
     assert first.converged and again.converged
 
 
-def test_reset_makes_a_solve_independent_of_the_solves_before(planar, arm):
+def test_reset_makes_a_solve_independent_of_the_solves_before(planar, arm, qp_solver):
     """After reset() a solve returns exactly what a new CFS returns (no warm-start state carried over)."""
-    cfs = CFS()
+    cfs = CFS(qp_solver=qp_solver)
     cfs.solve(arm_crossing(arm))
     problem = planar_crossing(planar)
     shifted = TrajectoryProblem(planar, problem.reference + 0.01, problem.ts, problem.prediction,
@@ -150,7 +160,7 @@ def test_reset_makes_a_solve_independent_of_the_solves_before(planar, arm):
     cfs.solve(problem)
     cfs.reset()
     assert cfs._workspace is None
-    np.testing.assert_array_equal(cfs.solve(shifted).trajectory, CFS().solve(shifted).trajectory)
+    np.testing.assert_array_equal(cfs.solve(shifted).trajectory, CFS(qp_solver=qp_solver).solve(shifted).trajectory)
 
 
 def test_bad_options_and_inputs(planar):
@@ -158,6 +168,8 @@ def test_bad_options_and_inputs(planar):
         CFS(max_iter=3)
     with pytest.raises(ProblemError, match="step_tolerance must be a positive"):
         CFS(step_tolerance=0.0)
+    with pytest.raises(ProblemError, match="qp_solver must be one of"):
+        CFS(qp_solver="quadprog")
     with pytest.raises(ProblemError, match="expects a TrajectoryProblem"):
         CFS().solve(np.zeros(3))
     problem, _ = fig7(planar)
