@@ -187,7 +187,9 @@ def _warm_up() -> None:
     linearized_rows(f((1, 1, 1)), f((1, 1)), f(2), np.array([-1, 0]), f(2), f((1, 1)), f(1))
     all_finite(f(1))
     all_finite(f((1, 1)))
-    quadratic_value(f(1), f((1, 1)), f(1), 0.0)
+    P = f((1, 1))
+    P.flags.writeable = False  # as TrajectoryProblem.quadratic_cost_dense
+    quadratic_value(f(1), P, f(1), 0.0)
 
 
 _warm_up()

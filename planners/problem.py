@@ -773,7 +773,7 @@ class TrajectoryProblem:
     @cached_property
     def quadratic_cost_dense(self) -> np.ndarray:
         """``P`` as a dense (read-only) array, for dense QP solvers and small products (cached)."""
-        P = self._cost.P.toarray()
+        P = np.ascontiguousarray(self._cost.P.toarray())  # C order, read-only: the kernels' warmed-up type
         P.flags.writeable = False
         return P
 
