@@ -84,7 +84,7 @@ class RSISOptions:
 
     Attributes:
         replan_period: long-term replanning period [s] (also on every phase change). The default
-            replans at every control step of ``rsis/PickPlace-v0`` (CFS takes ~6 ms there): the
+            replans at every control step of ``rsis/PickPlace-v0`` (CFS takes ~1 ms there): the
             moments when a hand leaves the goal are often only a few control steps long, and a
             plan made 0.1 s earlier against a hand predicted to stay misses them.
         replan_deviation: also replan when a human part is this far from where the current plan's

@@ -8,9 +8,10 @@ analytic gradients) and the same start (the colliding reference). For each horiz
 the paper used h ≤ 6 and reports CFS 0.341 s, SQP 3.726 s, ITP 2.384 s) it prints the median
 solve time, iterations, final cost (median over the scenarios that solver ran), the largest cost
 gap to CFS on the same scenario, max constraint violation, how many solves converged (``ok``), and
-CFS's split into convexification (constraint values + Jacobians + QP data), QP (OSQP) and the rest
-(workspace lookup, bookkeeping), with its time per iteration: at small h, CFS's time is iterations ×
-per-iteration cost, not a fixed overhead.
+CFS's split into convexification (constraint values + Jacobians + QP rows), QP (the QP solver CFS
+picked, named in the row: DAQP or OSQP, with its workspace lookup) and the rest (feasibility and
+cost of each iterate, bookkeeping), with its time per iteration: at small h, CFS's time is
+iterations × per-iteration cost, not a fixed overhead.
 The cost target (within 5 %) is checked where both CFS and the other solver converged; a solver
 stopped by its iteration limit counts as not ``ok`` and its time is a lower bound.
 
@@ -21,10 +22,11 @@ iterates is at most ``cost_tolerance`` (10⁻³) of J or the step is at most ``s
 also solved by a fully converged CFS (``cost_tolerance`` 10⁻¹², not timed in the table) and the
 CFS row reports its largest cost gap to that solution (``vs converged``).
 
-Solvers: ``cfs`` (OSQP, persistent workspace), ``slsqp`` (SciPy, BFGS), ``ipopt`` (CasADi,
-L-BFGS: the standard choice with first derivatives only) and ``ipopt-h`` (IPOPT with the exact
-cost Hessian and zero constraint curvature — the second-order information CFS uses). IPOPT's
-``nlpsol`` construction time is *not* counted in its solve time (reported separately).
+Solvers: ``cfs`` (QP by DAQP or OSQP, chosen by size: ``qp_solver="auto"``; persistent workspace),
+``slsqp`` (SciPy, BFGS), ``ipopt`` (CasADi, L-BFGS: the standard choice with first derivatives only)
+and ``ipopt-h`` (IPOPT with the exact cost Hessian and zero constraint curvature — the second-order
+information CFS uses). IPOPT's ``nlpsol`` construction time is *not* counted in its solve time
+(reported separately).
 
 For h > 20, SLSQP and IPOPT (L-BFGS) take 5–30 s per solve, so by default they run on only
 ``--slow-trials`` of the scenarios (CFS and ``ipopt-h`` run on all; ratios use the same scenarios).
@@ -129,9 +131,10 @@ def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
     if "convexify" in rows[0]:
         out["convexify_median_s"] = float(np.median([r["convexify"] for r in rows]))
         out["qp_median_s"] = float(np.median([r["qp"] for r in rows]))
-        # What is neither: workspace lookup, bookkeeping, Python around the two (fixed + per iteration).
+        # What is neither: each iterate's feasibility and cost, bookkeeping, Python around the two.
         out["other_median_s"] = float(np.median([r["time"] - r["convexify"] - r["qp"] for r in rows]))
         out["per_iteration_median_s"] = float(np.median([r["time"] / max(r["iterations"], 1) for r in rows]))
+        out["qp_solvers"] = sorted({r["qp_solver"] for r in rows})
     if "setup" in rows[0]:
         out["setup_median_s"] = float(np.median([r["setup"] for r in rows]))
     return out
@@ -171,7 +174,7 @@ def main(argv=None) -> int:
                     row = dict(scenario=i, time=res.solve_time, iterations=res.iterations, cost=res.cost,
                                violation=res.max_violation, converged=res.converged and res.feasible)
                     if name == "cfs":
-                        row.update(convexify=res.convexify_time, qp=res.qp_time)
+                        row.update(convexify=res.convexify_time, qp=res.qp_time, qp_solver=res.qp_solver)
                         full = reference.solve(problem)
                         row.update(converged_cost=full.cost, converged_iterations=full.iterations)
                     if name.startswith("ipopt"):
@@ -183,7 +186,7 @@ def main(argv=None) -> int:
     print(f"\nlrmate200id7l, sphere crossing the path, T = {DURATION} s, d_min = {D_MIN} m + margin {MARGIN} m, "
           f"{args.trials} scenarios per h (seed {args.seed})\n")
     head = f"{'h':>3} {'solver':>8} {'median ms':>10} {'iters':>6} {'cost':>9} {'Δcost':>8} {'max viol':>9} {'ok':>5}"
-    print(head + "   CFS split convexify / QP / other, per iteration; cost gap to a converged CFS")
+    print(head + "   CFS split convexify / QP (solver) / other, per iteration; cost gap to a converged CFS")
     print("-" * (len(head) + 88))
     for h in args.horizons:
         for s in args.solvers:
@@ -192,7 +195,8 @@ def main(argv=None) -> int:
                     f"{r['cost_median']:>9.4f} {100 * r['cost_gap_to_cfs_max']:>7.3f}% {r['max_violation']:>9.1e} "
                     f"{r['converged']:>2}/{r['trials']:<2}")
             if s == "cfs":
-                line += (f"   {1e3 * r['convexify_median_s']:.2f} / {1e3 * r['qp_median_s']:.2f} / "
+                line += (f"   {1e3 * r['convexify_median_s']:.2f} / {1e3 * r['qp_median_s']:.2f} "
+                         f"({','.join(r['qp_solvers'])}) / "
                          f"{1e3 * r['other_median_s']:.2f} ms, {1e3 * r['per_iteration_median_s']:.3f} ms; "
                          f"vs converged {100 * r['cost_gap_to_converged_max']:+.3f}% "
                          f"({r['converged_iterations_median']:.0f} it)")
