@@ -25,6 +25,10 @@ class ShieldParams:
             :func:`shields.safe_set.sampled_set_of_safe_control`, which keeps its promise on the
             sampled loop) or ``"paper"`` (eq. 12–13 evaluated at the samples with the φ ≥ 0 switch
             of eq. 13b, as the paper implements it; less conservative, no sampled guarantee).
+        lookahead: with ``"sampled"``, a second row per pair evaluated at the closest points of
+            the state the linearisation input reaches at the next sample (one more kinematics
+            pass per step): the current closest point's extrapolation misses a capsule end that
+            turns towards the hand within the period (``shields.core._lookahead_constraint``).
     """
 
     d_min: float = 0.1
@@ -35,6 +39,7 @@ class ShieldParams:
     Q: np.ndarray | None = None
     max_parts: int = 2
     discretization: str = "sampled"
+    lookahead: bool = False
 
     def resolved(self) -> ShieldParams:
         """These parameters with ``D`` filled in and validated."""
@@ -48,6 +53,8 @@ class ShieldParams:
             raise ShieldConfigError(f"D must exceed d_min² = {params.d_min**2:.4g} m², got D = {D!r}")
         if params.discretization not in ("sampled", "paper"):
             raise ShieldConfigError(f"discretization must be 'sampled' or 'paper', got {params.discretization!r}")
+        if not isinstance(params.lookahead, (bool, np.bool_)):
+            raise ShieldConfigError(f"lookahead must be True or False, got {params.lookahead!r}")
         if int(params.max_parts) < 1:
             raise ShieldConfigError(f"max_parts must be ≥ 1, got {params.max_parts!r}")
         return params
@@ -59,9 +66,12 @@ class ShieldParams:
 #: standoff from a resting hand, ``√(D + k_φ a_max t_s + η t_s) ≈ 0.34`` m, is well below the
 #: 0.49 m of the earlier ``(D_offset, k_φ) = (0.2, 0.7)``, under which a hand near the target
 #: blocked the reach more often (PlanarReach, seeds 1000–1049: a PPO policy trained under the old
-#: defaults succeeds in 0.80 under them, 0.82 under these; one trained under these, 0.84).
+#: defaults succeeds in 0.80 under them, 0.82 under these; one trained under these, 0.84; all with the
+#: paper's elbow range). ``lookahead``: the arm's links turn fast (both joints at 3 rad/s); PPO on
+#: PlanarReach touched the hand in 1 of 7981 training episodes without it (seed 2), 0 with it
+#: (seeds 0–2). The 6-DOF arm's rows keep ``lookahead=False`` (bench_shield's timings).
 DEFAULTS: dict[str, dict] = {
-    "planar2link": dict(D_offset=0.1, k_phi=0.35, eta=0.1),
+    "planar2link": dict(D_offset=0.1, k_phi=0.35, eta=0.1, lookahead=True),
     "lrmate200id7l": dict(D_offset=0.1, k_phi=0.8, eta=0.1),
 }
 

@@ -31,7 +31,7 @@ from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import _clip
 from shields.projection import SafeProjection
-from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
+from shields.safe_set import Constraint, _sampled_rows, human_worst_approach, set_of_safe_control
 from shields.safety_index import SafetyIndex, _pair_kernel, pairs
 
 
@@ -88,6 +88,8 @@ class SafeSetAlgorithm:
         self._capsules = np.array(moving, dtype=int)
         self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
         self._max_rows = (len(moving) + 1) * int(self.params.max_parts)
+        if self.params.lookahead:  # a second row per pair, at the predicted next state
+            self._max_rows *= 2
         self.reset()  # the OSQP workspaces
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
         parts = int(self.params.max_parts)
@@ -185,6 +187,12 @@ class SafeSetAlgorithm:
             centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
             args = self._guarded(view, q, dq) + (u_ref, lo, hi, centre, radius)
             G, h, phi_max, d_min_seen = _sampled_constraint(*args)
+            if p.lookahead:
+                u_lin = np.minimum(np.maximum(u_ref, lo), hi)
+                q1, dq1 = q + dt * dq + (0.5 * dt * dt) * u_lin, dq + dt * u_lin
+                G1, h1 = _lookahead_constraint(*(self._guarded(view, q1, dq1) + (u_lin, centre, radius)))
+                if len(h1):
+                    G, h = np.vstack((G, G1)), np.concatenate((h, h1))
             if len(h):  # else no capsule can be reached: Ω ∩ Γ only
                 constraint = Constraint(G, h)
         else:  # the paper's continuous-time U_S at the sample, switch (13b) included
@@ -275,6 +283,47 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     if len(d) == 0:
         return G, h, -np.inf, np.inf
     return G, h, phi.max(), d.min()
+
+
+@kernel
+def _lookahead_constraint(a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv, hr, scalars, u_lin, v_centre,
+                          v_radius):  # pragma: no cover - compiled
+    """Rows on the next-sample φ of every pair, evaluated at the closest points of the *next* state.
+
+    The rows of :func:`_sampled_constraint` extrapolate the current closest point, a material
+    point of its capsule; the capsule's distance can only be smaller, and where that point is a
+    capsule's end and the capsule turns towards the hand, smaller to first order (the closest
+    point moves into the capsule within the period). These rows take the capsules at the state
+    ``(θ₁, θ̇₁)`` the linearisation input ``u_lin`` reaches at the next sample (the arguments of
+    :func:`_guarded_pairs` are evaluated there; the hands where they are now, their worst-case
+    approach over the period added as in :func:`shields.safe_set.sampled_set_of_safe_control`).
+    For ``u`` near ``u_lin`` the next distance is ``d(θ₁) + nᵀJ (u − u_lin) t_s²/2`` and the
+    robot's rate ``ṙ(θ₁, θ̇₁) + nᵀJ (u − u_lin) t_s`` (envelope theorem: the closest point's motion
+    along the capsule does not change d to first order), which gives ``G u ≤ h`` with the slope
+    of the current rows, ``−(|d₁| t_s² + k_φ t_s) nᵀJ``. Returns ``(G, h)``.
+    """
+    guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
+        a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv, hr, scalars,
+    )
+    D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
+    n_parts = hp.shape[0]
+    P, nv = n_jac.shape
+    G = np.empty((P, nv))
+    h = np.empty(P)
+    for i in range(P):
+        part = i % n_parts
+        cap = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
+               + normal[i, 2] * v_centre[part, 2] + v_radius[part])
+        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt, cap)
+        d1 = d[i] - travel
+        phi1 = D - d1 * abs(d1) - k_phi * (d_dot[i] + approach[i] - w1)
+        slope = -(abs(d1) * dt * dt + k_phi * dt)
+        nJu = 0.0
+        for j in range(nv):
+            G[i, j] = slope * n_jac[i, j]
+            nJu += n_jac[i, j] * u_lin[j]
+        h[i] = -eta * dt - phi1 + slope * nJu
+    return G, h
 
 
 @kernel

@@ -41,7 +41,8 @@ def test_report_without_raising():
 
 @pytest.mark.parametrize(
     "kwargs,match",
-    [(dict(D=0.005), "D must exceed"), (dict(k_phi=0.0), "k_phi"), (dict(eta=-1.0), "eta"), (dict(foo=1), "unknown")],
+    [(dict(D=0.005), "D must exceed"), (dict(k_phi=0.0), "k_phi"), (dict(eta=-1.0), "eta"), (dict(foo=1), "unknown"),
+     (dict(lookahead="yes"), "lookahead")],
 )
 def test_bad_parameters_raise(kwargs, match):
     with pytest.raises(ShieldConfigError, match=match):

@@ -230,3 +230,32 @@ def test_filter_follows_a_change_of_bounds_and_period():
         np.testing.assert_array_equal(diag.constraint.h, fresh.constraint.h)
     hs = [shield.filter(v, np.zeros(2))[1].constraint.h for v in views[:3]]
     assert not np.allclose(hs[0], hs[1]) and not np.allclose(hs[1], hs[2])
+
+
+@pytest.mark.parametrize("lookahead", [False, True])
+def test_lookahead_rows_catch_a_link_end_turning_towards_the_hand(lookahead):
+    # Traced from a PPO training episode on PlanarReach (seed 2, 174k steps): both joints near
+    # their 3 rad/s limit, the hand at the outside of the elbow. Link 2's closest point is its
+    # elbow end, which moves away from the hand; within the period link 2 turns towards it and
+    # its closest point moves inside the link. The rows that extrapolate the current closest
+    # point accept an input after which the true φ of link 2 is positive; the look-ahead rows
+    # (evaluated at the closest points of the predicted next state) keep it below −η t_s.
+    from rsis_gym.tasks.planar_reach import PlanarReach
+
+    robot = RobotModel.load("planar2link")
+    shield = SafeSetAlgorithm(robot, d_min=0.1, lookahead=lookahead)
+    q, dq = np.array([0.00156, -1.86942]), np.array([2.67722, 1.88525])
+    hand = HumanEstimate(("h",), np.array([[1.51113, -0.13305, 0.0]]), np.array([[0.38026, 0.01923, 0.0]]),
+                         np.array([0.06]), np.zeros(1))
+    dt = 0.05
+    view = ControllerView(q, dq, hand, PlanarReach.config.bounds, dt)
+    u, diag = shield.filter(view, np.array([15.0, 15.0]))
+    assert diag.status == "solved"
+    q1, dq1 = q + dq * dt + 0.5 * u * dt**2, dq + u * dt  # the double integrator over the period
+    moved = HumanEstimate(("h",), hand.position + hand.velocity * dt, hand.velocity, hand.radius, hand.uncertainty)
+    index = shield._index(ControllerView(q1, dq1, moved, view.bounds, dt), q1, dq1)
+    link2 = index.phi[list(index.capsule).index(robot.capsule_names.index("robot/link2"))]
+    if lookahead:
+        assert link2 <= -shield.params.eta * dt
+    else:
+        assert link2 > 0.0  # the gap the look-ahead rows close
