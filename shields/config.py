@@ -69,7 +69,8 @@ class ShieldParams:
 #: defaults succeeds in 0.80 under them, 0.82 under these; one trained under these, 0.84; all with the
 #: paper's elbow range). ``lookahead``: the arm's links turn fast (both joints at 3 rad/s); PPO on
 #: PlanarReach touched the hand in 1 of 7981 training episodes without it (seed 2), 0 with it
-#: (seeds 0–2). The 6-DOF arm's rows keep ``lookahead=False`` (bench_shield's timings).
+#: (seeds 0–2). lrmate200id7l keeps ``lookahead=False``: with it, ``scripts/bench_shield.py`` measured
+#: build + solve 103 µs (59 without) and shielded/unshielded env steps 0.58 (0.70), over its targets.
 DEFAULTS: dict[str, dict] = {
     "planar2link": dict(D_offset=0.1, k_phi=0.35, eta=0.1, lookahead=True),
     "lrmate200id7l": dict(D_offset=0.1, k_phi=0.8, eta=0.1),
