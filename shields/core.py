@@ -31,7 +31,7 @@ from shields.exceptions import ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import _clip
 from shields.projection import SafeProjection
-from shields.safe_set import Constraint, _sampled_rows, human_worst_approach, set_of_safe_control
+from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
 from shields.safety_index import SafetyIndex, _pair_kernel, pairs
 
 
@@ -272,14 +272,9 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
         a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars,
     )
     D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
-    n_parts = hp.shape[0]
-    cap = np.empty(len(d))
-    for i in range(len(d)):
-        part = i % n_parts
-        cap[i] = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
-                  + normal[i, 2] * v_centre[part, 2] + v_radius[part])
+    cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap)
+    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap, True)
     if len(d) == 0:
         return G, h, -np.inf, np.inf
     return G, h, phi.max(), d.min()
@@ -306,24 +301,22 @@ def _lookahead_constraint(a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv,
         a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv, hr, scalars,
     )
     D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
-    n_parts = hp.shape[0]
-    P, nv = n_jac.shape
-    G = np.empty((P, nv))
-    h = np.empty(P)
-    for i in range(P):
+    cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
+    return _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap, False)
+
+
+@kernel
+def _approach_caps(normal, v_centre, v_radius, n_parts):  # pragma: no cover - compiled
+    """Each pair's largest approach speed ``nᵀv̂ + r`` from its part's velocity ball (``r = ∞``: no cap).
+
+    Pairs are capsule-major over ``n_parts`` perceived parts (``v_centre`` may have rows for more).
+    """
+    cap = np.empty(normal.shape[0])
+    for i in range(normal.shape[0]):
         part = i % n_parts
-        cap = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
-               + normal[i, 2] * v_centre[part, 2] + v_radius[part])
-        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt, cap)
-        d1 = d[i] - travel
-        phi1 = D - d1 * abs(d1) - k_phi * (d_dot[i] + approach[i] - w1)
-        slope = -(abs(d1) * dt * dt + k_phi * dt)
-        nJu = 0.0
-        for j in range(nv):
-            G[i, j] = slope * n_jac[i, j]
-            nJu += n_jac[i, j] * u_lin[j]
-        h[i] = -eta * dt - phi1 + slope * nJu
-    return G, h
+        cap[i] = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
+                  + normal[i, 2] * v_centre[part, 2] + v_radius[part])
+    return cap
 
 
 @kernel

@@ -169,14 +169,22 @@ def sampled_set_of_safe_control(
     cap = np.full(len(index.d), np.inf) if approach_cap is None else np.asarray(approach_cap, dtype=float)
     G, h = _sampled_rows(
         index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, np.asarray(u_lin, dtype=float),
-        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D), cap,
+        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D), cap, True,
     )
     return Constraint(G, h)
 
 
 @kernel
-def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap):  # pragma: no cover
-    """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc)."""
+def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
+                  extrapolate):  # pragma: no cover
+    """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc).
+
+    ``extrapolate``: the pairs are those of the current sample, and the robot's part of the
+    next-sample distance and rate is extrapolated over the period (``ṙ t_s + β₀ t_s²/2``,
+    ``β₀ t_s``). ``False``: the pairs already belong to the state ``u_lin`` reaches at the next
+    sample (:func:`shields.core._lookahead_constraint`); only the hands' worst-case approach is
+    added.
+    """
     P, nv = nJ.shape
     G = np.empty((P, nv))
     h = np.empty(P)
@@ -187,8 +195,12 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_m
         beta0 = nJu + n_drift[i]  # nᵀ(J_c u_lin + H_c)
         travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt, cap[i])
         r_dot = d_dot[i] + approach[i]
-        d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel
-        phi1 = D - d1 * abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
+        if extrapolate:
+            d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel
+            phi1 = D - d1 * abs(d1) - k_phi * (r_dot + beta0 * dt - w1)
+        else:
+            d1 = d[i] - travel
+            phi1 = D - d1 * abs(d1) - k_phi * (r_dot - w1)
         slope = -(abs(d1) * dt * dt + k_phi * dt)
         for j in range(nv):
             G[i, j] = slope * nJ[i, j]
