@@ -28,7 +28,7 @@ class ShieldParams:
         lookahead: with ``"sampled"``, a second row per pair evaluated at the closest points of
             the state the linearisation input reaches at the next sample (one more kinematics
             pass per step): the current closest point's extrapolation misses a capsule end that
-            turns towards the hand within the period (``shields.core._lookahead_constraint``).
+            turns towards the hand within the period (``shields.core._sampled_constraint``).
     """
 
     d_min: float = 0.1

@@ -117,11 +117,15 @@ class SafeSetAlgorithm:
         if not (_finite(position) and _finite(velocity)):
             raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
         radius = human.radius + human.uncertainty if len(human.uncertainty) == len(human.radius) else human.radius
+        return self._robot_args(view, q, dq) + (
+            self._capsules if view.payload is None else self._capsules_payload,
+            position, velocity, np.asarray(radius, dtype=float), self._scalars(view))
+
+    def _robot_args(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
+        """The robot's part of :meth:`_guarded` (capsules and Jacobians at ``(q, dq)``): its first 6 entries."""
         kin = self.robot.kinematics(q, dq, view.payload)
         caps = kin.capsules
-        return (caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq,
-                self._capsules if view.payload is None else self._capsules_payload,
-                position, velocity, np.asarray(radius, dtype=float), self._scalars(view))
+        return caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq
 
     def _scalars(self, view: ControllerView) -> np.ndarray:
         """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels (cached per bounds and period)."""
@@ -185,12 +189,13 @@ class SafeSetAlgorithm:
             pass
         elif p.discretization == "sampled":
             centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
-            args = self._guarded(view, q, dq) + (u_ref, lo, hi, centre, radius)
-            G, h, phi_max, d_min_seen = _sampled_constraint(*args)
-            if p.lookahead:
+            guarded = self._guarded(view, q, dq)
+            rest = (u_ref, lo, hi, centre, radius)
+            G, h, phi_max, d_min_seen = _sampled_constraint(*guarded, *rest, True)
+            if p.lookahead:  # the same rows at the closest points of the state u_lin reaches
                 u_lin = np.minimum(np.maximum(u_ref, lo), hi)
                 q1, dq1 = q + dt * dq + (0.5 * dt * dt) * u_lin, dq + dt * u_lin
-                G1, h1 = _lookahead_constraint(*(self._guarded(view, q1, dq1) + (u_lin, centre, radius)))
+                G1, h1, _, _ = _sampled_constraint(*self._robot_args(view, q1, dq1), *guarded[6:], *rest, False)
                 if len(h1):
                     G, h = np.vstack((G, G1)), np.concatenate((h, h1))
             if len(h):  # else no capsule can be reached: Ω ∩ Γ only
@@ -261,12 +266,23 @@ def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, sca
 
 @kernel
 def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars, u_ref, lo, hi, v_centre,
-                        v_radius):  # pragma: no cover - compiled
+                        v_radius, extrapolate):  # pragma: no cover - compiled
     """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
 
     Linearised at the clipped ``u_ref``; a predictor's velocity balls ``(v_centre, v_radius)``
     cap each pair's approach speed at ``nᵀv̂ + r`` (``r = ∞``: no cap). Returns ``(G, h, max φ,
     min d)``; no rows (and ``−∞, ∞``) when no capsule is reachable.
+
+    ``extrapolate=False`` gives the look-ahead rows (``ShieldParams.lookahead``): the robot
+    arguments are then those of the state ``(θ₁, θ̇₁)`` the clipped reference ``u_lin`` reaches at
+    the next sample, the hands' where they are now. The rows of the current state extrapolate
+    the current closest point, a material point of its capsule; the capsule's distance can only be
+    smaller, and where that point is a capsule's end and the capsule turns towards the hand,
+    smaller to first order (the closest point moves into the capsule within the period). At
+    ``θ₁`` the next distance is ``d(θ₁) + nᵀJ (u − u_lin) t_s²/2`` and the robot's rate
+    ``ṙ(θ₁, θ̇₁) + nᵀJ (u − u_lin) t_s`` (envelope theorem: the closest point's motion along the
+    capsule does not change d to first order), which gives rows with the same slope,
+    ``−(|d₁| t_s² + k_φ t_s) nᵀJ``, and only the hands' worst-case approach added.
     """
     guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
         a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars,
@@ -274,35 +290,11 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
     cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap, True)
+    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
+                         extrapolate)
     if len(d) == 0:
         return G, h, -np.inf, np.inf
     return G, h, phi.max(), d.min()
-
-
-@kernel
-def _lookahead_constraint(a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv, hr, scalars, u_lin, v_centre,
-                          v_radius):  # pragma: no cover - compiled
-    """Rows on the next-sample φ of every pair, evaluated at the closest points of the *next* state.
-
-    The rows of :func:`_sampled_constraint` extrapolate the current closest point, a material
-    point of its capsule; the capsule's distance can only be smaller, and where that point is a
-    capsule's end and the capsule turns towards the hand, smaller to first order (the closest
-    point moves into the capsule within the period). These rows take the capsules at the state
-    ``(θ₁, θ̇₁)`` the linearisation input ``u_lin`` reaches at the next sample (the arguments of
-    :func:`_guarded_pairs` are evaluated there; the hands where they are now, their worst-case
-    approach over the period added as in :func:`shields.safe_set.sampled_set_of_safe_control`).
-    For ``u`` near ``u_lin`` the next distance is ``d(θ₁) + nᵀJ (u − u_lin) t_s²/2`` and the
-    robot's rate ``ṙ(θ₁, θ̇₁) + nᵀJ (u − u_lin) t_s`` (envelope theorem: the closest point's motion
-    along the capsule does not change d to first order), which gives ``G u ≤ h`` with the slope
-    of the current rows, ``−(|d₁| t_s² + k_φ t_s) nᵀJ``. Returns ``(G, h)``.
-    """
-    guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
-        a, b, cap_radius, support, JdJ, dq1, capsules, hp, hv, hr, scalars,
-    )
-    D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
-    cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
-    return _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap, False)
 
 
 @kernel

@@ -182,7 +182,7 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_m
     ``extrapolate``: the pairs are those of the current sample, and the robot's part of the
     next-sample distance and rate is extrapolated over the period (``ṙ t_s + β₀ t_s²/2``,
     ``β₀ t_s``). ``False``: the pairs already belong to the state ``u_lin`` reaches at the next
-    sample (:func:`shields.core._lookahead_constraint`); only the hands' worst-case approach is
+    sample (:func:`shields.core._sampled_constraint`); only the hands' worst-case approach is
     added.
     """
     P, nv = nJ.shape
