@@ -1,4 +1,4 @@
-"""Compiled kernels of the planners' per-iteration work (Numba, one place for the options).
+"""Compiled kernels of the planners' per-iteration work (Numba, the shield's options: :mod:`shields._jit`).
 
 CFS linearises the collision constraints (eq. 22c) once per iteration on a few dozen numbers
 per time step, where each NumPy call costs about a microsecond of overhead however little it
@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-#: Decorator for the planners' compiled kernels.
-kernel = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+from shields._jit import kernel  # the compile options of every rsis kernel, in one place
 
 _EPS = 1e-12  # as rsis_gym.geometry: shortest segment length², smallest distance
 
