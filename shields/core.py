@@ -191,11 +191,11 @@ class SafeSetAlgorithm:
             centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
             guarded = self._guarded(view, q, dq)
             rest = (u_ref, lo, hi, centre, radius)
-            G, h, phi_max, d_min_seen = _sampled_constraint(*guarded, *rest, True)
+            G, h, phi_max, d_min_seen = _sampled_constraint(*(guarded + rest + (True,)))
             if p.lookahead:  # the same rows at the closest points of the state u_lin reaches
                 u_lin = np.minimum(np.maximum(u_ref, lo), hi)
                 q1, dq1 = q + dt * dq + (0.5 * dt * dt) * u_lin, dq + dt * u_lin
-                G1, h1, _, _ = _sampled_constraint(*self._robot_args(view, q1, dq1), *guarded[6:], *rest, False)
+                G1, h1, _, _ = _sampled_constraint(*(self._robot_args(view, q1, dq1) + guarded[6:] + rest + (False,)))
                 if len(h1):
                     G, h = np.vstack((G, G1)), np.concatenate((h, h1))
             if len(h):  # else no capsule can be reached: Ω ∩ Γ only
