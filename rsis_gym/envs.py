@@ -87,6 +87,9 @@ class RobotEnv(_CoreView, gym.Env):
         **options: options of :class:`~rsis_gym.core.RSISParallelEnv`.
     """
 
+    #: Whose actions this env takes (a robot-side wrapper such as ``SafeSetShield`` checks it).
+    controlled_agent = "robot"
+
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
     def __init__(self, task: str, human: Any = "waypoints", render_mode: str | None = None, **options: Any):
@@ -132,6 +135,9 @@ class HumanEnv(_CoreView, gym.Env):
         human_reward: default ``"adversarial"``.
         render_mode, **options: as for :class:`RobotEnv`.
     """
+
+    #: Whose actions this env takes: the hands' accelerations, not the robot's.
+    controlled_agent = "human"
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 

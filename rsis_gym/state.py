@@ -8,6 +8,7 @@ Nothing here refers to MuJoCo.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -101,3 +102,5 @@ class ControllerView:
     control_dt: float
     payload: Payload | None = None
     time: float = 0.0
+    workcell: Any = None
+    others: HumanEstimate | None = None

@@ -29,6 +29,10 @@ class ShieldParams:
             the state the linearisation input reaches at the next sample (one more kinematics
             pass per step): the current closest point's extrapolation misses a capsule end that
             turns towards the hand within the period (``shields.core._sampled_constraint``).
+        stop: the certified stop (:mod:`shields.stop`) vetoes every input whose braking
+            trajectory it cannot verify. ``False`` leaves SSA alone (no standstill guarantee).
+        stop_margin: clearance [m] the stop keeps between any capsule and any hand's reachable set.
+        stop_substeps: samples per control period along the verified trajectory (``≥ 1``).
     """
 
     d_min: float = 0.1
@@ -40,24 +44,39 @@ class ShieldParams:
     max_parts: int = 2
     discretization: str = "sampled"
     lookahead: bool = False
+    stop: bool = True
+    stop_margin: float = 0.005
+    stop_substeps: int = 2
 
     def resolved(self) -> ShieldParams:
         """These parameters with ``D`` filled in and validated."""
+        for name in ("d_min", "k_phi", "eta", "D_offset") + (() if self.D is None else ("D",)):
+            _positive(name, getattr(self, name))
         D = (self.d_min + self.D_offset) ** 2 if self.D is None else float(self.D)
         params = replace(self, D=D)
-        for name in ("d_min", "k_phi", "eta"):
-            value = getattr(params, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ShieldConfigError(f"{name} must be a positive finite number, got {value!r}")
         if not D > params.d_min**2:
             raise ShieldConfigError(f"D must exceed d_min² = {params.d_min**2:.4g} m², got D = {D!r}")
         if params.discretization not in ("sampled", "paper"):
             raise ShieldConfigError(f"discretization must be 'sampled' or 'paper', got {params.discretization!r}")
-        if not isinstance(params.lookahead, (bool, np.bool_)):
-            raise ShieldConfigError(f"lookahead must be True or False, got {params.lookahead!r}")
+        for name in ("lookahead", "stop"):
+            if not isinstance(getattr(params, name), (bool, np.bool_)):
+                raise ShieldConfigError(f"{name} must be True or False, got {getattr(params, name)!r}")
+        if not (isinstance(params.stop_margin, (int, float)) and np.isfinite(params.stop_margin)
+                and params.stop_margin >= 0) or isinstance(params.stop_margin, bool):
+            raise ShieldConfigError(f"stop_margin must be a finite distance ≥ 0 in metres, got {params.stop_margin!r}")
+        if isinstance(params.stop_substeps, bool) or not isinstance(params.stop_substeps, (int, np.integer)) or (
+                params.stop_substeps < 1):
+            raise ShieldConfigError(f"stop_substeps must be an integer ≥ 1, got {params.stop_substeps!r}")
         if int(params.max_parts) < 1:
             raise ShieldConfigError(f"max_parts must be ≥ 1, got {params.max_parts!r}")
         return params
+
+
+def _positive(name: str, value) -> None:
+    """A positive finite real number (not a bool or a string), else :class:`ShieldConfigError`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(value) and value > 0):
+        raise ShieldConfigError(f"{name} must be a positive finite number, got {value!r}")
 
 
 #: Per-robot defaults; ``d_min`` is normally taken from the env (``env.unwrapped.d_min``).

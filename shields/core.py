@@ -1,17 +1,17 @@
 """The Safe Set Algorithm as a pure function of the controller's view (no Gymnasium).
 
-``SafeSetAlgorithm.filter(view, u_ref)`` evaluates the safety index of every moving robot
-capsule part a hand can reach (:mod:`shields.keep_out`) against every perceived obstacle hand
-(:mod:`shields.safety_index`), builds the sampled set of safe control (:mod:`shields.safe_set`)
-and the joint-limit interval
-(:mod:`shields.joint_limits`), and projects ``u_ref`` onto ``Ω ∩ U_S`` (eq. 14,
-:mod:`shields.projection`) only if ``u_ref`` is not already safe.
+``SafeSetAlgorithm.filter(view, u_ref)`` builds the joint-limit interval
+(:mod:`shields.joint_limits`) and the rows of ``U_S`` of every constraint source
+(:mod:`shields.sources`: the hands through :mod:`shields.safety_index` and
+:mod:`shields.safe_set`, the static workcell), projects ``u_ref`` onto ``Ω ∩ U_S`` (eq. 14,
+:mod:`shields.projection`) only if ``u_ref`` is not already safe, and lets the certified stop
+(:mod:`shields.stop`) veto the result.
 
 The shield runs every control step, where each Python-level call costs about a microsecond: the
-build stage is therefore one compiled call (:func:`_sampled_constraint`) that chains the
-modules' own kernels — keep-out clipping, the pair kernel of the safety index, the sampled rows
-— without materialising the intermediate :class:`SafetyIndex` (``_index`` builds it for the
-paper's discretisation and for inspection).
+hands' rows are one compiled call (:func:`_sampled_constraint`) that chains the modules' own
+kernels — keep-out clipping, the pair kernel of the safety index, the sampled rows — without
+materialising the intermediate :class:`SafetyIndex` (``_index`` builds it for the paper's
+discretisation and for inspection).
 """
 
 from __future__ import annotations
@@ -25,14 +25,19 @@ import numpy as np
 
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import ControllerView
+from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
 from shields._jit import kernel
 from shields.config import ShieldParams, default_params
-from shields.exceptions import ShieldInputError
+from shields.exceptions import ShieldConfigError, ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import _clip
 from shields.projection import SafeProjection
 from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
 from shields.safety_index import SafetyIndex, _pair_kernel, pairs
+from shields.sources import default_sources
+from shields.sources.base import Step
+from shields.sources.workcell import CELL_CLEARANCE
+from shields.stop import braking_input, verify_trajectory
 
 
 @dataclass(frozen=True)
@@ -44,14 +49,18 @@ class ShieldDiagnostics:
         phi: maximum safety index over all pairs [m²] (``-inf`` without human parts).
         min_distance: minimum surface distance of the guarded pairs (uncertainty included) [m].
         correction: ``‖u − u_ref‖`` [rad/s²].
-        status: ``"inactive"``, ``"solved"`` or ``"fallback"``.
+        status: ``"inactive"``, ``"solved"``, ``"fallback"`` (no safe input: the slack QP's
+            minimiser, verified by the stop) or ``"stop"`` (the certified stop braked).
         time: wall time of ``filter`` [s].
         constraint: the ``Constraint(L, S)`` of the step (``None`` without human parts).
         build_time: part of ``time`` spent building ``Ω ∩ U_S`` (input checks, kinematics, safety
             indices, rows, joint-limit interval) [s].
         solve_time: part of ``time`` spent checking ``u_ref`` and projecting (eq. 14) [s].
         path: what produced ``u`` when active (:attr:`shields.projection.ProjectionResult.path`:
-            ``"box projection"``, ``"osqp"``, ``"slack certificate"``, …); ``""`` when inactive.
+            ``"box projection"``, ``"osqp"``, ``"slack certificate"``, …, ``"certified stop"``, or
+            why the shield braked); ``""`` when inactive.
+        stop_clearance: the certified stop's smallest clearance margin along the verified (or
+            refused) trajectory [m]; ``inf`` with ``stop=False``.
     """
 
     active: bool
@@ -64,32 +73,54 @@ class ShieldDiagnostics:
     build_time: float = 0.0
     solve_time: float = 0.0
     path: str = ""
+    stop_clearance: float = np.inf
 
 
 class SafeSetAlgorithm:
-    """SSA shield for one robot (paper Section IV).
+    """SSA shield for one robot (paper Section IV), with a certified stop as its last line.
+
+    Every step: the joint-limit interval Γ ∩ Ω (:mod:`shields.joint_limits`), the rows of every
+    constraint source (:mod:`shields.sources`: humans, static workcell, …), the projection of
+    ``u_ref`` onto them (eq. 14, :mod:`shields.projection`) when ``u_ref`` is not already safe,
+    and then the certified stop (:mod:`shields.stop`): the input is executed only if "it for one
+    period, then braking to standstill" is verified against every hand's reachable set and the
+    cell; otherwise the shield brakes (status ``"stop"``), along the trajectory the previous step
+    verified. A human estimate that is not finite or has negative radii also brakes.
 
     Args:
         robot: the controller-side robot model.
         d_min: required distance [m]. Other keyword arguments are :class:`ShieldParams`
-            fields (``D``, ``D_offset``, ``k_phi``, ``eta``, ``Q``, ``max_parts``); missing ones
-            take the robot's defaults.
+            fields (``D``, ``D_offset``, ``k_phi``, ``eta``, ``Q``, ``max_parts``, ``stop``, …);
+            missing ones take the robot's defaults.
+        sources: the constraint sources (default :func:`shields.sources.default_sources`).
 
     Example:
         >>> shield = SafeSetAlgorithm(RobotModel.load("planar2link"), d_min=0.1)
         >>> u, diag = shield.filter(view, u_ref)  # doctest: +SKIP
     """
 
-    def __init__(self, robot: RobotModel, d_min: float = 0.1, **params):
+    #: Least clearance [m] added when clipping capsules to the part hands can reach
+    #: (:mod:`shields.keep_out`); the step's own sweep (how far a capsule can move within the
+    #: period) is added to it.
+    keep_out_margin = 0.01
+    #: Most static workcell boxes the QP rows are allocated for.
+    max_cell_boxes = 4
+
+    def __init__(self, robot: RobotModel, d_min: float = 0.1, sources: list | None = None, **params):
         self.robot = robot
         self.params: ShieldParams = default_params(robot.name, d_min=d_min, **params)
         self._D = float(self.params.D)  # type: ignore[arg-type]  # resolved: never None
         moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
-        self._capsules = np.array(moving, dtype=int)
-        self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=int)
-        self._max_rows = (len(moving) + 1) * int(self.params.max_parts)
-        if self.params.lookahead:  # a second row per pair, at the predicted next state
-            self._max_rows *= 2
+        self._capsules = np.array(moving, dtype=np.int64)
+        self._capsules_payload = np.array(moving + [robot.n_capsules], dtype=np.int64)
+        self.sources = default_sources() if sources is None else list(sources)
+        for source in self.sources:
+            if not callable(getattr(source, "rows", None)) or not callable(getattr(source, "max_rows", None)):
+                raise ShieldConfigError(f"constraint source {source!r} lacks rows(step) and max_rows()")
+            source.bind(self)
+        self._max_rows = sum(int(s.max_rows()) for s in self.sources)
+        self._chain = chain_from_pinocchio(robot.pin_model)
+        self._stop_model = _StopModel(robot, self._chain)
         self.reset()  # the OSQP workspaces
         self._no_rows, self._no_bound = np.zeros((0, robot.nq)), np.zeros(0)
         parts = int(self.params.max_parts)
@@ -105,30 +136,55 @@ class SafeSetAlgorithm:
         """
         self._projection = SafeProjection(self.robot.nq, self._max_rows, self.params.Q)
 
-    #: Extra clearance [m] when clipping capsules to the part hands can reach
-    #: (:mod:`shields.keep_out`); covers the robot's motion within one control period.
-    keep_out_margin = 0.05
-
-    def _guarded(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
-        """Arguments of :func:`_guarded_pairs` for this view: kinematics, guarded capsules, human parts, scalars."""
-        human = view.human
-        position = np.asarray(human.position, dtype=float)
-        velocity = np.asarray(human.velocity, dtype=float)
-        if not (_finite(position) and _finite(velocity)):
-            raise ShieldInputError("the human estimate contains NaN or inf positions/velocities")
-        radius = human.radius + human.uncertainty if len(human.uncertainty) == len(human.radius) else human.radius
-        return self._robot_args(view, q, dq) + (
-            self._capsules if view.payload is None else self._capsules_payload,
-            position, velocity, np.asarray(radius, dtype=float), self._scalars(view))
-
+    # --- per-step arguments of the compiled kernels ---------------------------------------------
     def _robot_args(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
-        """The robot's part of :meth:`_guarded` (capsules and Jacobians at ``(q, dq)``): its first 6 entries."""
+        """Capsules, radii, support, Jacobians (with J̇) and ``θ̇`` at ``(q, dq)`` (Pinocchio)."""
         kin = self.robot.kinematics(q, dq, view.payload)
         caps = kin.capsules
         return caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq
 
-    def _scalars(self, view: ControllerView) -> np.ndarray:
-        """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels (cached per bounds and period)."""
+    def _robot_args_ahead(self, step: Step) -> tuple[Any, ...]:
+        """:meth:`_robot_args` at the state ``u_lin`` reaches at the next sample, by the compiled kinematics (J̇ = 0)."""
+        dt, u = step.dt, step.u_lin
+        q1 = step.q + dt * step.dq + (0.5 * dt * dt) * u
+        dq1 = step.dq + dt * u
+        a, b, radius, support, _, _ = step.robot_args
+        table = self._stop_model.table(step.view.payload)
+        c = self._chain
+        R, o, z = joint_frames(q1, c.parent, c.rot, c.trans, c.axis, c.dof)
+        a1, b1 = capsule_axes(R, o, table[0], table[1])
+        return a1, b1, radius, support, origin_jacobian(o, z, c.dof, self.robot.nq), dq1
+
+    def _hand_args(self, human) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Validated positions, velocities and radii (uncertainty added) of perceived hands.
+
+        Raises:
+            _BadEstimate: anything non-finite, a negative radius or uncertainty, or wrong shapes.
+        """
+        try:
+            position = np.asarray(human.position, dtype=float)
+            velocity = np.asarray(human.velocity, dtype=float)
+            radius = np.asarray(human.radius, dtype=float)
+            uncertainty = np.asarray(human.uncertainty, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise _BadEstimate(f"the human estimate is not numeric ({err})") from None
+        n = radius.shape[0] if radius.ndim == 1 else -1
+        if position.shape != (n, 3) or velocity.shape != (n, 3) or uncertainty.shape not in ((n,), (0,)):
+            raise _BadEstimate(f"human estimate shapes {position.shape}, {velocity.shape}, {radius.shape}, "
+                               f"{uncertainty.shape}; expected ({n}, 3), ({n}, 3), ({n},), ({n},)")
+        inflated = _inflated_radius(position, velocity, radius, uncertainty)
+        if inflated is None:
+            raise _BadEstimate("the human estimate has non-finite entries or negative radii/uncertainty")
+        return position, velocity, inflated
+
+    def _guarded(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
+        """Arguments of :func:`_guarded_pairs` for this view (obstacle hands)."""
+        return self._robot_args(view, q, dq) + (
+            self._capsules if view.payload is None else self._capsules_payload,
+            *self._hand_args(view.human), self._scalars(view, 0.0))
+
+    def _scalars(self, view: ControllerView, sweep: float) -> np.ndarray:
+        """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels; margin = least + sweep."""
         key = self._scalars_key
         if key is None or view.bounds is not key[0] or view.control_dt != key[1]:
             p, b = self.params, view.bounds
@@ -137,10 +193,14 @@ class SafeSetAlgorithm:
                 b.max_acceleration, b.max_speed, view.control_dt,
             ], dtype=float)
             self._scalars_key = (view.bounds, view.control_dt)
-        return self._scalars_value
+        if sweep == 0.0:
+            return self._scalars_value
+        scalars = self._scalars_value.copy()
+        scalars[2] += sweep
+        return scalars
 
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
-        """Safety indices of the pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
+        """Safety indices of the obstacle pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
         args = self._guarded(view, q, dq)
         guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(*args)
         if len(guarded) == 0:
@@ -148,59 +208,63 @@ class SafeSetAlgorithm:
         cap, part = pairs(guarded, len(view.human.radius))
         return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift, cap, part)
 
+    # --- the filter -----------------------------------------------------------------------------
     def filter(
         self, view: ControllerView, u_ref: np.ndarray, velocity_set: tuple[np.ndarray, np.ndarray] | None = None
     ) -> tuple[np.ndarray, ShieldDiagnostics]:
-        """Safe joint acceleration closest to ``u_ref`` (eq. 14) and diagnostics.
+        """Safe joint acceleration closest to ``u_ref`` (eq. 14), checked by the certified stop, and diagnostics.
 
         Args:
-            view: the controller's view (robot state, perceived humans, bounds, period).
+            view: the controller's view (robot state, perceived humans, bounds, period, cell).
             u_ref: reference joint acceleration [rad/s²], ``(nq,)``.
-            velocity_set: optional uncertainty set ``Γ̇_H`` of the parts' velocities at the next
-                sample from a predictor, as balls: centres ``(n_parts, 3)`` [m/s] and radii
-                ``(n_parts,)`` [m/s] (e.g. ``planners.prediction.HumanPredictor.velocity_set()``).
-                It caps the worst-case approach speed within the bounds
-                (:mod:`shields.safe_set`); sampled discretisation only.
+            velocity_set: optional uncertainty set ``Γ̇_H`` of the obstacle parts' velocities at
+                the next sample from a predictor, as balls: centres ``(n_parts, 3)`` [m/s] and
+                radii ``(n_parts,)`` [m/s] (e.g. ``planners.prediction.HumanPredictor.velocity_set()``).
+                It caps the worst-case approach speed within the bounds (:mod:`shields.safe_set`);
+                sampled discretisation only.
 
         Raises:
-            ShieldInputError: ``u_ref``, the state or ``velocity_set`` has the wrong shape or is
-                not finite, or ``velocity_set`` is given with ``discretization="paper"``.
+            ShieldInputError: ``u_ref``, the joint state, the period or ``velocity_set`` is
+                malformed (a caller's error); a malformed *human estimate* brakes instead.
         """
         t0 = time.perf_counter()
         nq = self.robot.nq
         u_ref = _check_vector("u_ref", u_ref, nq)
         q = _check_vector("view.q", view.q, nq)
         dq = _check_vector("view.dq", view.dq, nq)
-        dt = float(view.control_dt)
-        if not math.isfinite(dt) or dt <= 0:
+        dt = view.control_dt
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(dt) and dt > 0):
             raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
-        limits = self.robot.limits
-        lo, hi = joint_limit_interval(q, dq, limits, dt)
-        n_parts = len(view.human.radius)
-        if n_parts > self.params.max_parts:
-            raise ShieldInputError(
-                f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
-            )
-        constraint, phi_max, d_min_seen = None, -np.inf, np.inf
+        dt = float(dt)
         p = self.params
         if velocity_set is not None and p.discretization != "sampled":
             raise ShieldInputError("velocity_set needs discretization='sampled'")
-        if not n_parts:  # no human part: Ω ∩ Γ only
-            pass
-        elif p.discretization == "sampled":
+        lo, hi = joint_limit_interval(q, dq, self.robot.limits, dt)
+        try:
+            obstacles = self._hand_args(view.human)
+            others = None if view.others is None or not len(view.others.radius) else self._hand_args(view.others)
+        except _BadEstimate as err:
+            return self._braked(q, dq, u_ref, dt, t0, f"bad human estimate: {err}")
+        n_parts = len(view.human.radius)
+        if n_parts > p.max_parts:
+            raise ShieldInputError(
+                f"the shield was built for at most max_parts={p.max_parts} human parts, got {n_parts}"
+            )
+        constraint, phi_max, d_min_seen = None, -np.inf, np.inf
+        if p.discretization == "sampled":
+            u_lin = np.minimum(np.maximum(u_ref, lo), hi)
             centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
-            guarded = self._guarded(view, q, dq)
-            rest = (u_ref, lo, hi, centre, radius)
-            G, h, phi_max, d_min_seen = _sampled_constraint(*(guarded + rest + (True,)))
-            if p.lookahead:  # the same rows at the closest points of the state u_lin reaches
-                u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-                q1, dq1 = q + dt * dq + (0.5 * dt * dt) * u_lin, dq + dt * u_lin
-                G1, h1, _, _ = _sampled_constraint(*(self._robot_args(view, q1, dq1) + guarded[6:] + rest + (False,)))
-                if len(h1):
-                    G, h = np.vstack((G, G1)), np.concatenate((h, h1))
-            if len(h):  # else no capsule can be reached: Ω ∩ Γ only
+            step = Step(self, view, q, dq, dt, u_ref, lo, hi, u_lin, self._robot_args(view, q, dq),
+                        self._stop_model.sweep(dq, dt, view.payload), (centre, radius), obstacles, others)
+            blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
+            if blocks:
+                G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
+                h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
                 constraint = Constraint(G, h)
-        else:  # the paper's continuous-time U_S at the sample, switch (13b) included
+                phi_max = max(r.phi for r in blocks)
+                d_min_seen = min(r.distance for r in blocks)
+        elif n_parts:  # the paper's continuous-time U_S at the sample, switch (13b) included
             index = self._index(view, q, dq)
             if index is not None:
                 phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
@@ -212,6 +276,11 @@ class SafeSetAlgorithm:
         else:
             # Maximal braking −θ̇/t_s; the projection clips it into [lo, hi] ⊂ Ω.
             u, status, _, path = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
+        clearance = np.inf
+        if p.stop:
+            verified, clearance = self._stop_model.verify(q, dq, u, dt, view, _stop_hands(obstacles, others), p)
+            if not verified:
+                u, status, path = braking_input(dq, self.robot.limits.acceleration, dt), "stop", "certified stop"
         t2 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
@@ -225,7 +294,95 @@ class SafeSetAlgorithm:
             build_time=t1 - t0,
             solve_time=t2 - t1,
             path=path,
+            stop_clearance=float(clearance),
         )
+
+    def _braked(self, q, dq, u_ref, dt, t0, why: str) -> tuple[np.ndarray, ShieldDiagnostics]:
+        """Brake (fail closed) and say why."""
+        u = braking_input(dq, self.robot.limits.acceleration, dt)
+        change = u - u_ref
+        elapsed = time.perf_counter() - t0
+        return u, ShieldDiagnostics(active=True, phi=np.inf, min_distance=-np.inf, correction=math.sqrt(change @ change),
+                                    status="stop", time=elapsed, build_time=elapsed, path=why,
+                                    stop_clearance=-np.inf)
+
+
+def _stop_hands(obstacles, others) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every perceived hand for the certified stop: positions, velocities, radii, goal flags."""
+    pos, vel, rad = obstacles
+    if others is None:
+        return pos, vel, rad, np.zeros(len(rad), dtype=np.bool_)
+    p2, v2, r2 = others
+    goal = np.concatenate((np.zeros(len(rad), dtype=np.bool_), np.ones(len(r2), dtype=np.bool_)))
+    return np.vstack((pos, p2)), np.vstack((vel, v2)), np.concatenate((rad, r2)), goal
+
+
+class _BadEstimate(Exception):
+    """A human estimate the shield cannot trust (it brakes)."""
+
+
+class _StopModel:
+    """The robot's arrays for the certified stop (:func:`shields.stop.verify_trajectory`), per payload."""
+
+    def __init__(self, robot: RobotModel, chain):
+        self.robot = robot
+        self.chain = chain
+        self._key: tuple | None = None
+        self._with_payload: tuple | None = None
+        self._plain = self._build(None)
+
+    def _build(self, payload) -> tuple:
+        robot = self.robot
+        table = robot._capsule_table(payload)
+        moving = [i for i in range(len(table.joints)) if table.support[i].any()]
+        local = np.ascontiguousarray(np.transpose(table.local[:, :3, :], (0, 2, 1))[moving])  # (k, 2, 3)
+        joints = np.array([table.joints[i] for i in moving], dtype=np.int64)
+        support = table.support[moving]
+        last = robot.nq
+        tool = np.array([table.joints[i] == last or i >= robot.n_capsules for i in moving], dtype=np.bool_)
+        lever = lever_arms(self.chain, joints, local, support)
+        all_joints = np.array(table.joints, dtype=np.int64)
+        all_local = np.ascontiguousarray(np.transpose(table.local[:, :3, :], (0, 2, 1)))
+        return joints, local, np.ascontiguousarray(table.radius[moving]), lever, tool, all_joints, all_local
+
+    def arrays(self, payload) -> tuple:
+        """``(cap_joint, cap_local, radius, lever, tool, …)`` of the moving capsules (payload last)."""
+        if payload is None:
+            return self._plain
+        key = (payload.joint, float(payload.radius), np.asarray(payload.a).tobytes(), np.asarray(payload.b).tobytes())
+        if key != self._key:
+            self._key, self._with_payload = key, self._build(payload)
+        return self._with_payload  # type: ignore[return-value]
+
+    def table(self, payload) -> tuple[np.ndarray, np.ndarray]:
+        """Joint and local end points ``(k, 2, 3)`` of every capsule (as the kinematics lists them)."""
+        arrays = self.arrays(payload)
+        return arrays[5], arrays[6]
+
+    def sweep(self, dq: np.ndarray, dt: float, payload) -> float:
+        """How far any capsule point can move within one period [m] (lever arms, ``|θ̇| + ū t_s``)."""
+        return _sweep(self.arrays(payload)[3], dq, self.robot.limits.acceleration, dt)
+
+    def verify(self, q, dq, u, dt, view: ControllerView, hands, params: ShieldParams) -> tuple[bool, float]:
+        """:func:`shields.stop.verify_trajectory` for ``u`` from ``(q, dq)`` against ``hands`` and the cell."""
+        joints, local, radius, lever, tool, _, _ = self.arrays(view.payload)
+        c = self.chain
+        b = view.bounds
+        cell = view.workcell
+        if cell is None or len(cell) == 0:
+            centre, rot, half = _NO_BOX
+        else:
+            centre, rot, half = cell.centre, cell.rotation, cell.half_size
+        pos, vel, rad, goal = hands
+        ok, clearance, _ = verify_trajectory(
+            q, dq, u, dt, self.robot.limits.acceleration, int(params.stop_substeps), c.parent, c.rot, c.trans, c.axis,
+            c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, float(b.max_acceleration),
+            float(b.max_speed), float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
+            centre, rot, half, CELL_CLEARANCE)
+        return bool(ok), float(clearance)
+
+
+_NO_BOX = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)))
 
 
 def _velocity_balls(velocity_set, n_parts: int) -> tuple[np.ndarray, np.ndarray]:
@@ -309,6 +466,34 @@ def _approach_caps(normal, v_centre, v_radius, n_parts):  # pragma: no cover - c
         cap[i] = (normal[i, 0] * v_centre[part, 0] + normal[i, 1] * v_centre[part, 1]
                   + normal[i, 2] * v_centre[part, 2] + v_radius[part])
     return cap
+
+
+@kernel
+def _sweep(lever, dq, u_bar, dt):  # pragma: no cover - compiled
+    """``max_c Σ_i ℓ_{c,i} (|θ̇_i| + ū_i t_s) t_s``: the farthest any capsule point moves within a period."""
+    worst = 0.0
+    for c in range(lever.shape[0]):
+        s = 0.0
+        for i in range(dq.shape[0]):
+            s += lever[c, i] * (abs(dq[i]) + u_bar[i] * dt)
+        worst = max(worst, s)
+    return worst * dt
+
+
+@kernel
+def _inflated_radius(position, velocity, radius, uncertainty):  # pragma: no cover - compiled
+    """``radius + uncertainty`` if every entry is finite and the radii are ≥ 0, else ``None``."""
+    if not (_finite(position) and _finite(velocity) and _finite(radius) and _finite(uncertainty)):
+        return None
+    out = radius.copy()
+    for i in range(radius.shape[0]):
+        if radius[i] < 0.0:
+            return None
+        if uncertainty.shape[0]:
+            if uncertainty[i] < 0.0:
+                return None
+            out[i] += uncertainty[i]
+    return out
 
 
 @kernel

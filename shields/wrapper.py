@@ -13,7 +13,7 @@ alone: less conservative while the prediction is confident, and only as safe as 
 
 Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max φ [m²]),
 ``shield_correction`` (‖u − u_ref‖ [rad/s²]), ``shield_status`` (``"inactive"``, ``"solved"``,
-``"fallback"``), ``shield_time`` (s; wall time, so it differs between two runs of the same seed:
+``"fallback"``, ``"stop"``: the certified stop braked), ``shield_time`` (s; wall time, so it differs between two runs of the same seed:
 ``timing=False`` leaves it out, e.g. for Gymnasium's ``check_env``, which compares the infos of two
 such runs).
 """
@@ -72,6 +72,11 @@ class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"SafeSetShield expects an rsis env whose unwrapped env has controller_view(), robot and "
                 f"action_scale; {type(base).__name__} lacks {missing}"
             )
+        if getattr(base, "controlled_agent", "robot") != "robot":
+            raise TypeError(
+                f"SafeSetShield filters the robot's actions; {type(base).__name__} is the "
+                f"{base.controlled_agent!r}'s view (its actions are not joint accelerations)"
+            )
         if d_min is None:
             d_min = getattr(base, "d_min", None)
             if d_min is None:
@@ -81,6 +86,9 @@ class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
             params["max_parts"] = len(base.core.world.obstacles)
         self.algorithm = SafeSetAlgorithm(base.robot, d_min=float(d_min), **params)
         bounds = getattr(getattr(base, "core", None), "bounds", None)
+        if bounds is not None:
+            world = base.core.world
+            check_bounds(base.robot, bounds, np.asarray(world.hand_radius, dtype=float), self.algorithm.params.d_min)
         if check and bounds is not None:
             _checked(base.robot, bounds, float(base.control_dt), self.algorithm.params)
         if predictor is not None:
@@ -134,6 +142,36 @@ class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self.timing:
             info["shield_time"] = diag.time
         return obs, reward, terminated, truncated, info
+
+
+def check_bounds(robot, bounds, hand_radius: np.ndarray, d_min: float) -> None:
+    """Refuse human bounds under which no shield can keep its promise.
+
+    The static capsules (the base) cannot move away: the keep-out cylinder hand centres never
+    enter must keep every hand at least ``d_min`` from them, radially (``keep_out_radius``) and in
+    height (``keep_out_height``).
+
+    Raises:
+        ShieldConfigError: naming the bound and the least value it needs.
+    """
+    kin = robot.kinematics(robot.neutral, np.zeros(robot.nq))
+    caps = kin.capsules
+    reach = float(np.max(hand_radius)) + float(d_min)
+    for k, name in enumerate(robot.capsule_names):
+        if name not in robot.static_capsules:
+            continue
+        radial = max(float(np.hypot(*caps.a[k, :2])), float(np.hypot(*caps.b[k, :2]))) + caps.radius[k] + reach
+        top = max(caps.a[k, 2], caps.b[k, 2]) + caps.radius[k] + reach
+        if not bounds.keep_out_radius >= radial:
+            raise ShieldConfigError(
+                f"human_bounds keep_out_radius={bounds.keep_out_radius!r} m lets a hand within d_min of the static "
+                f"{name}; it must be at least {radial:.3f} m"
+            )
+        if not bounds.keep_out_height >= top:
+            raise ShieldConfigError(
+                f"human_bounds keep_out_height={bounds.keep_out_height!r} m lets a hand within d_min of the static "
+                f"{name}; it must be at least {top:.3f} m"
+            )
 
 
 _CHECKED: dict = {}

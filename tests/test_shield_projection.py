@@ -195,6 +195,10 @@ def _qp_reference(u_ref, G, h, lo, hi, Q):
     import osqp
     import scipy.sparse as sp
 
+    # Rows that no u in the box can reach are dropped (they cannot be active; their huge bounds
+    # only slow OSQP down at eps 1e-10).
+    reach = np.maximum(G, 0) @ hi + np.minimum(G, 0) @ lo
+    G, h = G[reach > h - 1e-9], h[reach > h - 1e-9]
     k, nv = G.shape
     norm = np.linalg.norm(G, axis=1)
     qp = osqp.OSQP()
@@ -410,8 +414,11 @@ def test_hopeless_state_reports_fallback(shield):
     # hand overlapping link 1 and closing fast: θ̈1 moves that point at most 0.7 m · 15 rad/s², too
     # little to turn the approach around within one period, so no u in Ω satisfies U_S
     u, diag = shield.filter(_view(shield.robot, [0.7, 0.05, 0.0], [0.0, -1.0, 0.0]), np.zeros(2))
-    assert diag.status == "fallback"
+    assert diag.status in ("fallback", "stop")  # the certified stop refuses the fallback here: it brakes
     assert np.all(np.isfinite(u))
+    free = SafeSetAlgorithm(shield.robot, d_min=shield.params.d_min, stop=False)
+    u, diag = free.filter(_view(shield.robot, [0.7, 0.05, 0.0], [0.0, -1.0, 0.0]), np.zeros(2))
+    assert diag.status == "fallback"
 
 
 @pytest.mark.parametrize(
@@ -422,9 +429,11 @@ def test_bad_u_ref_raises(shield, u_ref):
         shield.filter(_view(shield.robot, [5.0, 5.0, 0.0]), u_ref)
 
 
-def test_bad_human_raises(shield):
-    with pytest.raises(ShieldInputError, match="NaN or inf"):
-        shield.filter(_view(shield.robot, [np.nan, 5.0, 0.0]), np.zeros(2))
+def test_bad_human_estimate_brakes(shield):
+    """Fail closed: a NaN in the human estimate makes the shield brake, never pass u_ref through."""
+    u, diag = shield.filter(_view(shield.robot, [np.nan, 5.0, 0.0]), np.ones(2))
+    assert diag.status == "stop" and "bad human estimate" in diag.path
+    assert np.all(u == 0.0)  # the arm of _view is at rest: braking holds it
 
 
 def test_bad_Q_raises():

@@ -129,7 +129,7 @@ def test_sampled_promise_holds_between_samples(name, dt):
     robot = RobotModel.load(name)
     bounds = HumanBounds(max_speed=1.6, max_acceleration=6.0, workspace_low=(-5, -5, -5), workspace_high=(5, 5, 5))
     d_min = 0.1
-    shield = SafeSetAlgorithm(robot, d_min=d_min)
+    shield = SafeSetAlgorithm(robot, d_min=d_min, stop=False)  # SSA's own promise, without the stop's veto
     D_ = shield.params.D
     moving = np.array([i for i, c in enumerate(robot.capsule_names) if c not in robot.static_capsules])
     rng = np.random.default_rng(2)
@@ -196,7 +196,8 @@ def test_filter_builds_the_public_functions_constraint(env_id):
         radius = view.human.radius + view.human.uncertainty
         a, b, reach = clip_to_reachable(kin.capsules.a[caps], kin.capsules.b[caps], kin.capsules.radius[caps],
                                         view.bounds.keep_out_radius, view.bounds.keep_out_height,
-                                        p.d_min + radius.max() + shield.keep_out_margin)
+                                        p.d_min + radius.max() + shield.keep_out_margin
+                                        + shield._stop_model.sweep(view.dq, view.control_dt, view.payload))
         if not reach.any():
             assert diag.constraint is None and diag.phi == -np.inf
         else:
@@ -204,10 +205,11 @@ def test_filter_builds_the_public_functions_constraint(env_id):
             cap = None if balls is None else (index.normal * balls[0][index.part]).sum(axis=1) + balls[1][index.part]
             G, h = sampled_set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration, view.control_dt,
                                                p.D, np.clip(u_ref, lo, hi), view.bounds.max_speed, cap)
-            np.testing.assert_allclose(diag.constraint.G, G, rtol=1e-12, atol=1e-12)
-            np.testing.assert_allclose(diag.constraint.h, h, rtol=1e-12, atol=1e-12)
-            assert diag.phi == pytest.approx(index.phi.max(), abs=1e-12)
-            assert diag.min_distance == pytest.approx(index.d.min(), abs=1e-12)
+            # The humans' rows come first; the workcell's follow (tests/test_shield_sources.py).
+            np.testing.assert_allclose(diag.constraint.G[: len(h)], G, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(diag.constraint.h[: len(h)], h, rtol=1e-12, atol=1e-12)
+            assert diag.phi >= index.phi.max() - 1e-12
+            assert diag.min_distance <= index.d.min() + 1e-12
             compared += 1
         *_, term, trunc, _ = env.step(env.action_space.sample())
         if term or trunc:

@@ -1,0 +1,127 @@
+"""Rows of ``U_S`` for the static workcell: the scene's ``cell/`` boxes (table, fixtures), read from the MJCF.
+
+Each moving capsule × box pair gets the sampled row of :mod:`shields.safe_set` with a static
+obstacle (``a_max = v_max = 0``): the closest points come from the exact segment–box distance
+(:mod:`shields._box`), the normal ``n`` points from the box to the capsule, and the index
+``φ = D_cell − d|d| − k_cell ḋ`` uses its own constants, since the arm works close to the table
+(``D_cell = (d_cell + 0.03)²``, ``k_cell = 0.15`` s·m with ``d_cell`` = :data:`CELL_CLEARANCE`):
+the arm may come down to the table slowly, not fast. A carried payload is guarded only once it
+is clear of the cell (it is picked up from the table it rests on).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shields._box import segments_boxes
+from shields._jit import kernel
+from shields.safe_set import _sampled_rows
+from shields.sources.base import SourceRows, Step
+
+#: Clearance [m] the shield keeps between the robot's capsules and the static cell.
+CELL_CLEARANCE = 0.02
+#: Index constants for the cell (module doc).
+CELL_D = (CELL_CLEARANCE + 0.03) ** 2
+CELL_K_PHI = 0.15
+
+
+class WorkcellSource:
+    """The static workcell as a constraint source (module doc)."""
+
+    name = "workcell"
+
+    def bind(self, shield) -> None:
+        """Guarded capsules: the moving ones (the payload's are added when it is carried)."""
+        self.shield = shield
+        robot = shield.robot
+        self._moving = np.array(
+            [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules], dtype=np.int64)
+        self._payload = robot.n_capsules
+        self._boxes = int(getattr(shield, "max_cell_boxes", 4))
+        self._no_cap = np.full(0, np.inf)
+
+    def max_rows(self) -> int:
+        """One row per capsule × box (payload included)."""
+        return (len(self._moving) + 1) * self._boxes
+
+    def rows(self, step: Step) -> SourceRows | None:
+        """The cell rows of this step (``None`` without a workcell)."""
+        cell = step.view.workcell
+        if cell is None or len(cell) == 0:
+            return None
+        if len(cell) > self._boxes:
+            from shields.exceptions import ShieldInputError
+
+            raise ShieldInputError(f"the shield was built for at most {self._boxes} workcell boxes, got {len(cell)}")
+        a, b, radius, support, JdJ, dq = step.robot_args
+        capsules = self._moving if step.view.payload is None else np.append(self._moving, self._payload)
+        dist, t, normal = segments_boxes(a[capsules], b[capsules], cell.centre, cell.rotation, cell.half_size)
+        n_jac, n_drift, d, d_dot, keep = _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal,
+                                                        self._payload, CELL_CLEARANCE)
+        if not len(d):
+            return None
+        p = self.shield.params
+        cap = np.full(len(d), np.inf)
+        G, h = _sampled_rows(n_jac, n_drift, d, d_dot, np.zeros(len(d)), step.u_lin, CELL_K_PHI, p.eta, 0.0, 0.0,
+                             step.dt, CELL_D, cap, True)
+        phi = CELL_D - d * np.abs(d) - CELL_K_PHI * d_dot
+        return SourceRows(G, h, float(phi.max()), float(d.min()))
+
+
+@kernel
+def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, payload,
+                  clearance):  # pragma: no cover - compiled
+    """``nᵀJ``, ``nᵀH``, surface distance and ``ḋ`` of the closest capsule point of every capsule × box pair.
+
+    The payload's pairs are left out while the payload is within ``clearance`` of a box, and so
+    are pairs no joint can move along their normal (their row would be ``0 ≤ h``).
+    """
+    C, B = dist.shape
+    nv = dq.shape[0]
+    P = C * B
+    n_jac = np.empty((P, nv))
+    n_drift = np.empty(P)
+    d = np.empty(P)
+    d_dot = np.empty(P)
+    keep = np.zeros(P, dtype=np.bool_)
+    tw = np.empty(12)
+    x = np.empty(3)
+    n = np.empty(3)
+    m = 0
+    for ci in range(C):
+        c = capsules[ci]
+        for r in range(12):
+            acc = 0.0
+            for j in range(nv):
+                acc += JdJ[r, j] * support[c, j] * dq[j]
+            tw[r] = acc
+        for bx in range(B):
+            gap = dist[ci, bx] - radius[c]
+            if c == payload and gap < clearance:
+                continue
+            for k in range(3):
+                x[k] = a[c, k] + t[ci, bx] * (b[c, k] - a[c, k])
+                n[k] = normal[ci, bx, k]
+            pxn0 = x[1] * n[2] - x[2] * n[1]
+            pxn1 = x[2] * n[0] - x[0] * n[2]
+            pxn2 = x[0] * n[1] - x[1] * n[0]
+            norm = 0.0
+            for j in range(nv):
+                acc = n[0] * JdJ[0, j] + n[1] * JdJ[1, j] + n[2] * JdJ[2, j] \
+                    + pxn0 * JdJ[3, j] + pxn1 * JdJ[4, j] + pxn2 * JdJ[5, j]
+                n_jac[m, j] = acc * support[c, j]
+                norm += n_jac[m, j] * n_jac[m, j]
+            if norm < 1e-16:  # no joint moves this point towards or away from the box (link 1 over the table)
+                continue
+            v0 = tw[0] + tw[4] * x[2] - tw[5] * x[1]
+            v1 = tw[1] + tw[5] * x[0] - tw[3] * x[2]
+            v2 = tw[2] + tw[3] * x[1] - tw[4] * x[0]
+            w_vn = (tw[3] * (v1 * n[2] - v2 * n[1]) + tw[4] * (v2 * n[0] - v0 * n[2])
+                    + tw[5] * (v0 * n[1] - v1 * n[0]))
+            n_drift[m] = n[0] * tw[6] + n[1] * tw[7] + n[2] * tw[8] + pxn0 * tw[9] + pxn1 * tw[10] \
+                + pxn2 * tw[11] + w_vn
+            d[m] = gap
+            d_dot[m] = n[0] * v0 + n[1] * v1 + n[2] * v2
+            keep[m] = True
+            m += 1
+    return n_jac[:m], n_drift[:m], d[:m], d_dot[:m], keep[:m]

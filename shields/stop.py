@@ -1,0 +1,184 @@
+"""The certified stop: a braking manoeuvre verified against the hands' reachable sets (the shield's last line).
+
+Industrial speed and separation monitoring (ISO/TS 15066) and reachability shields (SaRA) keep,
+at every instant, a braking manoeuvre to standstill that provably touches nobody. This module
+does the same for the sampled loop of the SSA shield:
+
+* **Braking law.** Every joint brakes at its limit ``ū_i`` until it stops, with the input held
+  over each period: ``u_i = −sign(θ̇_i) min(ū_i, |θ̇_i|/t_s)`` (:func:`braking_input`). Applied
+  from a state on its own braking trajectory it continues that trajectory (time consistency).
+* **Candidate.** The trajectory "``u`` for one period, then the braking law to standstill" from
+  the current state ``(θ, θ̇)``: piecewise constant accelerations, so ``θ(t)`` is exact.
+* **Hands' reachable sets.** A hand perceived at ``p`` with velocity ``v`` and radius ``r``
+  (uncertainty included) whose speed and acceleration obey ``‖ṗ‖ ≤ v_max``, ``‖p̈‖ ≤ a_max``
+  is at time ``t`` inside both balls ``B(p, R(t))`` with ``R(t) = ∫₀ᵗ min(‖v‖ + a_max τ,
+  v_max) dτ`` and ``B(p + v t, a_max t²/2)``. Each family is nested along the true motion (the
+  sets predicted from the hand's later state lie inside the earlier ones), so a trajectory
+  verified against them stays verified when the hand is observed again within its bounds.
+  The keep-out cylinder hand centres never enter (:mod:`shields.keep_out`) removes the capsule
+  parts no hand can reach.
+* **Verification.** The trajectory is sampled every ``Δ = t_s / substeps`` until standstill. A
+  capsule point moves at most ``Σ_i |θ̇_i| ℓ_{c,i}`` (lever arms, :func:`shields._fk.lever_arms`),
+  so the capsule within ``Δ/2`` of a sample lies within ``δ_c`` of its sampled axis; the pair is
+  clear when the sampled axis is farther than ``r_c + r + δ_c + margin`` from one of the two
+  balls (at the window's end time). Static workcell boxes are checked the same way, without
+  growth, and may never be entered deeper than they are now.
+
+The shield (:class:`shields.core.SafeSetAlgorithm`) executes SSA's input only when its
+candidate trajectory is verified, else the braking law, which the previous step verified (its
+candidate *was* this braking from the current state). By induction, within the human bounds and
+with the commanded accelerations realised: **the robot is at standstill whenever a hand touches
+it** (for the hands the tool must reach, every part but the tool). The derivation and its
+assumptions are in ``docs/safety.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shields._box import segment_box
+from shields._fk import capsule_axes, joint_frames
+from shields._jit import kernel
+from shields.keep_out import _clip
+
+#: Longest braking the verifier follows [s]; a trajectory not at rest by then is not verified.
+MAX_BRAKING_TIME = 5.0
+
+
+@kernel
+def braking_input(dq, u_bar, dt):  # pragma: no cover - compiled
+    """The braking law ``u_i = −sign(θ̇_i) min(ū_i, |θ̇_i|/t_s)`` (module doc)."""
+    u = np.empty(dq.shape[0])
+    for i in range(dq.shape[0]):
+        s = min(u_bar[i], abs(dq[i]) / dt)
+        u[i] = -s if dq[i] > 0.0 else s if dq[i] < 0.0 else 0.0
+    return u
+
+
+@kernel
+def _reach(speed, a_max, v_max, t):  # pragma: no cover - compiled
+    """``∫₀ᵗ min(speed + a_max τ, v_max) dτ``: the farthest a hand moving at ``speed`` gets in ``t``."""
+    speed = min(speed, v_max)
+    t_top = (v_max - speed) / a_max
+    if t <= t_top:
+        return speed * t + 0.5 * a_max * t * t
+    return speed * t_top + 0.5 * a_max * t_top * t_top + v_max * (t - t_top)
+
+
+@kernel
+def _segment_point(a, b, p):  # pragma: no cover - compiled
+    """Distance from point ``p`` to segment ``[a, b]``."""
+    ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    den = max(ab0 * ab0 + ab1 * ab1 + ab2 * ab2, 1e-12)
+    t = ((p[0] - a[0]) * ab0 + (p[1] - a[1]) * ab1 + (p[2] - a[2]) * ab2) / den
+    t = min(max(t, 0.0), 1.0)
+    e0, e1, e2 = a[0] + t * ab0 - p[0], a[1] + t * ab1 - p[1], a[2] + t * ab2 - p[2]
+    return np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@kernel
+def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
+                      cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
+                      margin, box_centre, box_rot, box_half, cell_margin):  # pragma: no cover - compiled
+    """Verify "``u`` for one period, then brake to standstill" (module doc).
+
+    The trajectory is cut into windows ``[s, s + Δ]``; a window in which no joint moves is at
+    standstill and needs no check (a hand may touch a robot at rest). In a moving window every
+    capsule point stays within ``δ_c = Δ Σ_i max|θ̇_i| ℓ_{c,i}`` of its axis at ``s``
+    (``max|θ̇_i|`` over the window: the larger end, the velocity being linear in it).
+
+    Args (arrays as in :class:`shields._fk.Chain`; capsules ``(k, …)``): ``lever`` ``(k, nv)``;
+    ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands; hands ``hp, hv`` ``(H, 3)``,
+    ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
+    clearance ``cell_margin`` [m]: no capsule may come closer to a box than that, or deeper than
+    it starts.
+
+    Returns:
+        ``(verified, clearance, time)``: the smallest clearance margin found [m] (``≥ 0`` where
+        verified; ``inf`` when nothing moves) and the trajectory time it occurred at [s].
+    """
+    nv = q.shape[0]
+    k = cap_joint.shape[0]
+    H = hp.shape[0]
+    B = box_centre.shape[0]
+    step = dt / substeps
+    theta = q.copy()
+    vel = dq.copy()
+    acc = u.copy()
+    speed_h = np.empty(H)
+    hr_max = 0.0
+    for h in range(H):
+        speed_h[h] = np.sqrt(hv[h, 0] ** 2 + hv[h, 1] ** 2 + hv[h, 2] ** 2)
+        hr_max = max(hr_max, hr[h])
+    cell_floor = np.empty((k, B))
+    worst, worst_t = np.inf, 0.0
+    x = np.empty(nv)
+    w = np.empty(nv)
+    centre = np.empty(3)
+    delta = np.empty(k)
+    first = True
+    period = 0
+    while True:
+        if period > 0:
+            acc = braking_input(vel, u_bar, dt)
+        moving_period = False
+        for i in range(nv):
+            if vel[i] != 0.0 or acc[i] != 0.0:
+                moving_period = True
+        if not moving_period:
+            break  # at rest from here on
+        for m in range(substeps):
+            tau = m * step
+            t = period * dt + tau
+            if t > MAX_BRAKING_TIME:
+                return False, -np.inf, t
+            moving = False
+            for i in range(nv):
+                x[i] = theta[i] + vel[i] * tau + 0.5 * acc[i] * tau * tau
+                w[i] = max(abs(vel[i] + acc[i] * tau), abs(vel[i] + acc[i] * (tau + step)))
+                if w[i] != 0.0:
+                    moving = True
+            R, o, _ = joint_frames(x, parent, rot, trans, axis, dof)
+            a, b = capsule_axes(R, o, cap_joint, cap_local)
+            d_max = 0.0
+            for c in range(k):
+                s = 0.0
+                for i in range(nv):
+                    s += w[i] * lever[c, i]
+                delta[c] = step * s
+                d_max = max(d_max, delta[c])
+            for bx in range(B):  # the cell, from the first sample on
+                for c in range(k):
+                    dist, _, _, _ = segment_box(a[c], b[c], box_centre[bx], box_rot[bx], box_half[bx])
+                    gap = dist - cap_radius[c]
+                    if first:
+                        cell_floor[c, bx] = min(cell_margin, gap) - cell_margin
+                    clear = gap - delta[c] - cell_floor[c, bx]
+                    if moving and clear < worst:
+                        worst, worst_t = clear, t
+            first = False
+            if H == 0 or not moving:
+                continue
+            ac, bc, reachable = _clip(a, b, cap_radius, keep_out_radius, keep_out_height, hr_max + d_max + margin)
+            t_hi = t + step
+            for h in range(H):
+                r1 = _reach(speed_h[h], a_max, v_max, t_hi)
+                r2 = 0.5 * a_max * t_hi * t_hi + speed_h[h] * step
+                for j in range(3):
+                    centre[j] = hp[h, j] + hv[h, j] * t
+                for c in range(k):
+                    if not reachable[c] or (goal[h] and tool[c]):
+                        continue
+                    base = cap_radius[c] + hr[h] + delta[c] + margin
+                    clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1
+                    clear2 = _segment_point(ac[c], bc[c], centre) - base - r2
+                    clear = max(clear1, clear2)
+                    if clear < worst:
+                        worst, worst_t = clear, t
+        for i in range(nv):
+            theta[i] += vel[i] * dt + 0.5 * acc[i] * dt * dt
+            v_new = vel[i] + acc[i] * dt
+            # The braking law ends exactly at rest (−θ̇/t_s over the last period).
+            vel[i] = 0.0 if period > 0 and abs(v_new) <= 1e-9 * (1.0 + abs(vel[i])) else v_new
+        period += 1
+    return worst >= 0.0, worst, worst_t

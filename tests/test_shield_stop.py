@@ -1,0 +1,185 @@
+"""The certified stop (shields.stop) and the compiled kinematics it runs on (shields._fk)."""
+
+import numpy as np
+import pytest
+
+from rsis_gym.geometry import segment_point
+from rsis_gym.robot import RobotModel
+from rsis_gym.state import HumanBounds, HumanEstimate
+from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
+from shields.core import SafeSetAlgorithm
+from shields.stop import braking_input, verify_trajectory
+
+ROBOTS = ["planar2link", "lrmate200id7l"]
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request):
+    return RobotModel.load(request.param)
+
+
+def _table(robot):
+    table = robot._capsule_table(None)
+    local = np.ascontiguousarray(np.transpose(table.local[:, :3, :], (0, 2, 1)))
+    return np.array(table.joints, dtype=np.int64), local, table.support
+
+
+def test_compiled_kinematics_equal_pinocchio(robot):
+    chain = chain_from_pinocchio(robot.pin_model)
+    joints, local, _ = _table(robot)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(robot.limits.lower, robot.limits.upper)
+        dq = rng.uniform(-robot.limits.velocity, robot.limits.velocity)
+        kin = robot.kinematics(q, dq)
+        R, o, z = joint_frames(q, *chain)
+        a, b = capsule_axes(R, o, joints, local)
+        np.testing.assert_allclose(a, kin.capsules.a, atol=1e-12)
+        np.testing.assert_allclose(b, kin.capsules.b, atol=1e-12)
+        J = origin_jacobian(o, z, chain.dof, robot.nq)
+        np.testing.assert_allclose(J[:6], kin.jacobians[:6], atol=1e-12)
+        assert not J[6:].any()
+
+
+def test_lever_arms_bound_every_point_speed(robot):
+    chain = chain_from_pinocchio(robot.pin_model)
+    joints, local, support = _table(robot)
+    lever = lever_arms(chain, joints, local, support)
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(200):
+        q = rng.uniform(robot.limits.lower, robot.limits.upper)
+        dq = rng.uniform(-robot.limits.velocity, robot.limits.velocity)
+        kin = robot.kinematics(q, dq)
+        cap = rng.integers(0, robot.n_capsules)
+        s = rng.uniform()
+        x = kin.capsules.a[cap] + s * (kin.capsules.b[cap] - kin.capsules.a[cap])
+        speed = np.linalg.norm(kin.point_velocity(np.array(cap), x))
+        bound = np.abs(dq) @ lever[cap]
+        assert speed <= bound + 1e-12
+        worst = max(worst, speed / max(bound, 1e-12))
+    assert worst > 0.3  # the bound is not vacuous
+
+
+def test_braking_law_stops_and_is_time_consistent():
+    u_bar, dt = np.array([25.0, 21.0, 28.0]), 0.05
+    dq = np.array([6.0, -3.0, 0.2])
+    trace = [dq]
+    for _ in range(20):
+        dq = dq + dt * braking_input(dq, u_bar, dt)
+        dq[np.abs(dq) < 1e-12] = 0.0
+        trace.append(dq)
+    assert not trace[-1].any()
+    assert all(np.all(np.abs(b) <= np.abs(a) + 1e-12) for a, b in zip(trace, trace[1:]))  # monotone
+    assert np.all(np.abs(braking_input(np.array([6.0, -3.0, 0.2]), u_bar, dt)) <= u_bar)
+
+
+def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=None):
+    bounds = bounds or HumanBounds(keep_out_radius=0.3)
+    model = shield._stop_model
+    joints, local, radius, lever, tool, _, _ = model.arrays(None)
+    c = shield._chain
+    hands = np.atleast_2d(np.asarray(hands, dtype=float))
+    vel = np.zeros_like(hands) if velocity is None else np.atleast_2d(np.asarray(velocity, dtype=float))
+    goal = np.zeros(len(hands), dtype=bool) if goal is None else np.asarray(goal)
+    return verify_trajectory(
+        np.asarray(q, float), np.asarray(dq, float), np.asarray(u, float), dt, shield.robot.limits.acceleration, 2,
+        c.parent, c.rot, c.trans, c.axis, c.dof, joints, local, radius, lever, tool, hands, vel,
+        np.full(len(hands), 0.06), goal, bounds.max_acceleration, bounds.max_speed, bounds.keep_out_radius,
+        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02)
+
+
+@pytest.fixture(scope="module")
+def arm_shield():
+    return SafeSetAlgorithm(RobotModel.load("lrmate200id7l"), d_min=0.05)
+
+
+def test_stop_verifies_a_far_hand_and_refuses_a_near_one(arm_shield):
+    robot = arm_shield.robot
+    q, dq = robot.neutral, np.full(robot.nq, 2.0)
+    u = np.zeros(robot.nq)
+    tcp = robot.frame_position(q, "robot/tcp")
+    ok, clearance, _ = _verify(arm_shield, q, dq, u, tcp + [3.0, 0, 0])
+    assert ok and clearance > 1.0
+    ok, clearance, _ = _verify(arm_shield, q, dq, u, tcp + [0.2, 0, 0])
+    assert not ok and clearance < 0
+
+
+def test_robot_at_rest_is_never_refused(arm_shield):
+    """Contact with a robot at standstill is the guarantee's allowed case: nothing moves, nothing to verify."""
+    robot = arm_shield.robot
+    q = robot.neutral
+    tcp = robot.frame_position(q, "robot/tcp")
+    ok, clearance, _ = _verify(arm_shield, q, np.zeros(robot.nq), np.zeros(robot.nq), tcp)
+    assert ok and clearance == np.inf
+
+
+def test_goal_hand_may_meet_the_tool_only(arm_shield):
+    robot = arm_shield.robot
+    q, dq = robot.neutral, np.zeros(robot.nq)
+    u = np.zeros(robot.nq)
+    u[0] = 1.0  # a slow turn of the base joint
+    tcp = robot.frame_position(q, "robot/tcp")
+    below = tcp + [0.0, 0.0, -0.07]  # the tool points down at neutral
+    assert not _verify(arm_shield, q, dq, u, below)[0]
+    assert _verify(arm_shield, q, dq, u, below, goal=[True])[0]
+    kin = robot.kinematics(q, dq)
+    k = robot.capsule_names.index("robot/link4")
+    forearm = 0.25 * kin.capsules.a[k] + 0.75 * kin.capsules.b[k]  # outside the keep-out cylinder
+    assert not _verify(arm_shield, q, dq, u, forearm + [0, 0, 0.12], goal=[True])[0]
+
+
+def test_verified_trajectory_keeps_clear_of_sampled_reachable_sets(arm_shield):
+    """Dense-time check: along a verified trajectory, no capsule comes within reach of the hand's reachable ball."""
+    robot = arm_shield.robot
+    rng = np.random.default_rng(3)
+    bounds = HumanBounds(keep_out_radius=1e-3)  # no keep-out clipping: every capsule point is guarded
+    a_max, v_max = bounds.max_acceleration, bounds.max_speed
+    t_top = v_max / a_max
+    dt, checked = 0.05, 0
+    lim = robot.limits
+    for _ in range(300):
+        q = rng.uniform(0.5 * lim.lower, 0.5 * lim.upper)
+        dq = rng.uniform(-0.5, 0.5, robot.nq) * lim.velocity
+        u = rng.uniform(-1, 1, robot.nq) * lim.acceleration
+        u = np.clip(u, (-lim.velocity - dq) / dt, (lim.velocity - dq) / dt)
+        kin = robot.kinematics(q, dq)
+        hand = kin.capsules.b[-1] + rng.normal(size=3) * 0.6
+        ok, _, _ = _verify(arm_shield, q, dq, u, hand, bounds=bounds)
+        if not ok:
+            continue
+        checked += 1
+        # Integrate the same trajectory finely and compare with the hand's reach.
+        theta, vel, t = q.copy(), dq.copy(), 0.0
+        acc = u
+        fine = dt / 40
+        while True:
+            for _ in range(40):
+                a, b = robot.kinematics(theta, vel).capsules[:2]
+                moving = np.arange(1, robot.n_capsules)
+                d = segment_point(a[moving], b[moving], hand).distance - robot.capsule_radius[moving] - 0.06
+                reach = 0.5 * a_max * t * t if t < t_top else v_max * t - 0.5 * v_max * t_top
+                assert np.all(d > reach - 1e-9)
+                theta = theta + vel * fine + 0.5 * acc * fine**2
+                vel = vel + acc * fine
+                t += fine
+            acc = braking_input(vel, lim.acceleration, dt)
+            if not np.abs(vel).max() > 1e-9:
+                break
+    assert checked > 30
+
+
+def test_fail_closed_on_a_bad_human_estimate(arm_shield):
+    from rsis_gym.state import ControllerView
+
+    robot = arm_shield.robot
+    dq = np.full(robot.nq, 0.5)
+    good = dict(names=("h",), position=np.array([[2.0, 0, 0.5]]), velocity=np.zeros((1, 3)), radius=np.array([0.06]))
+    for bad in (dict(radius=np.array([-0.06])), dict(uncertainty=np.array([np.nan])),
+                dict(position=np.array([[np.nan, 0, 0]])), dict(velocity=np.array([[np.inf, 0, 0]])),
+                dict(uncertainty=np.array([-0.1]))):
+        human = HumanEstimate(**{**good, **bad})
+        view = ControllerView(robot.neutral, dq, human, HumanBounds(keep_out_radius=0.3), 0.05)
+        u, diag = arm_shield.filter(view, np.ones(robot.nq))
+        assert diag.status == "stop", bad
+        np.testing.assert_allclose(u, braking_input(dq, robot.limits.acceleration, 0.05))
