@@ -23,6 +23,7 @@ from rsis_gym.envs import HumanAgentError, HumanEnv, RobotEnv
 from rsis_gym.perception import PerceptionConfig
 from rsis_gym.robot import JointLimits, RobotModel, RobotModelError
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
+from rsis_gym.workcell import Workcell
 
 __version__ = "0.1.0"
 
@@ -57,5 +58,5 @@ _register()
 __all__ = [
     "ENV_IDS", "ControllerView", "HumanAgentError", "HumanBounds", "HumanEnv", "HumanEstimate", "HumanSpec",
     "JointLimits", "Payload", "PerceptionConfig", "RSISActionError", "RSISOptionError", "RSISParallelEnv",
-    "RobotEnv", "RobotModel", "RobotModelError", "parallel_env",
+    "RobotEnv", "RobotModel", "RobotModelError", "Workcell", "parallel_env",
 ]

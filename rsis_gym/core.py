@@ -175,7 +175,12 @@ class RSISParallelEnv(ParallelEnv):
         self._renderer = None
         self._viewer = None
         self._payload = _payload_capsule(self.world) if self.has_suction else None
-        self._obstacles = list(cfg.obstacles)
+        # controller_view() index arrays, built once: obstacle hands (→ human), the others (→ others).
+        obstacles = [int(i) for i in cfg.obstacles]
+        others = [i for i in range(len(HAND_NAMES)) if i not in obstacles]
+        self._view_index = None if not others else tuple(
+            (np.array(i, dtype=np.intp), tuple(HAND_NAMES[k] for k in i)) for i in (obstacles, others)
+        )
 
     # --- PettingZoo API -----------------------------------------------------------------------
     @functools.cache  # noqa: B019 - spaces are fixed per agent
@@ -285,16 +290,19 @@ class RSISParallelEnv(ParallelEnv):
 
     # --- controller side ------------------------------------------------------------------------
     def controller_view(self) -> ControllerView:
-        """What a controller may read now: joint state, perceived obstacle hands, bounds, payload.
+        """What a controller may read now: joint state, perceived hands, bounds, payload, workcell.
 
-        ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``); the robot
-        observation carries all perceived hands.
+        ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``); ``others``
+        the perceived hands that are not obstacles (the receiving left hand of reach and
+        pick-and-place; ``None`` when every hand is an obstacle); ``workcell`` the static
+        ``cell/...`` obstacles. The robot observation carries all perceived hands.
         """
         est = self._require_estimate()
-        if len(self._obstacles) != len(est.names):  # the shield avoids the obstacle hands only
-            i = self._obstacles
-            est = HumanEstimate(tuple(est.names[k] for k in i), est.position[i], est.velocity[i], est.radius[i],
-                                est.uncertainty[i])
+        others = None
+        if self._view_index is not None:  # the shield avoids the obstacle hands only
+            obstacles, non_obstacles = self._view_index
+            others = _select(est, *non_obstacles)
+            est = _select(est, *obstacles)
         return ControllerView(
             q=self.world.q,
             dq=self.world.dq,
@@ -303,6 +311,8 @@ class RSISParallelEnv(ParallelEnv):
             control_dt=self.control_dt,
             payload=self._payload if self.world.grasped else None,
             time=self.world.time,
+            workcell=self.world.workcell,
+            others=others,
         )
 
     # --- internals ------------------------------------------------------------------------------
@@ -348,6 +358,11 @@ def _check_agent(agent: str) -> str:
     if agent not in ("robot", "human"):
         raise KeyError(f"unknown agent {agent!r}; expected 'robot' or 'human'")
     return agent
+
+
+def _select(est: HumanEstimate, index: np.ndarray, names: tuple[str, ...]) -> HumanEstimate:
+    """The parts ``index`` (named ``names``) of a human estimate."""
+    return HumanEstimate(names, est.position[index], est.velocity[index], est.radius[index], est.uncertainty[index])
 
 
 def _payload_capsule(world: World) -> Payload:

@@ -8,8 +8,12 @@ Nothing here refers to MuJoCo.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # rsis_gym.workcell is MuJoCo-free too, but the view only needs the type
+    from rsis_gym.workcell import Workcell
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,11 @@ class ControllerView:
         control_dt: the sampling period t_s in [s] over which the action is held.
         payload: the carried object, or ``None``.
         time: simulation time in [s].
+        workcell: the static obstacles of the cell (table, fixtures), or ``None`` if unknown;
+            a real controller knows its cell layout.
+        others: perceived human parts that are *not* obstacles of the task (e.g. the hand
+            receiving the workpiece), or ``None`` when every part is in ``human``. Controllers
+            must not push the robot away from them; the tool may approach them.
     """
 
     q: np.ndarray
@@ -101,3 +110,5 @@ class ControllerView:
     control_dt: float
     payload: Payload | None = None
     time: float = 0.0
+    workcell: Workcell | None = None
+    others: HumanEstimate | None = None

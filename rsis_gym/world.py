@@ -16,6 +16,8 @@ moved by :class:`HandDynamics`; their poses are refreshed ``human_substeps`` tim
 period. After every physics chunk the world reads MuJoCo's contacts: ``collision`` is a
 robot–obstacle-hand contact, ``robot_env_contact`` any other robot contact. Distances come from
 geom poses (robot capsules vs hand spheres, radii subtracted).
+
+The static workcell (``cell/...`` geoms) is read once into :attr:`World.workcell`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 from rsis_gym.human import HandDynamics
 from rsis_gym.robot import ASSETS, RobotModel
 from rsis_gym.state import HumanBounds
+from rsis_gym.workcell import Workcell
 
 HAND_NAMES = ("human/left_hand", "human/right_hand")
 
@@ -145,6 +148,8 @@ class World:
         #: Robot touching the table, objects or a non-obstacle hand during the last step (checked
         #: with ``collision``; not a safety event of the shield's model, but it jolts joints).
         self.robot_env_contact = False
+        #: The static obstacles of the cell (``cell/...`` box geoms).
+        self.workcell = Workcell.from_model(m)
         self.time = 0.0
 
     def _add_servos(self, spec: mujoco.MjSpec) -> None:
