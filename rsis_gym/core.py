@@ -336,6 +336,7 @@ class RSISParallelEnv(ParallelEnv):
         info = {
             "min_distance": d,
             "collision": bool(world.collision),
+            "human_contact": bool(world.human_contact),
             "violation": bool(d < self.d_min),
             "is_success": bool(self.task.success(world)),
         }

@@ -13,8 +13,26 @@ period the world realises it with real MuJoCo dynamics:
 So the realised acceleration is u (within 0.3 % in the tests) up to contacts (a hand or the
 table pushing the arm) and joint-range limits, which stay physical. Human hands are mocap bodies
 moved by :class:`HandDynamics`; their poses are refreshed ``human_substeps`` times per control
-period. After every physics chunk the world reads MuJoCo's contacts: ``collision`` is a
-robot–obstacle-hand contact, ``robot_env_contact`` any other robot contact. Distances come from
+period.
+
+Contacts. After every physics chunk the world reads MuJoCo's contacts through one table of bit
+codes per geom pair, and ORs them over the period:
+
+* ``collision``: a robot–obstacle-hand contact (the hands the task says to avoid);
+* ``human_contact``: a robot contact with *any* human geom, the receiving hand included;
+* ``robot_env_contact``: any robot contact that is not with an obstacle hand (the table, task
+  objects, a receiving hand);
+* ``contact_speed``: the largest |θ̇| of the robot joints [rad/s] at the chunks where a
+  robot–human contact (any hand) was seen, 0.0 if none: it tells a contact while the arm moves
+  from one at standstill (the certified stop's promise).
+
+Final state. ``mj_step`` leaves geom poses and contacts as computed at the *start* of its last
+physics step, one timestep behind ``qpos``. So after the last chunk the world runs
+``mj_kinematics`` and ``mj_collision`` on the final ``qpos`` / mocap poses: distances
+(``capsule_segments``, ``hand_distances``, ``min_distance``), site and body poses (the tool
+tip) and the last contact sample describe the state the observation describes. That does not
+change the physics (the next ``mj_step`` recomputes everything from ``qpos``, ``qvel``, ``act``),
+but it does clear MuJoCo's constraint rows (``nefc`` is 0 between steps). Distances come from
 geom poses (robot capsules vs hand spheres, radii subtracted).
 
 The static workcell (``cell/...`` geoms) is read once into :attr:`World.workcell`.
@@ -108,11 +126,15 @@ class World:
         self._geom_kind = kind
         # Pair tables indexed by g1 * ngeom + g2 (obstacles: the hands the robot must avoid;
         # anything else: table, objects, a receiving hand).
-        # One table of bit codes: 1 = robot–obstacle contact, 2 = robot–anything-else contact.
-        robot_human = (kind[:, None] | kind[None, :]) == 3
+        # One table of bit codes: 1 = robot–obstacle contact, 2 = robot–anything-else contact,
+        # 4 = robot–any-human contact (obstacle or not).
+        robot_obstacle = (kind[:, None] | kind[None, :]) == 3
         other = (kind == 0) | (kind == 4)
-        robot_env = ((kind[:, None] == 1) & other[None, :]) | (other[:, None] & (kind[None, :] == 1))
-        self._contact_code = (robot_human * 1 + robot_env * 2).astype(np.uint8).ravel()
+        is_human = (kind == 2) | (kind == 4)
+        is_robot = kind == 1
+        robot_env = (is_robot[:, None] & other[None, :]) | (other[:, None] & is_robot[None, :])
+        robot_human = (is_robot[:, None] & is_human[None, :]) | (is_human[:, None] & is_robot[None, :])
+        self._contact_code = (robot_obstacle * 1 + robot_env * 2 + robot_human * 4).astype(np.uint8).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         if np.any(np.diff(caps) != 1):
@@ -144,10 +166,15 @@ class World:
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
+        #: Robot touching an obstacle hand during the last step.
         self.collision = False
         #: Robot touching the table, objects or a non-obstacle hand during the last step (checked
         #: with ``collision``; not a safety event of the shield's model, but it jolts joints).
         self.robot_env_contact = False
+        #: Robot touching any human geom (receiving hand included) during the last step.
+        self.human_contact = False
+        #: Largest robot |θ̇| [rad/s] at the chunks of the last step with a robot–human contact (0.0 if none).
+        self.contact_speed = 0.0
         #: The static obstacles of the cell (``cell/...`` box geoms).
         self.workcell = Workcell.from_model(m)
         self.time = 0.0
@@ -214,8 +241,7 @@ class World:
         self._place_hands()
         mujoco.mj_forward(m, d)
         codes = self._contacts()
-        self.collision = bool(codes & 1)
-        self.robot_env_contact = bool(codes & 2)
+        self._set_contacts(codes, float(np.abs(d.qvel[self._ds]).max()) if codes & 4 else 0.0)
         self.time = 0.0
         self._measured = None
 
@@ -235,20 +261,35 @@ class World:
         d.act[self._act] = d.qvel[self._ds]
         d.ctrl[self._act] = u
         codes = 0
+        speed = 0.0
         dt = self.control_dt
         p0 = self.hands.position
         self.hands.step(hand_acceleration, dt)
         # Hand poses along the period's chord, exact at the period's end.
         poses = p0 + self._fractions * (self.hands.position - p0)
-        for pose in poses:
+        last = len(poses) - 1
+        for k, pose in enumerate(poses):
             self._place_hands(pose)
             mujoco.mj_step(m, d, self._chunk_steps)
+            if k == last:
+                # Poses and contacts of the final qpos/mocap (mj_step leaves them one timestep
+                # behind; see the module docstring).
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_collision(m, d)
             if d.ncon:
-                codes |= self._contacts()
-        self.collision = bool(codes & 1)
-        self.robot_env_contact = bool(codes & 2)
+                found = self._contacts()
+                if found & 4:
+                    speed = max(speed, float(np.abs(d.qvel[self._ds]).max()))
+                codes |= found
+        self._set_contacts(codes, speed)
         self.time += self.control_dt
         self._measured = None
+
+    def _set_contacts(self, codes: int, speed: float) -> None:
+        self.collision = bool(codes & 1)
+        self.robot_env_contact = bool(codes & 2)
+        self.human_contact = bool(codes & 4)
+        self.contact_speed = speed
 
     def _place_hands(self, position: np.ndarray | None = None) -> None:
         d = self.data
@@ -258,7 +299,7 @@ class World:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
 
     def _contacts(self) -> int:
-        """Bit codes of the current MuJoCo contacts: 1 robot–obstacle, 2 robot–anything else."""
+        """Bit codes of the current MuJoCo contacts: 1 robot–obstacle, 2 robot–anything else, 4 robot–human."""
         d = self.data
         if d.ncon == 0:
             return 0

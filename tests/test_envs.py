@@ -80,11 +80,13 @@ def test_same_seed_same_episode(env_id, human):
 def test_info_keys(env_id):
     env = gym.make(env_id)
     _, info = env.reset(seed=0)
-    _, _, _, _, info = env.step(env.action_space.sample())
-    expected = {"min_distance", "collision", "violation", "is_success"}
+    expected = {"min_distance", "collision", "human_contact", "violation", "is_success"}
     if env_id == "rsis/PickPlace-v0":
         expected.add("phase")
     assert expected <= set(info)
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert expected <= set(info)
+    assert isinstance(info["human_contact"], bool) and info["human_contact"] >= info["collision"]
     assert info["violation"] == (info["min_distance"] < env.unwrapped.d_min)
 
 

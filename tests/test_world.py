@@ -9,6 +9,7 @@ import pytest
 
 import agents
 import rsis_gym
+from rsis_gym.geometry import capsule_sphere_distance
 from rsis_gym.state import HumanBounds
 from rsis_gym.tasks.pick_place import Phase
 from rsis_gym.world import HAND_NAMES, World
@@ -32,30 +33,47 @@ def test_realised_acceleration_equals_command(scene, robot):
         assert np.all(np.abs(world.q - expected_q) < 0.02 * lim * world.control_dt**2)
 
 
-def _robot_human_contacts(env):
-    """Independent count: contacts between a robot/... geom and an obstacle hand's geom."""
+def _robot_human_contacts(env, any_hand=False, data=None):
+    """Independent count: contacts between a robot/... geom and an obstacle hand's (or any human) geom."""
     u = env.unwrapped
-    model, data = u.model, u.data
+    model, data = u.model, u.data if data is None else data
     obstacles = {HAND_NAMES[i] for i in u.core.world.obstacles}
     n = 0
     for c in data.contact[: data.ncon] if data.ncon else []:
         names = {model.geom(int(c.geom1)).name, model.geom(int(c.geom2)).name}
-        n += any(x.startswith("robot/") for x in names) and bool(names & obstacles)
+        human = any(x.startswith("human/") for x in names) if any_hand else bool(names & obstacles)
+        n += any(x.startswith("robot/") for x in names) and human
     return n
+
+
+def _final_state(env) -> mujoco.MjData:
+    """A copy of the env's MuJoCo data with everything recomputed from its qpos/qvel/mocap (mj_forward)."""
+    u = env.unwrapped
+    fresh = mujoco.MjData(u.model)
+    mujoco.mj_copyData(fresh, u.model, u.data)
+    mujoco.mj_forward(u.model, fresh)
+    return fresh
 
 
 @pytest.mark.parametrize("env_id", list(rsis_gym.ENV_IDS))
 def test_collision_flag_is_mujoco_contact(env_id):
-    # With one contact check per period, `collision` must equal MuJoCo's end-of-step contacts.
+    # With one contact check per period, `collision` and `human_contact` must equal MuJoCo's
+    # contacts of the final state (recomputed by mj_forward on a copy, not the world's own data).
     env = gym.make(env_id, human=agents.make_human("approach", hand="both", chase=True), human_substeps=1)
-    seen = 0
+    seen = seen_any = 0
     for seed in range(4):
         env.reset(seed=seed)
         env.action_space.seed(seed)
         for _ in range(120):
             *_, term, trunc, info = env.step(env.action_space.sample())
-            contacts = _robot_human_contacts(env)
+            final = _final_state(env)
+            contacts = _robot_human_contacts(env, data=final)
             assert info["collision"] == (contacts > 0)
+            assert info["human_contact"] == (_robot_human_contacts(env, any_hand=True, data=final) > 0)
+            assert info["human_contact"] >= info["collision"]
+            world = env.unwrapped.core.world
+            assert (world.contact_speed > 0) == info["human_contact"]
+            seen_any += info["human_contact"] and not info["collision"]
             if info["collision"]:
                 seen += 1
                 assert info["min_distance"] < 1e-3  # contact means the geometries touch
@@ -64,6 +82,8 @@ def test_collision_flag_is_mujoco_contact(env_id):
             if term or trunc:
                 break
     assert seen > 0, "the approaching human never touched the randomly moving arm: test does not discriminate"
+    if env_id != "rsis/NeutralHold-v0":  # only reach and pick-and-place have a non-obstacle hand
+        assert seen_any > 0, "the receiving hand never touched the arm: human_contact is not discriminated"
 
 
 def test_collision_flag_catches_contacts_between_samples():
@@ -154,3 +174,126 @@ def test_scripted_expert_completes_pick_and_place():
         assert phases == set(range(1, 9)) if info["is_success"] else True
     assert successes == 3
     assert env.unwrapped.task.phase == Phase.RETREAT
+
+
+# --- any-hand contact -------------------------------------------------------------------------------
+
+
+def test_human_contact_sees_the_receiving_hand_on_the_arm():
+    # PlanarReach: the left hand is the goal, not an obstacle. Laid on link 2 it is a human contact
+    # (and a robot_env contact) but not a collision.
+    env = rsis_gym.parallel_env("planar_reach")
+    env.reset(seed=0)
+    world = env.world
+    world.reset(world.robot.neutral, np.array([[1.5, 0.0, 0.0], [1.0, -2.0, 0.0]]))  # arm along +x
+    assert world.human_contact and world.robot_env_contact and not world.collision
+    assert world.contact_speed == 0.0  # at rest after reset
+    _, _, _, _, infos = env.step({"robot": np.zeros(2), "human": np.zeros(6)})
+    info = infos["robot"]
+    assert info["human_contact"] and not info["collision"]
+    # Moved away: no contact of any kind, and no contact speed.
+    world.reset(world.robot.neutral, np.array([[1.5, 1.0, 0.0], [1.0, -2.0, 0.0]]))
+    _, _, _, _, infos = env.step({"robot": np.zeros(2), "human": np.zeros(6)})
+    assert not infos["robot"]["human_contact"] and world.contact_speed == 0.0
+
+
+def test_human_contact_includes_obstacle_hands():
+    env = rsis_gym.parallel_env("neutral_hold")
+    env.reset(seed=0)
+    world = env.world
+    tcp = world.tcp
+    world.reset(world.robot.neutral, np.array([[0.5, 1.0, 1.0], tcp]))  # right hand on the tool tip
+    _, _, _, _, infos = env.step({"robot": np.zeros(6), "human": np.zeros(6)})
+    assert infos["robot"]["collision"] and infos["robot"]["human_contact"]
+
+
+def test_contact_speed_is_the_arm_speed_at_the_contact():
+    # The planar arm swings link 2 into the (fixed) left hand at full acceleration.
+    from rsis_gym.tasks import TASKS
+
+    cfg = TASKS["planar_reach"].config
+    world = World(cfg.scene, cfg.robot, cfg.bounds, control_dt=0.05, planar=True, obstacles=cfg.obstacles)
+    world.reset(np.array([-0.3, 0.0]), np.array([[1.5, 0.0, 0.0], [1.0, -2.0, 0.0]]))
+    u = np.array([world.robot.limits.acceleration[0], 0.0])
+    speeds = []
+    for _ in range(10):
+        before = np.abs(world.dq).max()
+        world.step(u, np.zeros((2, 3)))
+        if world.human_contact:
+            speeds.append(world.contact_speed)
+            # A sample of |θ̇| inside the period: at least the slower end, and not below 1 rad/s here.
+            assert world.contact_speed >= min(before, np.abs(world.dq).max()) - 1e-9
+        else:
+            assert world.contact_speed == 0.0
+    assert speeds and min(speeds) > 1.0
+
+
+# --- the state obs describes ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task", ["planar_reach", "neutral_hold", "pick_place"])
+def test_measurements_describe_the_final_state(task):
+    # min_distance, capsule segments and the tool tip after a step with the arm moving fast, against
+    # the controller-side Pinocchio kinematics of the final q and the hand positions (independent
+    # of MuJoCo's geom poses). mj_step alone leaves the geoms one timestep behind: ~1.5 mm here.
+    from rsis_gym.tasks import TASKS
+
+    cfg = TASKS[task].config
+    world = World(cfg.scene, cfg.robot, cfg.bounds, control_dt=0.05, planar=cfg.planar, obstacles=cfg.obstacles)
+    robot = world.robot
+    hands = np.array([[0.9, 1.0, 0.0], [0.9, -1.0, 0.0]]) if cfg.planar else np.array([[0.6, 0.6, 0.8],
+                                                                                       [0.6, -0.6, 0.8]])
+    world.reset(robot.neutral, hands)
+    u = robot.limits.acceleration * np.where(np.arange(robot.nq) % 2, -1.0, 1.0)
+    if robot.nq == 6:
+        u[1] = u[2] = 0.0  # shoulder and elbow still: the arm stays above the table
+    fastest = 0.0
+    for _ in range(4):
+        world.step(u, np.full((2, 3), 2.0) * np.array([1.0, 1.0, 0.0 if cfg.planar else 1.0]))
+        kin = robot.kinematics(world.q, world.dq)
+        a, b = world.capsule_segments()
+        # Same segments; MuJoCo's axis of a fromto capsule runs to → from, Pinocchio's from → to.
+        same = np.maximum(np.abs(a - kin.capsules.a).max(axis=1), np.abs(b - kin.capsules.b).max(axis=1))
+        swapped = np.maximum(np.abs(a - kin.capsules.b).max(axis=1), np.abs(b - kin.capsules.a).max(axis=1))
+        assert np.minimum(same, swapped).max() < 1e-9
+        dist, _ = capsule_sphere_distance(kin.capsules.a[:, None], kin.capsules.b[:, None],
+                                          kin.capsules.radius[:, None], world.hands.position[None],
+                                          world.hand_radius[None])
+        np.testing.assert_allclose(world.hand_distances(), dist, rtol=0, atol=1e-9)
+        assert abs(world.min_distance() - dist[:, list(world.obstacles)].min()) < 1e-9
+        tip = "robot/tcp" if robot.nq == 6 else "robot/ee"
+        np.testing.assert_allclose(world.tcp, robot.frame_position(world.q, tip), rtol=0, atol=1e-9)
+        fastest = max(fastest, float(np.abs(world.dq).max()))
+    assert fastest > 0.5 * robot.limits.velocity.min()  # the lag would show at this speed
+
+
+def test_final_state_matches_mj_forward_and_leaves_physics_alone(monkeypatch):
+    # After a step the world's geom poses and contacts are those mj_forward computes from the final
+    # qpos; the extra kinematics/collision pass does not change the trajectory (reference: the same
+    # steps with that pass switched off).
+    def run(check: bool):
+        env = gym.make("rsis/PickPlace-v0")
+        env.reset(seed=4)
+        rng = np.random.default_rng(4)
+        u = env.unwrapped
+        world = u.core.world
+        qs, contacts = [], 0
+        for _ in range(60):
+            action = rng.uniform(-1.0, 1.0, world.robot.nq) * u.core.action_scale
+            world.step(action, rng.uniform(-6.0, 6.0, (2, 3)))
+            if check:
+                final = _final_state(env)
+                np.testing.assert_array_equal(u.data.geom_xpos, final.geom_xpos)
+                np.testing.assert_array_equal(u.data.site_xpos, final.site_xpos)
+                assert u.data.ncon == final.ncon
+                np.testing.assert_array_equal(u.data.contact.geom[: u.data.ncon], final.contact.geom[: final.ncon])
+                contacts += u.data.ncon > 0
+            qs.append(np.concatenate([u.data.qpos, u.data.qvel]))
+        return np.array(qs), contacts
+
+    with_pass, contacts = run(True)
+    assert contacts > 0  # the arm touched the table or a hand: contacts were compared
+    monkeypatch.setattr(mujoco, "mj_kinematics", lambda m, d: None)
+    monkeypatch.setattr(mujoco, "mj_collision", lambda m, d: None)
+    without_pass, _ = run(False)
+    np.testing.assert_array_equal(with_pass, without_pass)
