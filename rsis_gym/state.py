@@ -7,7 +7,9 @@ Nothing here refers to MuJoCo.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,14 +41,39 @@ class HumanBounds:
     workspace_high: tuple[float, float, float] = (1.5, 1.5, 1.6)
 
     def __post_init__(self):
+        # Fail closed: every field is checked, bools and non-numbers are refused (True is not 1 m/s).
         for name in ("max_speed", "max_acceleration", "keep_out_radius"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            value = _number(name, getattr(self, name))
+            if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"HumanBounds.{name} must be a positive finite number, got {value!r}")
-        if np.any(np.asarray(self.workspace_low) >= np.asarray(self.workspace_high)):
+            object.__setattr__(self, name, value)
+        height = _number("keep_out_height", self.keep_out_height)
+        if math.isnan(height) or height <= 0:
+            raise ValueError(f"HumanBounds.keep_out_height must be a number > 0 (inf allowed), got {height!r}")
+        object.__setattr__(self, "keep_out_height", height)
+        for name in ("workspace_low", "workspace_high"):
+            object.__setattr__(self, name, _point(name, getattr(self, name)))
+        if any(lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high)):
             raise ValueError(
                 f"HumanBounds workspace_low {self.workspace_low} must be below workspace_high {self.workspace_high}"
             )
+
+
+def _number(name: str, value) -> float:
+    """``value`` as a float, or a ValueError naming ``HumanBounds.<name>`` (bools are refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
+        raise ValueError(f"HumanBounds.{name} must be a real number, got {value!r} ({type(value).__name__})")
+    return float(value)
+
+
+def _point(name: str, value) -> tuple[float, float, float]:
+    """``value`` as 3 finite floats, or a ValueError naming ``HumanBounds.<name>``."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ValueError(f"HumanBounds.{name} must be 3 finite numbers (x, y, z) in metres, got {value!r}")
+    x, y, z = (_number(name, v) for v in value)
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ValueError(f"HumanBounds.{name} must be 3 finite numbers (x, y, z) in metres, got {value!r}")
+    return (x, y, z)
 
 
 @dataclass(frozen=True)

@@ -149,6 +149,9 @@ def test_unknown_task():
     ("render_mode", "ascii", "render_mode"),
     ("perception", {"delay_steps": -1}, "delay_steps"),
     ("human_bounds", {"max_speed": 0.0}, "max_speed"),
+    ("human_bounds", {"keep_out_height": -1.0}, "keep_out_height"),
+    ("human_bounds", {"workspace_low": (float("nan"), 0.0, 0.0)}, "workspace_low"),
+    ("human_bounds", {"max_acceleration": True}, "max_acceleration"),
 ])
 def test_invalid_option_values(option, value, pattern):
     with pytest.raises(ValueError, match=pattern):
