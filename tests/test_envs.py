@@ -80,11 +80,13 @@ def test_same_seed_same_episode(env_id, human):
 def test_info_keys(env_id):
     env = gym.make(env_id)
     _, info = env.reset(seed=0)
-    _, _, _, _, info = env.step(env.action_space.sample())
-    expected = {"min_distance", "collision", "violation", "is_success"}
+    expected = {"min_distance", "collision", "human_contact", "violation", "is_success"}
     if env_id == "rsis/PickPlace-v0":
         expected.add("phase")
     assert expected <= set(info)
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert expected <= set(info)
+    assert isinstance(info["human_contact"], bool) and info["human_contact"] >= info["collision"]
     assert info["violation"] == (info["min_distance"] < env.unwrapped.d_min)
 
 
@@ -147,6 +149,9 @@ def test_unknown_task():
     ("render_mode", "ascii", "render_mode"),
     ("perception", {"delay_steps": -1}, "delay_steps"),
     ("human_bounds", {"max_speed": 0.0}, "max_speed"),
+    ("human_bounds", {"keep_out_height": -1.0}, "keep_out_height"),
+    ("human_bounds", {"workspace_low": (float("nan"), 0.0, 0.0)}, "workspace_low"),
+    ("human_bounds", {"max_acceleration": True}, "max_acceleration"),
 ])
 def test_invalid_option_values(option, value, pattern):
     with pytest.raises(ValueError, match=pattern):
