@@ -60,7 +60,8 @@ class ShieldDiagnostics:
             ``"box projection"``, ``"osqp"``, ``"slack certificate"``, …, ``"certified stop"``, or
             why the shield braked); ``""`` when inactive.
         stop_clearance: the certified stop's smallest clearance margin along the verified (or
-            refused) trajectory [m]; ``inf`` with ``stop=False``.
+            refused) trajectory [m]; ``inf`` with ``stop=False`` or when nothing moves.
+        u: the joint acceleration the shield returned [rad/s²].
     """
 
     active: bool
@@ -74,6 +75,7 @@ class ShieldDiagnostics:
     solve_time: float = 0.0
     path: str = ""
     stop_clearance: float = np.inf
+    u: np.ndarray | None = None
 
 
 class SafeSetAlgorithm:
@@ -295,6 +297,7 @@ class SafeSetAlgorithm:
             solve_time=t2 - t1,
             path=path,
             stop_clearance=float(clearance),
+            u=u,
         )
 
     def _braked(self, q, dq, u_ref, dt, t0, why: str) -> tuple[np.ndarray, ShieldDiagnostics]:
@@ -304,7 +307,7 @@ class SafeSetAlgorithm:
         elapsed = time.perf_counter() - t0
         return u, ShieldDiagnostics(active=True, phi=np.inf, min_distance=-np.inf, correction=math.sqrt(change @ change),
                                     status="stop", time=elapsed, build_time=elapsed, path=why,
-                                    stop_clearance=-np.inf)
+                                    stop_clearance=-np.inf, u=u)
 
 
 def _stop_hands(obstacles, others) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shields._box import segments_boxes
+from shields._box import segment_box
 from shields._jit import kernel
 from shields.safe_set import _sampled_rows
 from shields.sources.base import SourceRows, Step
@@ -37,8 +37,8 @@ class WorkcellSource:
         self._moving = np.array(
             [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules], dtype=np.int64)
         self._payload = robot.n_capsules
+        self._moving_payload = np.append(self._moving, self._payload)
         self._boxes = int(getattr(shield, "max_cell_boxes", 4))
-        self._no_cap = np.full(0, np.inf)
 
     def max_rows(self) -> int:
         """One row per capsule × box (payload included)."""
@@ -53,19 +53,49 @@ class WorkcellSource:
             from shields.exceptions import ShieldInputError
 
             raise ShieldInputError(f"the shield was built for at most {self._boxes} workcell boxes, got {len(cell)}")
-        a, b, radius, support, JdJ, dq = step.robot_args
-        capsules = self._moving if step.view.payload is None else np.append(self._moving, self._payload)
-        dist, t, normal = segments_boxes(a[capsules], b[capsules], cell.centre, cell.rotation, cell.half_size)
-        n_jac, n_drift, d, d_dot, keep = _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal,
-                                                        self._payload, CELL_CLEARANCE)
-        if not len(d):
-            return None
-        p = self.shield.params
-        cap = np.full(len(d), np.inf)
-        G, h = _sampled_rows(n_jac, n_drift, d, d_dot, np.zeros(len(d)), step.u_lin, CELL_K_PHI, p.eta, 0.0, 0.0,
-                             step.dt, CELL_D, cap, True)
-        phi = CELL_D - d * np.abs(d) - CELL_K_PHI * d_dot
-        return SourceRows(G, h, float(phi.max()), float(d.min()))
+        capsules = self._moving if step.view.payload is None else self._moving_payload
+        G, h, phi, d = _cell_rows(*step.robot_args, capsules, cell.centre, cell.rotation, cell.half_size,
+                                  self._payload, step.u_lin, self.shield.params.eta, step.dt)
+        return SourceRows(G, h, phi, d) if len(h) else None
+
+
+@kernel
+def _cell_rows(a, b, radius, support, JdJ, dq, capsules, centres, rotations, halves, payload, u_lin, eta,
+               dt):  # pragma: no cover - compiled
+    """Rows, largest φ and smallest distance of every capsule × box pair (module doc), in one call."""
+    C, B = capsules.shape[0], centres.shape[0]
+    dist = np.empty((C, B))
+    t = np.empty((C, B))
+    normal = np.empty((C, B, 3))
+    for ci in range(C):
+        c = capsules[ci]
+        for bx in range(B):
+            gap, s, xs, xb = segment_box(a[c], b[c], centres[bx], rotations[bx], halves[bx])
+            dist[ci, bx], t[ci, bx] = gap, s
+            if gap > 1e-12:
+                for k in range(3):
+                    normal[ci, bx, k] = (xs[k] - xb[k]) / gap
+            else:  # touching or inside: from the box's surface point outwards, along the face normal
+                ax, best = 0, -1.0
+                for k in range(3):  # the face x_box lies on: the axis where it is at ±half
+                    coord = 0.0
+                    for r in range(3):
+                        coord += rotations[bx, r, k] * (xb[r] - centres[bx, r])
+                    if abs(coord) / halves[bx, k] > best:
+                        best, ax = abs(coord) / halves[bx, k], k
+                        sign = 1.0 if coord >= 0.0 else -1.0
+                for k in range(3):
+                    normal[ci, bx, k] = sign * rotations[bx, k, ax]
+    n_jac, n_drift, d, d_dot = _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, payload,
+                                             CELL_CLEARANCE)
+    P = d.shape[0]
+    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, np.zeros(P), u_lin, CELL_K_PHI, eta, 0.0, 0.0, dt, CELL_D,
+                         np.full(P, np.inf), True)
+    phi, dmin = -np.inf, np.inf
+    for i in range(P):
+        phi = max(phi, CELL_D - d[i] * abs(d[i]) - CELL_K_PHI * d_dot[i])
+        dmin = min(dmin, d[i])
+    return G, h, phi, dmin
 
 
 @kernel
@@ -83,7 +113,6 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
     n_drift = np.empty(P)
     d = np.empty(P)
     d_dot = np.empty(P)
-    keep = np.zeros(P, dtype=np.bool_)
     tw = np.empty(12)
     x = np.empty(3)
     n = np.empty(3)
@@ -122,6 +151,5 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
                 + pxn2 * tw[11] + w_vn
             d[m] = gap
             d_dot[m] = n[0] * v0 + n[1] * v1 + n[2] * v2
-            keep[m] = True
             m += 1
-    return n_jac[:m], n_drift[:m], d[:m], d_dot[:m], keep[:m]
+    return n_jac[:m], n_drift[:m], d[:m], d_dot[:m]
