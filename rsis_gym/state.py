@@ -118,7 +118,7 @@ class ControllerView:
 
     Attributes:
         q, dq: robot joint positions [rad] and velocities [rad/s].
-        human: the perceived human parts.
+        human: the perceived human parts the robot must avoid (the task's obstacles).
         bounds: the human-motion assumptions.
         control_dt: the sampling period t_s in [s] over which the action is held.
         payload: the carried object, or ``None``.

@@ -30,10 +30,10 @@ Final state. ``mj_step`` leaves geom poses and contacts as computed at the *star
 physics step, one timestep behind ``qpos``. So after the last chunk the world runs
 ``mj_kinematics`` and ``mj_collision`` on the final ``qpos`` / mocap poses: distances
 (``capsule_segments``, ``hand_distances``, ``min_distance``), site and body poses (the tool
-tip) and the last contact sample describe the state the observation describes. That does not
-change the physics (the next ``mj_step`` recomputes everything from ``qpos``, ``qvel``, ``act``),
-but it does clear MuJoCo's constraint rows (``nefc`` is 0 between steps). Distances come from
-geom poses (robot capsules vs hand spheres, radii subtracted).
+tip) and the last contact sample describe the state the observation describes. The physics of
+a given input sequence is unchanged (the next ``mj_step`` recomputes everything from ``qpos``,
+``qvel``, ``act``; tested), but MuJoCo's constraint rows are cleared (``nefc`` is 0 between
+steps). Distances come from geom poses (robot capsules vs hand spheres, radii subtracted).
 
 The static workcell (``cell/...`` geoms) is read once into :attr:`World.workcell`.
 """
