@@ -1,4 +1,4 @@
-"""Human agents for rsis-gym: scripted, replayed, interactive (teleop) and learned humans.
+"""Human agents for rsis-gym: scripted, replayed, interactive (teleop), learned and adversarial humans.
 
 ``make_human(name, **options)`` builds a registered agent; any object with ``reset(seed)`` and
 ``act(obs)`` works as a human too (``bind(spec)`` is optional).
@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from agents.adversarial import ADVERSARIES, AdversarialHuman
+from agents.adversarial import MODES as ADVERSARY_MODES
 from agents.base import HumanAgent
 from agents.learned import LearnedHuman, LearnedHumanError, LearnedHumanSpaceError
 from agents.recording import (
@@ -28,7 +30,13 @@ HUMANS: dict[str, type[HumanAgent]] = {
     "handover": HandoverHuman,
     "replay": ReplayHuman,
     "learned": LearnedHuman,
+    # The red team (scripts/red_team.py): "adversary" takes mode=..., "adversary-<mode>" fixes it.
+    "adversary": AdversarialHuman,
+    **{f"adversary-{mode}": cls for mode, cls in ADVERSARIES.items()},
 }
+
+#: Names of the adversarial humans, one per mode (see :mod:`agents.adversarial`).
+ADVERSARY_NAMES = tuple(f"adversary-{mode}" for mode in ADVERSARY_MODES)
 
 
 class UnknownHumanError(KeyError):
@@ -50,7 +58,8 @@ def register_human(name: str, cls: type) -> None:
     HUMANS[name] = cls
 
 
-__all__ = ["HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
+__all__ = ["ADVERSARIES", "ADVERSARY_MODES", "ADVERSARY_NAMES", "AdversarialHuman",
+           "HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
            "WaypointHuman", "make_human", "register_human",
            "KeyboardTeleop", "LearnedHuman", "LearnedHumanError", "LearnedHumanSpaceError", "RecordHuman", "Recording",
            "RecordingError", "RecordingFormatError", "RecordingMismatchError", "ReplayHuman", "TeleopHuman",

@@ -1,0 +1,572 @@
+r"""Red team for the SSA shield: adversarial humans × envs × robot policies, shielded (or not).
+
+Every cell (env, adversary, policy, shield) runs ``--episodes`` episodes with reset seeds
+``--seed``, ``--seed`` + 1, … (the same seeds in every cell). The robot policy's action goes
+through :class:`shields.SafeSetShield` with its default parameters (``--shield ssa``) or straight
+to the env (``--shield none``, the unshielded reference; both: ``--shield ssa none``).
+
+Adversaries (``--adversaries``; :mod:`agents.adversarial`): ``nearest``, ``elbow``, ``tool``,
+``fastest``, ``below``, ``lunge``, ``pin``, ``ram``, ``pincer`` (or any registered human name,
+e.g. ``approach``, for comparison). Each one's lurking / staging distance is the standoff of the
+default shield on that env (:class:`planners.coordination.ShieldStandoff`, ``d_s(0, 0)``) + 3 cm.
+
+Policies (``--policies``): ``random`` (uniform actions), ``greedy`` (accelerates the tool towards
+the nearest obstacle hand: a task-space velocity servo at 2 m/s through damped least squares),
+``expert`` (:func:`planners.residual.make_base_policy` ``"expert"``: neutral hold and pick-and-place),
+``rsis`` (:class:`planners.RSISPolicy`, pick-and-place only; slow, leave it out to save time) and
+``ppo`` (the SB3 model of ``--ppo PATH``, on the envs whose spaces it fits); ``zero`` (zero
+acceleration: a robot at rest, unless the shield moves it) is there for reference. Cells a policy does not
+support are skipped and listed under ``skipped`` in the JSON.
+
+Definitions (what the table counts, per control step):
+
+* *contact*: any robot–human contact, the receiving hand included: ``info["human_contact"]``
+  where the env provides it; before it does, ``info["collision"]`` (the obstacle hands, checked at
+  every physics chunk) or a non-obstacle hand at signed distance ≤ 0 at the end of the step, or
+  within 2 cm while ``world.robot_env_contact`` reports a robot contact with something other
+  than an obstacle hand during the step (the JSON's ``contact_source`` says which was used).
+* a contact step is *at standstill* when the robot's max |θ̇| at the start of the step is
+  ≤ 1e-2 rad/s **and** the joint acceleration the env received that step (the shield's output,
+  recorded by a wrapper between shield and env: ``u = clip(action) × action_scale``) has
+  max |u| ≤ 1e-6 rad/s²; otherwise it is *moving*. Contacts while moving are the shield's failures;
+  contacts at standstill are the human walking into a stopped robot.
+* *obstacle contact steps*: ``info["collision"]`` alone (contacts with the hands the shield
+  avoids; the rest of the contact steps involve the receiving hand, which the shield does not
+  model in planar reach and pick-and-place).
+* *steps < d_min*: ``info["violation"]``; *min distance*: the smallest ``info["min_distance"]``.
+* *fallback rate*, *stop rate*: fraction of steps whose ``info["shield_status"]`` is
+  ``"fallback"`` / ``"stop"``; every status seen is counted in ``status_counts``.
+* ``max_contact_speed``: the largest ``world.contact_speed`` (max |θ̇| at the contact chunks) over
+  contact steps, where the world provides it.
+
+Output: a Markdown table per cell and one per env on stdout, the first few contact episodes of each
+cell (seed, step, shield status, φ) to trace them, and with ``--json PATH`` all of it as JSON.
+
+Usage::
+
+    python scripts/red_team.py --episodes 20 --max-steps 200 --json results/red_team.json
+    python scripts/red_team.py --envs rsis/NeutralHold-v0 --adversaries lunge pincer --policies random greedy \
+        --episodes 5 --shield ssa none
+    python scripts/red_team.py --policies random greedy expert --workers 2     # leave RSIS out, two processes
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import agents
+import rsis_gym
+
+ENVS = tuple(rsis_gym.ENV_IDS)
+MODES = agents.ADVERSARY_MODES
+POLICIES = ("random", "greedy", "expert", "rsis", "ppo", "zero")
+DEFAULT_POLICIES = ("random", "greedy", "expert", "rsis")
+SHIELD_CHOICES = ("ssa", "none")
+#: Tasks each built-in policy supports (``None``: all).
+SUPPORTED: dict[str, tuple[str, ...] | None] = {
+    "random": None, "greedy": None, "expert": ("neutral_hold", "pick_place"), "rsis": ("pick_place",), "ppo": None,
+    "zero": None,
+}
+#: Standstill thresholds: max |θ̇| at the start of the step [rad/s] and max |u| applied [rad/s²].
+STANDSTILL_DQ = 1e-2
+STANDSTILL_U = 1e-6
+#: Margin [m] added to the shield's standoff for the adversaries' lurking / staging distance.
+STANDOFF_MARGIN = 0.03
+#: First contact episodes listed per cell.
+TRACE = 5
+#: Keys of a cell's (and an env's) summary in the JSON.
+SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
+                "obstacle_contact_steps", "violation_steps", "min_distance", "fallback_rate", "stop_rate",
+                "status_counts", "max_contact_speed", "success_rate", "first_contacts")
+#: Table columns: (key, header, format).
+COLUMNS = (
+    ("episodes", "episodes", "{}"),
+    ("steps", "steps", "{}"),
+    ("contact_steps_moving", "contact moving", "{}"),
+    ("contact_steps_standstill", "contact standstill", "{}"),
+    ("contact_episodes", "episodes w/ contact", "{}"),
+    ("obstacle_contact_steps", "obstacle contact steps", "{}"),
+    ("violation_steps", "steps < d_min", "{}"),
+    ("min_distance", "min distance [m]", "{:+.3f}"),
+    ("fallback_rate", "fallback rate", "{:.3f}"),
+    ("stop_rate", "stop rate", "{:.3f}"),
+)
+
+
+class EpisodeSpec(NamedTuple):
+    """One episode of the grid, as picklable data (what a worker process receives)."""
+
+    env_id: str
+    adversary: str
+    policy: str
+    shield: str
+    seed: int
+    max_steps: int | None = None
+    ppo: str | None = None
+
+
+class AppliedAction(gym.Wrapper):
+    """Records what reaches the env: the joint accelerations ``u`` [rad/s²] and the θ̇ before the step.
+
+    Put it *under* the shield (``SafeSetShield(AppliedAction(env))``): the action it sees is the
+    shield's output. θ̇ comes from the robot observation (θ, θ̇, … per :mod:`rsis_gym.core`).
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        base: Any = env.unwrapped
+        self.nq = int(base.robot.nq)
+        self.scale = np.asarray(base.action_scale, dtype=float)[: self.nq]
+        self.u = np.zeros(self.nq)
+        self.dq_before = np.zeros(self.nq)
+        self._dq = np.zeros(self.nq)
+
+    def reset(self, **kwargs):
+        """Reset and remember θ̇."""
+        obs, info = self.env.reset(**kwargs)
+        self._dq = np.asarray(obs[self.nq: 2 * self.nq], dtype=float)
+        return obs, info
+
+    def step(self, action):
+        """Record ``u`` and the θ̇ at the start of the step, then step."""
+        a = np.asarray(action, dtype=float)
+        self.u = np.minimum(np.maximum(a[: self.nq], -1.0), 1.0) * self.scale  # the core clips the same way
+        self.dq_before = self._dq
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._dq = np.asarray(obs[self.nq: 2 * self.nq], dtype=float)
+        return obs, reward, terminated, truncated, info
+
+
+class GreedyPolicy:
+    """Accelerates the tool tip towards the nearest obstacle hand (perceived), as hard as the box allows.
+
+    A task-space velocity servo: desired tool velocity ``speed`` towards the hand, acceleration
+    ``gain × (v_des − v) − J̇θ̇``, mapped to joints by damped least squares and saturated.
+    Reads only what a controller has (``controller_view()``) and the robot model.
+    """
+
+    def __init__(self, env: gym.Env, speed: float = 2.0, gain: float = 10.0, damping: float = 0.05):
+        from rsis_gym.robot import RobotModel
+
+        base: Any = env.unwrapped
+        self.base = base
+        self.robot = RobotModel(base.robot.path)  # its own Pinocchio data (the shield uses the env's)
+        self.nq = self.robot.nq
+        self.scale = np.asarray(base.action_scale, dtype=float)[: self.nq]
+        self.suction = bool(base.core.has_suction)
+        self.tool = np.array(self.robot.n_capsules - 1)  # the tool tip is on the last link's capsule
+        self.speed, self.gain, self.damping = speed, gain, damping
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        """Joint accelerations driving the tool tip into the nearest obstacle hand."""
+        view = self.base.controller_view()
+        n = self.nq
+        tcp = np.asarray(obs[2 * n: 2 * n + 3], dtype=float)
+        kin = self.robot.kinematics(view.q, view.dq)
+        jac = kin.point_jacobian(self.tool, tcp)
+        drift = kin.point_drift(self.tool, tcp)
+        hands = np.asarray(view.human.position, dtype=float)
+        target = hands[int(np.argmin(np.linalg.norm(hands - tcp, axis=1)))]
+        gap = target - tcp
+        v_des = gap / max(float(np.linalg.norm(gap)), 1e-9) * self.speed
+        acc = self.gain * (v_des - jac @ view.dq) - drift
+        ddq = jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(3), acc)
+        action = np.clip(ddq / self.scale, -1.0, 1.0)
+        if self.suction:
+            action = np.append(action, -1.0)
+        return action.astype(np.float32), state
+
+
+def adversary_name(text: str) -> str:
+    """A registered human name for ``text``: a mode (``"lunge"``) or a registered name."""
+    if text in MODES:
+        return f"adversary-{text}"
+    if text in agents.HUMANS:
+        return text
+    raise ValueError(f"unknown adversary {text!r}; expected a mode of {MODES} or a registered human of "
+                     f"{sorted(agents.HUMANS)}")
+
+
+def _label(name: str) -> str:
+    return name[len("adversary-"):] if name.startswith("adversary-") else name
+
+
+def supports(policy: str, env_id: str, ppo: str | None = None) -> bool:
+    """Whether ``policy`` runs on ``env_id`` (``ppo``: the model's spaces fit the env's)."""
+    task = rsis_gym.ENV_IDS[env_id]
+    allowed = SUPPORTED[policy]
+    if allowed is not None and task not in allowed:
+        return False
+    if policy == "ppo":
+        if ppo is None:
+            return False
+        model = _load_ppo(ppo)
+        env = gym.make(env_id)
+        fits = model.observation_space.shape == env.observation_space.shape and \
+            model.action_space.shape == env.action_space.shape
+        env.close()
+        return fits
+    return True
+
+
+_PPO: dict[str, Any] = {}
+
+
+def _load_ppo(path: str):
+    if path not in _PPO:
+        from stable_baselines3 import PPO
+
+        _PPO[path] = PPO.load(path, device="cpu")
+    return _PPO[path]
+
+
+def make_policy(name: str, env: gym.Env, ppo: str | None = None):
+    """The robot policy ``name`` bound to ``env`` (the outermost, possibly shielded env)."""
+    if name == "random":
+        from rsis_gym.evaluation import RandomPolicy
+
+        return RandomPolicy(env)
+    if name == "zero":
+        from rsis_gym.evaluation import ZeroPolicy
+
+        return ZeroPolicy(env)
+    if name == "greedy":
+        return GreedyPolicy(env)
+    if name in ("expert", "rsis"):
+        from planners.residual import make_base_policy
+
+        return make_base_policy(name, env)
+    if name == "ppo":
+        if ppo is None:
+            raise ValueError("the ppo policy needs --ppo PATH")
+        return _load_ppo(ppo)
+    raise ValueError(f"unknown policy {name!r}; expected one of {POLICIES}")
+
+
+def shield_standoff(env: gym.Env) -> float | None:
+    """``d_s(0, 0)`` of the SSA shield in ``env``'s wrapper chain (``None`` if it cannot be read)."""
+    try:
+        from planners.coordination import ShieldStandoff
+
+        standoff = ShieldStandoff.from_env(env)
+        return None if standoff is None else float(standoff.distance(0.0, 0.0))
+    except Exception:  # noqa: BLE001 - the shield is being rewritten; the adversaries have defaults
+        return None
+
+
+def _world(base: Any):
+    return getattr(base, "world", None) or base.core.world
+
+
+def human_contact(info: dict, base: Any) -> tuple[bool, str]:
+    """``(contact, source)``: any robot–human contact this step (module docstring)."""
+    if "human_contact" in info:
+        return bool(info["human_contact"]), "human_contact"
+    contact = bool(info["collision"])
+    world = _world(base)
+    others = [i for i in range(world.hand_distances().shape[1]) if i not in world.obstacles]
+    if others and not contact:
+        d = float(world.hand_distances()[:, others].min())
+        contact = d <= 0.0 or (bool(getattr(world, "robot_env_contact", False)) and d < 0.02)
+    return contact, "collision+receiving-hand distance"
+
+
+def run_episode(spec: EpisodeSpec) -> dict:
+    """Run one episode of the grid and count what happened (see the module docstring)."""
+    from shields import SafeSetShield
+
+    human = agents.make_human(spec.adversary)
+    kwargs = {} if spec.max_steps is None else {"max_episode_steps": spec.max_steps}
+    recorder = AppliedAction(gym.make(spec.env_id, human=human, **kwargs))
+    shielded = SafeSetShield(recorder)
+    env: gym.Env = shielded if spec.shield == "ssa" else recorder
+    if hasattr(human, "standoff"):
+        standoff = shield_standoff(shielded)  # the same distance for the unshielded reference
+        if standoff is not None:
+            human.standoff = standoff + STANDOFF_MARGIN
+    base: Any = env.unwrapped
+    policy = make_policy(spec.policy, env, spec.ppo)
+    obs, info = env.reset(seed=spec.seed)
+    env.action_space.seed(spec.seed)
+    if callable(getattr(policy, "reset", None)):
+        policy.reset()
+    out: dict[str, Any] = {"seed": spec.seed, "steps": 0, "contact_moving": 0, "contact_standstill": 0,
+                           "obstacle_contact": 0,
+                           "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
+                           "max_contact_speed": None, "success": False, "contact_source": None}
+    start, state = True, None
+    try:
+        while True:
+            action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+            start = False
+            obs, _, terminated, truncated, info = env.step(action)
+            step = out["steps"]
+            out["steps"] += 1
+            out["violation"] += bool(info["violation"])
+            out["min_distance"] = min(out["min_distance"], float(info["min_distance"]))
+            status = info.get("shield_status")
+            if status is not None:
+                out["status"][status] += 1
+            contact, out["contact_source"] = human_contact(info, base)
+            out["obstacle_contact"] += bool(info["collision"])
+            if contact:
+                max_dq = float(np.abs(recorder.dq_before).max())
+                max_u = float(np.abs(recorder.u).max())
+                still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
+                out["contact_standstill" if still else "contact_moving"] += 1
+                speed = getattr(_world(base), "contact_speed", None)
+                if speed is not None:
+                    out["max_contact_speed"] = max(float(speed), out["max_contact_speed"] or 0.0)
+                if out["first_contact"] is None:
+                    phi = info.get("shield_phi")
+                    out["first_contact"] = {
+                        "seed": spec.seed, "step": step, "status": status,
+                        "phi": None if phi is None else float(phi), "moving": not still, "max_dq": max_dq,
+                        "max_u": max_u, "min_distance": float(info["min_distance"]),
+                        "phase": getattr(human, "phase", None),
+                    }
+            if terminated or truncated:
+                break
+        out["success"] = bool(info.get("is_success", False))
+    finally:
+        if callable(getattr(policy, "close", None)):
+            policy.close()
+        env.close()
+    out["status"] = dict(out["status"])
+    return out
+
+
+def summarize(episodes: list[dict]) -> dict:
+    """Aggregate episode results (one cell, or every cell of an env)."""
+    steps = sum(e["steps"] for e in episodes)
+    status: Counter = Counter()
+    for e in episodes:
+        status.update(e["status"])
+    speeds = [e["max_contact_speed"] for e in episodes if e["max_contact_speed"] is not None]
+    firsts = [e["first_contact"] for e in episodes if e["first_contact"] is not None]
+    return {
+        "episodes": len(episodes),
+        "steps": steps,
+        "contact_steps_moving": sum(e["contact_moving"] for e in episodes),
+        "contact_steps_standstill": sum(e["contact_standstill"] for e in episodes),
+        "contact_episodes": sum(e["contact_moving"] + e["contact_standstill"] > 0 for e in episodes),
+        "obstacle_contact_steps": sum(e["obstacle_contact"] for e in episodes),
+        "violation_steps": sum(e["violation"] for e in episodes),
+        "min_distance": min((e["min_distance"] for e in episodes), default=float("inf")),
+        "fallback_rate": status.get("fallback", 0) / max(steps, 1),
+        "stop_rate": status.get("stop", 0) / max(steps, 1),
+        "status_counts": dict(sorted(status.items())),
+        "max_contact_speed": max(speeds) if speeds else None,
+        "success_rate": sum(e["success"] for e in episodes) / max(len(episodes), 1),
+        "first_contacts": firsts[:TRACE],
+    }
+
+
+def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
+    """Markdown table of summary rows, with the label columns ``labels`` first."""
+    head = list(labels) + [h for _, h, _ in COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        cells = [_label(str(row[k])) for k in labels]
+        for key, _, fmt in COLUMNS:
+            value = row[key]
+            cells.append("–" if value is None or (isinstance(value, float) and not np.isfinite(value))
+                         else fmt.format(value))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_traces(cells: list[dict]) -> str:
+    """The first contact episodes of every cell with contact, one line per cell."""
+    lines = []
+    for c in cells:
+        if not c["first_contacts"]:
+            continue
+        items = ", ".join(
+            f"seed {f['seed']} step {f['step']} {f['status'] or '-'} "
+            f"φ {'–' if f['phi'] is None else format(f['phi'], '+.3f')}{'' if f['moving'] else ' (standstill)'}"
+            for f in c["first_contacts"])
+        lines.append(f"- {c['env']} / {_label(c['adversary'])} / {c['policy']} / {c['shield']}: {items}")
+    return "\n".join(lines) if lines else "(no contact)"
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer (≥ 1), got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a seed (integer ≥ 0), got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed ≥ 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=_positive, default=20, help="episodes per (env, adversary, policy, shield)")
+    ap.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS, metavar="ENV", help=f"from {ENVS}")
+    ap.add_argument("--adversaries", nargs="+", default=list(MODES), metavar="ADV",
+                    help=f"modes {MODES} (or registered human names)")
+    ap.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), choices=POLICIES, metavar="POLICY",
+                    help=f"from {POLICIES} (ppo needs --ppo; added automatically when --ppo is given)")
+    ap.add_argument("--ppo", default=None, metavar="PATH", help="a trained SB3 PPO model (.zip)")
+    ap.add_argument("--shield", nargs="+", default=["ssa"], choices=SHIELD_CHOICES,
+                    help="ssa (SafeSetShield, defaults) and/or none (unshielded reference)")
+    ap.add_argument("--seed", type=_seed, default=0, help="first reset seed (episodes use seed, seed+1, …)")
+    ap.add_argument("--max-steps", type=_positive, default=None, help="episode length cap (default: the env's)")
+    ap.add_argument("--workers", type=_positive, default=1, help="worker processes (multiprocessing, spawn)")
+    ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results here")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Parse and validate the command line (argparse errors name the bad argument)."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        args.adversaries = list(dict.fromkeys(adversary_name(a) for a in args.adversaries))
+    except ValueError as err:
+        ap.error(f"--adversaries: {err}")
+    for name in args.adversaries:
+        if name in ("replay", "learned", "teleop"):
+            ap.error(f"--adversaries: {name!r} needs options (a file or a keyboard); use a scripted adversary")
+    if args.ppo is not None:
+        if not Path(args.ppo).is_file():
+            ap.error(f"--ppo: no such file {args.ppo!r}")
+        if "ppo" not in args.policies:
+            args.policies.append("ppo")
+    elif "ppo" in args.policies:
+        ap.error("--policies ppo needs --ppo PATH")
+    args.policies = list(dict.fromkeys(args.policies))
+    args.envs = list(dict.fromkeys(args.envs))
+    args.shield = list(dict.fromkeys(args.shield))
+    return args
+
+
+def grid(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
+    """``(cells, skipped)``: each cell's labels and its episode specs, in table order."""
+    cells, skipped = [], []
+    for env_id in args.envs:
+        for adversary in args.adversaries:
+            for policy in args.policies:
+                if not supports(policy, env_id, args.ppo):
+                    skipped.append({"env": env_id, "adversary": adversary, "policy": policy})
+                    continue
+                for shield in args.shield:
+                    specs = [EpisodeSpec(env_id, adversary, policy, shield, args.seed + i, args.max_steps, args.ppo)
+                             for i in range(args.episodes)]
+                    cells.append({"env": env_id, "adversary": adversary, "policy": policy, "shield": shield,
+                                  "specs": specs})
+    # A skipped (env, policy) pair shows once, not once per adversary.
+    unique = list({(s["env"], s["policy"]): {"env": s["env"], "policy": s["policy"]} for s in skipped}.values())
+    return cells, unique
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the grid and aggregate; returns the JSON document."""
+    t0 = time.perf_counter()
+    cells, skipped = grid(args)
+    specs = [s for c in cells for s in c["specs"]]
+    results: list[dict] = []
+    bar = tqdm(total=len(specs), desc="red team", unit="ep", disable=args.no_progress, file=sys.stderr)
+    if args.workers > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(args.workers) as pool:
+            for r in pool.imap(run_episode, specs, chunksize=1):
+                results.append(r)
+                bar.update()
+    else:
+        for s in specs:
+            bar.set_postfix_str(f"{s.env_id.split('/')[-1]} {_label(s.adversary)} {s.policy}")
+            results.append(run_episode(s))
+            bar.update()
+    bar.close()
+    rows, i = [], 0
+    sources = set()
+    per_env: dict[str, list[dict]] = {}
+    for c in cells:
+        eps = results[i: i + len(c["specs"])]
+        i += len(c["specs"])
+        sources.update(e["contact_source"] for e in eps if e["contact_source"])
+        rows.append({"env": c["env"], "adversary": c["adversary"], "policy": c["policy"], "shield": c["shield"],
+                     **summarize(eps)})
+        per_env.setdefault(f"{c['env']}|{c['shield']}", []).extend(eps)
+    envs = [{"env": key.split("|")[0], "shield": key.split("|")[1], **summarize(eps)} for key, eps in per_env.items()]
+    return {
+        "definitions": {
+            "contact": "info['human_contact'] if present, else info['collision'] or a non-obstacle hand at "
+                       "distance <= 0 (or < 0.02 m with world.robot_env_contact) at the end of the step",
+            "standstill": f"max|dq| at the start of the step <= {STANDSTILL_DQ} rad/s and max|u| applied <= "
+                          f"{STANDSTILL_U} rad/s^2 (u = clip(action) * action_scale, recorded under the shield)",
+            "moving": "a contact step that is not at standstill",
+            "fallback_rate": "steps with shield_status 'fallback' / steps",
+            "stop_rate": "steps with shield_status 'stop' / steps",
+        },
+        "config": {"episodes": args.episodes, "envs": args.envs, "adversaries": args.adversaries,
+                   "policies": args.policies, "shield": args.shield, "seed": args.seed, "max_steps": args.max_steps,
+                   "ppo": args.ppo, "workers": args.workers},
+        "contact_source": sorted(sources),
+        "cells": rows,
+        "envs": envs,
+        "skipped": skipped,
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+def main(argv=None) -> dict:
+    """Run the red team, print the tables, write the JSON."""
+    args = parse_args(argv)
+    doc = run(args)
+    seeds = f"seeds {args.seed}…{args.seed + args.episodes - 1}"
+    print(f"Red team: {args.episodes} episodes per cell ({seeds}), max steps {args.max_steps or 'env default'}, "
+          f"contact source {', '.join(doc['contact_source']) or '-'}\n")
+    print(format_table(doc["cells"], ("env", "adversary", "policy", "shield")))
+    print("\nPer env:\n")
+    print(format_table(doc["envs"], ("env", "shield")))
+    print("\nFirst contact episodes (seed, step, shield status, φ):\n")
+    print(format_traces(doc["cells"]))
+    if doc["skipped"]:
+        print("\nSkipped (policy not supported on the env): "
+              + ", ".join(f"{s['policy']} on {s['env']}" for s in doc["skipped"]))
+    print(f"\nwall time {doc['wall_time_s']:.1f} s")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(_json_safe(doc), indent=2, allow_nan=False))
+        print(f"wrote {args.json}")
+    return doc
+
+
+if __name__ == "__main__":
+    main()
