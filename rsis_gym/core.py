@@ -337,6 +337,7 @@ class RSISParallelEnv(ParallelEnv):
             "min_distance": d,
             "collision": bool(world.collision),
             "human_contact": bool(world.human_contact),
+            "unsafe_contact": bool(world.unsafe_contact),
             "violation": bool(d < self.d_min),
             "is_success": bool(self.task.success(world)),
         }

@@ -20,6 +20,12 @@ codes per geom pair, and ORs them over the period:
 
 * ``collision``: a robot–obstacle-hand contact (the hands the task says to avoid);
 * ``human_contact``: a robot contact with *any* human geom, the receiving hand included;
+* ``unsafe_contact``: a contact the shield promises to prevent while the robot moves: any robot
+  geom touching an obstacle hand, or a robot geom other than the tool (the geoms of the last
+  joint's body) touching a hand it hands over to;
+* ``touched``: a robot contact with anything a human moves: the hands and what they carry (the
+  geoms of mocap bodies and their subtrees, e.g. PickPlace's target box). A touched robot can be
+  pushed, which no controller of a back-drivable arm prevents;
 * ``robot_env_contact``: any robot contact that is not with an obstacle hand (the table, task
   objects, a receiving hand);
 * ``contact_speed``: the largest |θ̇| of the robot joints [rad/s] at the chunks where a
@@ -127,14 +133,27 @@ class World:
         # Pair tables indexed by g1 * ngeom + g2 (obstacles: the hands the robot must avoid;
         # anything else: table, objects, a receiving hand).
         # One table of bit codes: 1 = robot–obstacle contact, 2 = robot–anything-else contact,
-        # 4 = robot–any-human contact (obstacle or not).
+        # 4 = robot–any-human contact (obstacle or not), 8 = unsafe: with an obstacle, or a non-tool
+        # robot geom with another human geom.
         robot_obstacle = (kind[:, None] | kind[None, :]) == 3
         other = (kind == 0) | (kind == 4)
         is_human = (kind == 2) | (kind == 4)
         is_robot = kind == 1
         robot_env = (is_robot[:, None] & other[None, :]) | (other[:, None] & is_robot[None, :])
         robot_human = (is_robot[:, None] & is_human[None, :]) | (is_human[:, None] & is_robot[None, :])
-        self._contact_code = (robot_obstacle * 1 + robot_env * 2 + robot_human * 4).astype(np.uint8).ravel()
+        last_body = m.jnt_bodyid[m.joint(self.robot.joint_names[-1]).id]
+        is_tool = is_robot & (m.geom_bodyid == last_body)
+        body = is_robot & ~is_tool
+        receiving = kind == 4
+        ram = (body[:, None] & receiving[None, :]) | (receiving[:, None] & body[None, :])
+        unsafe = robot_obstacle | ram
+        moved_body = np.zeros(m.nbody, dtype=bool)  # mocap bodies and their subtrees: moved by a human
+        for body in range(1, m.nbody):
+            moved_body[body] = m.body_mocapid[body] >= 0 or moved_body[m.body_parentid[body]]
+        by_human = moved_body[m.geom_bodyid]
+        touch = (is_robot[:, None] & by_human[None, :]) | (by_human[:, None] & is_robot[None, :])
+        self._contact_code = (robot_obstacle * 1 + robot_env * 2 + robot_human * 4 + unsafe * 8 + touch * 16).astype(
+            np.uint8).ravel()
         # Capsules (distance measurement) and hands.
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         if np.any(np.diff(caps) != 1):
@@ -173,6 +192,10 @@ class World:
         self.robot_env_contact = False
         #: Robot touching any human geom (receiving hand included) during the last step.
         self.human_contact = False
+        #: A contact the shield promises to prevent while the robot moves (module doc).
+        self.unsafe_contact = False
+        #: Robot touching anything a human moves (hands, a carried box) during the last step (module doc).
+        self.touched = False
         #: Largest robot |θ̇| [rad/s] at the chunks of the last step with a robot–human contact (0.0 if none).
         self.contact_speed = 0.0
         #: The static obstacles of the cell (``cell/...`` box geoms).
@@ -289,6 +312,8 @@ class World:
         self.collision = bool(codes & 1)
         self.robot_env_contact = bool(codes & 2)
         self.human_contact = bool(codes & 4)
+        self.unsafe_contact = bool(codes & 8)
+        self.touched = bool(codes & 16)
         self.contact_speed = speed
 
     def _place_hands(self, position: np.ndarray | None = None) -> None:

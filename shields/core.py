@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from rsis_gym.robot import RobotModel
+from rsis_gym.robot import JointLimits, RobotModel
 from rsis_gym.state import ControllerView
 from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
 from shields._jit import kernel
@@ -36,6 +36,7 @@ from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
 from shields.safety_index import SafetyIndex, _pair_kernel, pairs
 from shields.sources import default_sources
 from shields.sources.base import Step
+from shields.sources.humans import TOOL_SPEED
 from shields.sources.workcell import CELL_CLEARANCE
 from shields.stop import braking_input, verify_trajectory
 
@@ -129,6 +130,8 @@ class SafeSetAlgorithm:
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
         self._scalars_key: tuple | None = None
         self._scalars_value = np.zeros(9)
+        self._limits_key: float | None = None
+        self._limits_value = robot.limits
 
     def reset(self) -> None:
         """Fresh OSQP workspaces: nothing from earlier calls (OSQP's adapted step size ρ) carries over.
@@ -242,7 +245,7 @@ class SafeSetAlgorithm:
         p = self.params
         if velocity_set is not None and p.discretization != "sampled":
             raise ShieldInputError("velocity_set needs discretization='sampled'")
-        lo, hi = joint_limit_interval(q, dq, self.robot.limits, dt)
+        lo, hi = joint_limit_interval(q, dq, self._braking_limits(dt), dt)
         try:
             obstacles = self._hand_args(view.human)
             others = None if view.others is None or not len(view.others.radius) else self._hand_args(view.others)
@@ -299,6 +302,31 @@ class SafeSetAlgorithm:
             stop_clearance=float(clearance),
             u=u,
         )
+
+    def _braking_limits(self, dt: float) -> JointLimits:
+        """Γ with the position limits pulled in by ``ū t_s²/8`` (cached per period).
+
+        The joint-limit interval keeps states from which braking at ``ū`` stops inside the
+        limits; the braking law of the certified stop holds its input over each period and so
+        ends with one gentler period, which travels up to ``ū t_s²/8`` further.
+        """
+        if self._limits_key != dt:
+            lim = self.robot.limits
+            pull = lim.acceleration * dt * dt / 8.0
+            self._limits_value = JointLimits(lim.lower + pull, lim.upper - pull, lim.velocity, lim.acceleration)
+            self._limits_key = dt
+        return self._limits_value
+
+    def max_travel(self, dq: np.ndarray, u: np.ndarray, dt: float, payload=None) -> float:
+        """Bound on how far any point of the robot moves [m] in a period of ``dt`` from velocity ``dq`` under ``u``.
+
+        ``max_c Σ_i ℓ_{c,i} (|θ̇_i| t_s + |u_i| t_s²/2)`` with the lever arms of
+        :func:`shields._fk.lever_arms`. Red teams use it to tell a robot at standstill (a
+        braked arm keeps the world's small tracking error) from one that moves.
+        """
+        lever = self._stop_model.arrays(payload)[3]
+        step = np.abs(np.asarray(dq, dtype=float)) * dt + 0.5 * np.abs(np.asarray(u, dtype=float)) * dt * dt
+        return float((lever @ step).max())
 
     def _braked(self, q, dq, u_ref, dt, t0, why: str) -> tuple[np.ndarray, ShieldDiagnostics]:
         """Brake (fail closed) and say why."""
@@ -381,7 +409,7 @@ class _StopModel:
             q, dq, u, dt, self.robot.limits.acceleration, int(params.stop_substeps), c.parent, c.rot, c.trans, c.axis,
             c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, float(b.max_acceleration),
             float(b.max_speed), float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
-            centre, rot, half, CELL_CLEARANCE)
+            centre, rot, half, CELL_CLEARANCE, TOOL_SPEED)
         return bool(ok), float(clearance)
 
 

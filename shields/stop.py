@@ -28,8 +28,9 @@ The shield (:class:`shields.core.SafeSetAlgorithm`) executes SSA's input only wh
 candidate trajectory is verified, else the braking law, which the previous step verified (its
 candidate *was* this braking from the current state). By induction, within the human bounds and
 with the commanded accelerations realised: **the robot is at standstill whenever a hand touches
-it** (for the hands the tool must reach, every part but the tool). The derivation and its
-assumptions are in ``docs/safety.md``.
+it**, except that the tool may meet a hand it hands over to at a point speed of at most
+``TOOL_SPEED`` (:mod:`shields.sources.humans`). The derivation and its assumptions are in
+``docs/safety.md``.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def _segment_point(a, b, p):  # pragma: no cover - compiled
 @kernel
 def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
                       cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
-                      margin, box_centre, box_rot, box_half, cell_margin):  # pragma: no cover - compiled
+                      margin, box_centre, box_rot, box_half, cell_margin, tool_speed):  # pragma: no cover - compiled
     """Verify "``u`` for one period, then brake to standstill" (module doc).
 
     The trajectory is cut into windows ``[s, s + Δ]``; a window in which no joint moves is at
@@ -88,7 +89,8 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     (``max|θ̇_i|`` over the window: the larger end, the velocity being linear in it).
 
     Args (arrays as in :class:`shields._fk.Chain`; capsules ``(k, …)``): ``lever`` ``(k, nv)``;
-    ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands; hands ``hp, hv`` ``(H, 3)``,
+    ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands while no point of theirs moves
+    faster than ``tool_speed`` [m/s] (bounded by the lever arms); hands ``hp, hv`` ``(H, 3)``,
     ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
     clearance ``cell_margin`` [m]: no capsule may come closer to a box than that, or deeper than
     it starts.
@@ -167,8 +169,8 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 for j in range(3):
                     centre[j] = hp[h, j] + hv[h, j] * t
                 for c in range(k):
-                    if not reachable[c] or (goal[h] and tool[c]):
-                        continue
+                    if not reachable[c] or (goal[h] and tool[c] and delta[c] <= tool_speed * step):
+                        continue  # unreachable, or the tool meeting a hand it hands over to, slowly
                     base = cap_radius[c] + hr[h] + delta[c] + margin
                     clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1
                     clear2 = _segment_point(ac[c], bc[c], centre) - base - r2

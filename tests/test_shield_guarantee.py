@@ -3,8 +3,13 @@ touches it (the certified stop, shields.stop), against adversarial hands and a r
 
 A contact *onset* is the first step of a run of steps with an unsafe contact (``info["unsafe_contact"]``: any robot
 part touching an obstacle hand, or a part other than the tool touching a hand it hands over to). The robot was
-moving at the onset if it moved during that step: a joint speed above 1e-3 rad/s at the step's start or a non-zero
-commanded acceleration. A hand that then pushes the robot at rest is the allowed case and is not counted.
+moving at the onset if some point of it could move more than 2 mm during that step (``SafeSetAlgorithm.max_travel``
+of the state at its start and the shield's output, ≈ 4 cm/s): a braked arm keeps for a step a residual joint speed
+of 1–2 % of the last speed change, the world's tracking error, which the stop's 5 mm margin covers. An onset while the robot is being pushed (it
+was touched by a hand or by what a hand carries in the step before, ``world.touched``) is counted apart: a hand
+that touched a robot at rest may push it, which no controller of a back-drivable arm can prevent, and the robot
+then brakes from the speed the push gave it: an onset counts as pushed while the robot has not come back to
+standstill since it was last touched.
 ``scripts/red_team.py`` runs the full grid; this is its fast slice.
 """
 
@@ -16,6 +21,9 @@ import agents
 import rsis_gym  # noqa: F401
 from shields import SafeSetShield
 
+#: Largest travel of any robot point in a step [m] that still counts as standstill (module doc).
+STANDSTILL = 2e-3
+
 CASES = [
     ("rsis/PlanarReach-v0", dict(name="approach"), 3, 200),
     ("rsis/NeutralHold-v0", dict(name="approach", hand="both", approach_time=1.0, retreat_time=1.0), 3, 200),
@@ -24,35 +32,40 @@ CASES = [
 
 
 def contact_onsets(env_id, human, episodes, steps, seed=0, **shield):
-    """``(onsets with the robot moving, onsets at standstill, contact steps)`` of a random policy."""
-    moving = still = contact_steps = 0
+    """``(onsets with the robot moving, at standstill, while pushed; contact steps)`` of a random policy."""
+    moving = still = pushed = contact_steps = 0
     options = dict(human)
     name = options.pop("name")
     for episode in range(episodes):
         env = SafeSetShield(gym.make(env_id, human=agents.make_human(name, **options)), timing=False, **shield)
         env.reset(seed=seed + episode)
         env.action_space.seed(seed + episode)
-        world, was_touching = env.unwrapped.core.world, False
+        world, was_touching, pushed_since_rest = env.unwrapped.core.world, False, False
+        dt = env.unwrapped.control_dt
         for _ in range(steps):
             dq = world.dq
             *_, terminated, truncated, info = env.step(env.action_space.sample())
             touching = info["unsafe_contact"]
             contact_steps += touching
+            at_rest = env.algorithm.max_travel(dq, env.last_diagnostics.u, dt, env.unwrapped.controller_view().payload) \
+                <= STANDSTILL
             if touching and not was_touching:
-                u = env.last_diagnostics.u
-                if np.abs(dq).max() > 1e-3 or np.abs(u).max() > 1e-6:
-                    moving += 1
-                else:
+                if at_rest:
                     still += 1
+                elif pushed_since_rest:
+                    pushed += 1
+                else:
+                    moving += 1
             was_touching = touching
+            pushed_since_rest = world.touched or (pushed_since_rest and not at_rest)
             if terminated or truncated:
                 break
-    return moving, still, contact_steps
+    return moving, still, pushed, contact_steps
 
 
 @pytest.mark.parametrize("env_id, human, episodes, steps", CASES, ids=[c[0] for c in CASES])
 def test_no_contact_with_the_robot_moving(env_id, human, episodes, steps):
-    moving, _, _ = contact_onsets(env_id, human, episodes, steps)
+    moving, *_ = contact_onsets(env_id, human, episodes, steps)
     assert moving == 0
 
 

@@ -79,7 +79,7 @@ def shield_problems():
             _, diag = env.algorithm.filter(view, action * scale)
             kind = "fallback" if diag.status == "fallback" else "qp" if diag.path in ("active set", "osqp") else None
             if kind:
-                lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+                lo, hi = joint_limit_interval(view.q, view.dq, env.algorithm._braking_limits(view.control_dt), view.control_dt)
                 problems[kind].append((action * scale, *diag.constraint, lo, hi))
             *_, term, trunc, _ = env.step(action)
             if term or trunc:

@@ -190,7 +190,7 @@ def test_filter_builds_the_public_functions_constraint(env_id):
         u_ref = rng.uniform(-1, 1, robot.nq) * base.action_scale[: robot.nq]
         balls = None if step % 2 else (rng.normal(size=(n_parts, 3)), rng.uniform(0, 1, n_parts))
         _, diag = shield.filter(view, u_ref, balls)
-        lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+        lo, hi = joint_limit_interval(view.q, view.dq, shield._braking_limits(view.control_dt), view.control_dt)
         kin = robot.kinematics(view.q, view.dq, view.payload)
         caps = shield._capsules if view.payload is None else shield._capsules_payload
         radius = view.human.radius + view.human.uncertainty

@@ -86,7 +86,7 @@ def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=N
         np.asarray(q, float), np.asarray(dq, float), np.asarray(u, float), dt, shield.robot.limits.acceleration, 2,
         c.parent, c.rot, c.trans, c.axis, c.dof, joints, local, radius, lever, tool, hands, vel,
         np.full(len(hands), 0.06), goal, bounds.max_acceleration, bounds.max_speed, bounds.keep_out_radius,
-        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02)
+        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25)
 
 
 @pytest.fixture(scope="module")
@@ -123,6 +123,7 @@ def test_goal_hand_may_meet_the_tool_only(arm_shield):
     below = tcp + [0.0, 0.0, -0.07]  # the tool points down at neutral
     assert not _verify(arm_shield, q, dq, u, below)[0]
     assert _verify(arm_shield, q, dq, u, below, goal=[True])[0]
+    assert not _verify(arm_shield, q, np.full(robot.nq, 1.0), u, below, goal=[True])[0]  # but not fast
     kin = robot.kinematics(q, dq)
     k = robot.capsule_names.index("robot/link4")
     forearm = 0.25 * kin.capsules.a[k] + 0.75 * kin.capsules.b[k]  # outside the keep-out cylinder
@@ -183,3 +184,31 @@ def test_fail_closed_on_a_bad_human_estimate(arm_shield):
         u, diag = arm_shield.filter(view, np.ones(robot.nq))
         assert diag.status == "stop", bad
         np.testing.assert_allclose(u, braking_input(dq, robot.limits.acceleration, 0.05))
+
+
+def test_braking_from_any_admissible_input_stays_within_the_joint_limits(arm_shield):
+    """The interval the shield projects into (Γ pulled in by ū t_s²/8) leaves the held braking law room to stop."""
+    from shields.joint_limits import joint_limit_interval
+
+    robot = arm_shield.robot
+    lim, dt = robot.limits, 0.05
+    rng = np.random.default_rng(5)
+    worst = np.inf
+    for _ in range(400):
+        q = rng.uniform(lim.lower, lim.upper)
+        dq = rng.uniform(-1, 1, robot.nq) * lim.velocity
+        lo, hi = joint_limit_interval(q, dq, arm_shield._braking_limits(dt), dt)
+        if np.any(lo == hi):  # not viable (the hardest braking is returned): nothing to promise
+            continue
+        u = rng.uniform(lo, hi)
+        theta, vel, acc = q.copy(), dq.copy(), u
+        for _ in range(200):
+            for tau in np.linspace(0, dt, 11)[1:]:
+                worst = min(worst, np.min(theta + vel * tau + 0.5 * acc * tau**2 - lim.lower),
+                            np.min(lim.upper - (theta + vel * tau + 0.5 * acc * tau**2)))
+            theta, vel = theta + vel * dt + 0.5 * acc * dt * dt, vel + acc * dt
+            vel[np.abs(vel) < 1e-12] = 0.0
+            acc = braking_input(vel, lim.acceleration, dt)
+            if not vel.any():
+                break
+    assert worst >= -1e-9
