@@ -6,8 +6,10 @@ so the numbers are for the case that matters. Build and solve times are the shie
 timers (``ShieldDiagnostics.build_time``: input checks, kinematics, keep-out clipping, safety
 indices, rows of U_S, joint-limit interval; ``solve_time``: the check of ``u_ref`` and the
 projection, fallback included, whichever path produced ``u``: a KKT-certified closed form or
-OSQP, counted in ``path_fractions``). In the same run, the baseline: SciPy SLSQP solving what
-the shield solves at each state, eq. (14) where ``Ω ∩ U_S`` is non-empty and the fallback's
+OSQP, counted in ``path_fractions``; ``stop``: the certified stop's verification of the braking
+trajectory, ``filter_total`` all three). States are classified by what SSA concluded
+(``ShieldDiagnostics.ssa_status``), before the stop's veto. In the same run, the baseline: SciPy
+SLSQP solving what the shield solves at each state, eq. (14) where ``Ω ∩ U_S`` is non-empty and the fallback's
 slack QP where it is empty (with the least violation each reaches); and env steps/s shielded vs
 unshielded (stepped in alternating blocks).
 
@@ -151,6 +153,7 @@ def main(argv=None):
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, paths, diffs = [], [], [], [], [], [], [], []
+    t_stop: list[float] = []
     pairs_solved = []  # (shield, SLSQP) solve times where the QP is feasible and both solve it
     fallback_violation = []  # (shield, SLSQP, SLSQP success) on the fallback states
     for view, u_ref in tqdm(states, desc="timing", leave=False):
@@ -158,7 +161,8 @@ def main(argv=None):
         # rollout order so OSQP warm-starts as it does in an env.
         u, diag = shield.filter(view, u_ref)
         t_build.append(diag.build_time), t_solve.append(diag.solve_time), t_total.append(diag.time)
-        statuses.append(diag.status), paths.append(diag.path)
+        t_stop.append(diag.stop_time)
+        statuses.append(diag.ssa_status), paths.append(diag.path)
         t0 = time.perf_counter()
         robot.kinematics(view.q, view.dq)
         t_kin.append(time.perf_counter() - t0)
@@ -166,20 +170,21 @@ def main(argv=None):
             t_slsqp.append(np.nan)
             continue
         G, h = diag.constraint
-        lo, hi = joint_limit_interval(view.q, view.dq, robot.limits, view.control_dt)
+        lo, hi = joint_limit_interval(view.q, view.dq, shield._braking_limits(view.control_dt), view.control_dt)
         t4 = time.perf_counter()
-        if diag.status == "fallback":
+        if diag.ssa_status == "fallback":
             sl = _slsqp_fallback(u_ref, G, h, lo, hi)
         else:
             sl = _slsqp_projection(u_ref, G, h, lo, hi)
         t_slsqp.append(time.perf_counter() - t4)
-        if diag.status == "solved" and sl.success:
+        if diag.status == "solved" and sl.success:  # u is SSA's (the stop let it through)
             diffs.append(np.linalg.norm(sl.x - u))
             pairs_solved.append((diag.solve_time, t_slsqp[-1]))
-        elif diag.status == "fallback":
+        elif diag.ssa_status == "fallback":
             # Least violation reached (m² of predicted φ overshoot): the shield's vs SLSQP's.
             u_sl = np.clip(sl.x[: robot.nq], lo, hi)
-            fallback_violation.append((_violation(G, h, u), _violation(G, h, u_sl), bool(sl.success)))
+            u_ssa = u if diag.status == "fallback" else shield._projection.solve(u_ref, G, h, lo, hi, -view.dq / view.control_dt).u
+            fallback_violation.append((_violation(G, h, u_ssa), _violation(G, h, u_sl), bool(sl.success)))
 
     def stat(x):
         x = np.asarray(x) * 1e6
@@ -190,8 +195,11 @@ def main(argv=None):
         kinematics=stat(t_kin), build_U_S=stat(t_build), solve_shield=stat(t_solve),
         solve_shield_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
         solve_shield_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
-        build_plus_solve=stat(np.add(t_build, t_solve)), solve_slsqp=stat(np.array(t_slsqp)[~np.isnan(t_slsqp)]),
+        stop=stat(t_stop), build_plus_solve=stat(np.add(t_build, t_solve)),
+        solve_slsqp=stat(np.array(t_slsqp)[~np.isnan(t_slsqp)]),
+        # Everything the shield does per step: build, projection and the certified stop.
         filter_total=stat(t_total),
+        stop_fraction=sum(p == "certified stop" for p in paths) / len(paths),
         # SLSQP solves what the shield solves: eq. (14) where it has a solution, the fallback's
         # slack QP where it has none (_slsqp_fallback).
         slsqp_over_shield_median=_ratio([(a, b) for a, b in zip(t_solve, t_slsqp) if not np.isnan(b)]),

@@ -56,13 +56,20 @@ class ShieldDiagnostics:
         constraint: the ``Constraint(L, S)`` of the step (``None`` without human parts).
         build_time: part of ``time`` spent building ``Ω ∩ U_S`` (input checks, kinematics, safety
             indices, rows, joint-limit interval) [s].
-        solve_time: part of ``time`` spent checking ``u_ref`` and projecting (eq. 14) [s].
+        solve_time: part of ``time`` spent checking ``u_ref`` and projecting (eq. 14) [s]; the
+            rest is ``stop_time``.
         path: what produced ``u`` when active (:attr:`shields.projection.ProjectionResult.path`:
             ``"box projection"``, ``"osqp"``, ``"slack certificate"``, …, ``"certified stop"``, or
             why the shield braked); ``""`` when inactive.
         stop_clearance: the certified stop's smallest clearance margin along the verified (or
             refused) trajectory [m]; ``inf`` with ``stop=False`` or when nothing moves.
+        stop_pair: the pair of that clearance: the moving capsule's index (payload last) and
+            the hand's index among ``view.human`` then ``view.others``, or ``−1 − box`` for a
+            workcell box; ``(−1, 0)`` when nothing was checked.
         u: the joint acceleration the shield returned [rad/s²].
+        stop_time: part of ``time`` spent verifying the braking trajectory [s].
+        ssa_status: what SSA alone concluded (``"inactive"``, ``"solved"``, ``"fallback"``)
+            before the certified stop had its say.
     """
 
     active: bool
@@ -77,6 +84,9 @@ class ShieldDiagnostics:
     path: str = ""
     stop_clearance: float = np.inf
     u: np.ndarray | None = None
+    stop_time: float = 0.0
+    ssa_status: str = ""
+    stop_pair: tuple = (-1, 0)
 
 
 class SafeSetAlgorithm:
@@ -281,12 +291,14 @@ class SafeSetAlgorithm:
         else:
             # Maximal braking −θ̇/t_s; the projection clips it into [lo, hi] ⊂ Ω.
             u, status, _, path = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
-        clearance = np.inf
-        if p.stop:
-            verified, clearance = self._stop_model.verify(q, dq, u, dt, view, _stop_hands(obstacles, others), p)
-            if not verified:
-                u, status, path = braking_input(dq, self.robot.limits.acceleration, dt), "stop", "certified stop"
         t2 = time.perf_counter()
+        clearance, ssa_status, pair = np.inf, status, (-1, 0)
+        if p.stop:
+            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, _stop_hands(obstacles, others), p)
+            if not verified:
+                u, status = braking_input(dq, self.robot.limits.acceleration, dt), "stop"
+                path = "certified stop"
+        t3 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
             active=status != "inactive",
@@ -294,13 +306,16 @@ class SafeSetAlgorithm:
             min_distance=d_min_seen,
             correction=math.sqrt(change @ change),
             status=status,
-            time=t2 - t0,
+            time=t3 - t0,
             constraint=constraint,
             build_time=t1 - t0,
             solve_time=t2 - t1,
             path=path,
             stop_clearance=float(clearance),
             u=u,
+            stop_time=t3 - t2,
+            ssa_status=ssa_status,
+            stop_pair=pair,
         )
 
     def _braking_limits(self, dt: float) -> JointLimits:
@@ -374,7 +389,9 @@ class _StopModel:
         lever = lever_arms(self.chain, joints, local, support)
         all_joints = np.array(table.joints, dtype=np.int64)
         all_local = np.ascontiguousarray(np.transpose(table.local[:, :3, :], (0, 2, 1)))
-        return joints, local, np.ascontiguousarray(table.radius[moving]), lever, tool, all_joints, all_local
+        links = np.array([i < robot.n_capsules for i in moving], dtype=np.bool_)  # not the payload
+        return (joints, local, np.ascontiguousarray(table.radius[moving]), lever, tool, all_joints, all_local,
+                links)
 
     def arrays(self, payload) -> tuple:
         """``(cap_joint, cap_local, radius, lever, tool, …)`` of the moving capsules (payload last)."""
@@ -394,9 +411,13 @@ class _StopModel:
         """How far any capsule point can move within one period [m] (lever arms, ``|θ̇| + ū t_s``)."""
         return _sweep(self.arrays(payload)[3], dq, self.robot.limits.acceleration, dt)
 
-    def verify(self, q, dq, u, dt, view: ControllerView, hands, params: ShieldParams) -> tuple[bool, float]:
-        """:func:`shields.stop.verify_trajectory` for ``u`` from ``(q, dq)`` against ``hands`` and the cell."""
-        joints, local, radius, lever, tool, _, _ = self.arrays(view.payload)
+    def verify(self, q, dq, u, dt, view: ControllerView, hands, params: ShieldParams) -> tuple[bool, float, tuple]:
+        """:func:`shields.stop.verify_trajectory` for ``u`` from ``(q, dq)`` against ``hands`` and the cell.
+
+        Returns ``(verified, clearance, (capsule, other))``: the tightest pair (see
+        :func:`~shields.stop.verify_trajectory`; the capsule index is into the moving capsules).
+        """
+        joints, local, radius, lever, tool, _, _, cell_guarded = self.arrays(view.payload)
         c = self.chain
         b = view.bounds
         cell = view.workcell
@@ -405,12 +426,12 @@ class _StopModel:
         else:
             centre, rot, half = cell.centre, cell.rotation, cell.half_size
         pos, vel, rad, goal = hands
-        ok, clearance, _ = verify_trajectory(
+        ok, clearance, _, capsule, other = verify_trajectory(
             q, dq, u, dt, self.robot.limits.acceleration, int(params.stop_substeps), c.parent, c.rot, c.trans, c.axis,
             c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, float(b.max_acceleration),
             float(b.max_speed), float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
-            centre, rot, half, CELL_CLEARANCE, TOOL_SPEED)
-        return bool(ok), float(clearance)
+            centre, rot, half, CELL_CLEARANCE, TOOL_SPEED, cell_guarded)
+        return bool(ok), float(clearance), (int(capsule), int(other))
 
 
 _NO_BOX = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)))

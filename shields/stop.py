@@ -22,7 +22,7 @@ does the same for the sampled loop of the SSA shield:
   so the capsule within ``Δ/2`` of a sample lies within ``δ_c`` of its sampled axis; the pair is
   clear when the sampled axis is farther than ``r_c + r + δ_c + margin`` from one of the two
   balls (at the window's end time). Static workcell boxes are checked the same way, without
-  growth, and may never be entered deeper than they are now.
+  growth: a capsule clear of a box by the cell clearance may not touch it.
 
 The shield (:class:`shields.core.SafeSetAlgorithm`) executes SSA's input only when its
 candidate trajectory is verified, else the braking law, which the previous step verified (its
@@ -80,7 +80,8 @@ def _segment_point(a, b, p):  # pragma: no cover - compiled
 @kernel
 def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
                       cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
-                      margin, box_centre, box_rot, box_half, cell_margin, tool_speed):  # pragma: no cover - compiled
+                      margin, box_centre, box_rot, box_half, cell_margin, tool_speed,
+                      cell_guarded):  # pragma: no cover - compiled
     """Verify "``u`` for one period, then brake to standstill" (module doc).
 
     The trajectory is cut into windows ``[s, s + Δ]``; a window in which no joint moves is at
@@ -92,12 +93,16 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands while no point of theirs moves
     faster than ``tool_speed`` [m/s] (bounded by the lever arms); hands ``hp, hv`` ``(H, 3)``,
     ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
-    clearance ``cell_margin`` [m]: no capsule may come closer to a box than that, or deeper than
-    it starts.
+    clearance ``cell_margin`` [m]: a capsule that starts at least that far from a box may not touch
+    it; one that starts closer (the tool at a grasp) is not checked against that box;
+    ``cell_guarded`` ``(k,)`` bool: the capsules checked against the cell at all (the links, not
+    a carried workpiece, which comes from the table).
 
     Returns:
-        ``(verified, clearance, time)``: the smallest clearance margin found [m] (``≥ 0`` where
-        verified; ``inf`` when nothing moves) and the trajectory time it occurred at [s].
+        ``(verified, clearance, time, capsule, other)``: the smallest clearance margin found [m]
+        (``≥ 0`` where verified; ``inf`` when nothing moves), the trajectory time it occurred at
+        [s], and its pair: the capsule's index in ``cap_joint`` and the hand's index, or
+        ``−1 − box`` for a workcell box (``−1, 0`` when nothing was checked).
     """
     nv = q.shape[0]
     k = cap_joint.shape[0]
@@ -113,7 +118,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
         speed_h[h] = np.sqrt(hv[h, 0] ** 2 + hv[h, 1] ** 2 + hv[h, 2] ** 2)
         hr_max = max(hr_max, hr[h])
     cell_floor = np.empty((k, B))
-    worst, worst_t = np.inf, 0.0
+    worst, worst_t, worst_c, worst_o = np.inf, 0.0, -1, 0
     x = np.empty(nv)
     w = np.empty(nv)
     centre = np.empty(3)
@@ -133,7 +138,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             tau = m * step
             t = period * dt + tau
             if t > MAX_BRAKING_TIME:
-                return False, -np.inf, t
+                return False, -np.inf, t, -1, 0
             moving = False
             for i in range(nv):
                 x[i] = theta[i] + vel[i] * tau + 0.5 * acc[i] * tau * tau
@@ -151,13 +156,15 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 d_max = max(d_max, delta[c])
             for bx in range(B):  # the cell, from the first sample on
                 for c in range(k):
+                    if not cell_guarded[c]:
+                        continue
                     dist, _, _, _ = segment_box(a[c], b[c], box_centre[bx], box_rot[bx], box_half[bx])
                     gap = dist - cap_radius[c]
-                    if first:
-                        cell_floor[c, bx] = min(cell_margin, gap) - cell_margin
+                    if first:  # a part already within the margin (a workpiece resting on the table) is exempt
+                        cell_floor[c, bx] = 0.0 if gap >= cell_margin else -np.inf
                     clear = gap - delta[c] - cell_floor[c, bx]
                     if moving and clear < worst:
-                        worst, worst_t = clear, t
+                        worst, worst_t, worst_c, worst_o = clear, t, c, -1 - bx
             first = False
             if H == 0 or not moving:
                 continue
@@ -176,11 +183,11 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                     clear2 = _segment_point(ac[c], bc[c], centre) - base - r2
                     clear = max(clear1, clear2)
                     if clear < worst:
-                        worst, worst_t = clear, t
+                        worst, worst_t, worst_c, worst_o = clear, t, c, h
         for i in range(nv):
             theta[i] += vel[i] * dt + 0.5 * acc[i] * dt * dt
             v_new = vel[i] + acc[i] * dt
             # The braking law ends exactly at rest (−θ̇/t_s over the last period).
             vel[i] = 0.0 if period > 0 and abs(v_new) <= 1e-9 * (1.0 + abs(vel[i])) else v_new
         period += 1
-    return worst >= 0.0, worst, worst_t
+    return worst >= 0.0, worst, worst_t, worst_c, worst_o

@@ -77,7 +77,7 @@ def test_braking_law_stops_and_is_time_consistent():
 def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=None):
     bounds = bounds or HumanBounds(keep_out_radius=0.3)
     model = shield._stop_model
-    joints, local, radius, lever, tool, _, _ = model.arrays(None)
+    joints, local, radius, lever, tool, _, _, links = model.arrays(None)
     c = shield._chain
     hands = np.atleast_2d(np.asarray(hands, dtype=float))
     vel = np.zeros_like(hands) if velocity is None else np.atleast_2d(np.asarray(velocity, dtype=float))
@@ -86,7 +86,7 @@ def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=N
         np.asarray(q, float), np.asarray(dq, float), np.asarray(u, float), dt, shield.robot.limits.acceleration, 2,
         c.parent, c.rot, c.trans, c.axis, c.dof, joints, local, radius, lever, tool, hands, vel,
         np.full(len(hands), 0.06), goal, bounds.max_acceleration, bounds.max_speed, bounds.keep_out_radius,
-        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25)
+        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25, links)
 
 
 @pytest.fixture(scope="module")
@@ -99,9 +99,9 @@ def test_stop_verifies_a_far_hand_and_refuses_a_near_one(arm_shield):
     q, dq = robot.neutral, np.full(robot.nq, 2.0)
     u = np.zeros(robot.nq)
     tcp = robot.frame_position(q, "robot/tcp")
-    ok, clearance, _ = _verify(arm_shield, q, dq, u, tcp + [3.0, 0, 0])
+    ok, clearance, *_ = _verify(arm_shield, q, dq, u, tcp + [3.0, 0, 0])
     assert ok and clearance > 1.0
-    ok, clearance, _ = _verify(arm_shield, q, dq, u, tcp + [0.2, 0, 0])
+    ok, clearance, *_ = _verify(arm_shield, q, dq, u, tcp + [0.2, 0, 0])
     assert not ok and clearance < 0
 
 
@@ -110,7 +110,7 @@ def test_robot_at_rest_is_never_refused(arm_shield):
     robot = arm_shield.robot
     q = robot.neutral
     tcp = robot.frame_position(q, "robot/tcp")
-    ok, clearance, _ = _verify(arm_shield, q, np.zeros(robot.nq), np.zeros(robot.nq), tcp)
+    ok, clearance, *_ = _verify(arm_shield, q, np.zeros(robot.nq), np.zeros(robot.nq), tcp)
     assert ok and clearance == np.inf
 
 
@@ -146,7 +146,7 @@ def test_verified_trajectory_keeps_clear_of_sampled_reachable_sets(arm_shield):
         u = np.clip(u, (-lim.velocity - dq) / dt, (lim.velocity - dq) / dt)
         kin = robot.kinematics(q, dq)
         hand = kin.capsules.b[-1] + rng.normal(size=3) * 0.6
-        ok, _, _ = _verify(arm_shield, q, dq, u, hand, bounds=bounds)
+        ok, *_ = _verify(arm_shield, q, dq, u, hand, bounds=bounds)
         if not ok:
             continue
         checked += 1

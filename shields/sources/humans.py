@@ -6,8 +6,11 @@
   state the linearisation input reaches at the next sample (the current closest point's
   extrapolation misses a capsule end that turns towards the hand within the period).
 * **Other hands** (``view.others``: the hand the task hands over to, e.g. PlanarReach's and
-  PickPlace's left hand): every part but the tool keeps ``d_min`` from them with the same rows,
-  so such a hand cannot be used as a ram; the tool (the capsules of the last joint, and a carried
+  PickPlace's left hand): every part but the tool keeps ``d_min`` from them with the same rows
+  but a tighter index (``D = (d_min + GOAL_D_OFFSET)²``, ``k_φ = GOAL_K_PHI``, ``η = GOAL_ETA``)
+  and the hand taken to keep its current velocity over the period: the robot works next to this
+  hand, which hands over rather than lunges; against a lunge, or a ram, the certified stop (which
+  grows every hand's reachable set at the bounds) keeps contact to a robot at standstill. The tool (the capsules of the last joint, and a carried
   payload) may approach them, at a robot-side approach speed at the next sample of at most
   ``v_tool + √(2 a_tool d)`` (it can slow down to ``v_tool`` within the distance ``d`` left):
   the row ``−nᵀ(ċ + (J u + H) t_s) ≤ v_tool + √(2 a_tool d)``.
@@ -26,12 +29,25 @@ TOOL_SPEED = 0.25
 #: Deceleration [m/s²] with which the tool's approach speed must be able to fall to
 #: :data:`TOOL_SPEED` within the distance left.
 TOOL_DECELERATION = 2.0
+#: Index constants for the other hands' rows (module doc) [m], [s·m].
+GOAL_D_OFFSET = 0.02
+GOAL_K_PHI = 0.1
+#: ``η`` of the other hands' index [m²/s].
+GOAL_ETA = 0.02
 
 
 class HumanSource:
-    """The humans as a constraint source (module doc)."""
+    """The humans as a constraint source (module doc).
+
+    Args:
+        others: also guard the other hands (``view.others``); ``False`` guards the obstacle hands
+            only, as the paper's SSA does (the certified stop still sees every hand).
+    """
 
     name = "humans"
+
+    def __init__(self, others: bool = True):
+        self.others = bool(others)
 
     def bind(self, shield) -> None:
         """Guarded capsules: the moving ones, and the tool's among them."""
@@ -77,9 +93,11 @@ class HumanSource:
                 G1, h1, _, _ = _sampled_constraint(*(ahead + (capsules,) + hands + (scalars,) + rest + (False,)))
                 blocks_G.append(G1)
                 blocks_h.append(h1)
-        if step.others is not None:
+        if self.others and step.others is not None:
             hands = step.others
-            scalars = shield._scalars(view, step.sweep)
+            scalars = shield._scalars(view, step.sweep).copy()
+            scalars[3], scalars[4] = (shield.params.d_min + GOAL_D_OFFSET) ** 2, GOAL_K_PHI
+            scalars[5], scalars[6] = GOAL_ETA, 0.0  # η; a_max = 0: the hand keeps its velocity
             none = shield._no_set
             rest = (step.u_ref, step.lo, step.hi, none[0], none[1])
             if len(self._body):

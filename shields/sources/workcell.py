@@ -4,8 +4,9 @@ Each moving capsule × box pair gets the sampled row of :mod:`shields.safe_set` 
 obstacle (``a_max = v_max = 0``): the closest points come from the exact segment–box distance
 (:mod:`shields._box`), the normal ``n`` points from the box to the capsule, and the index
 ``φ = D_cell − d|d| − k_cell ḋ`` uses its own constants, since the arm works close to the table
-(``D_cell = (d_cell + 0.03)²``, ``k_cell = 0.15`` s·m with ``d_cell`` = :data:`CELL_CLEARANCE`):
-the arm may come down to the table slowly, not fast. A carried payload is guarded only once it
+(``D_cell = (d_cell + 0.005)²``, ``k_cell = 0.05`` s·m with ``d_cell`` = :data:`CELL_CLEARANCE`:
+at rest 2.5 cm from a box; coming down towards it at ``(d² − D_cell)/k_cell``, 0.19 m/s at 10 cm;
+``η_cell`` = :data:`CELL_ETA`). A carried payload is guarded only once it
 is clear of the cell (it is picked up from the table it rests on).
 """
 
@@ -21,8 +22,11 @@ from shields.sources.base import SourceRows, Step
 #: Clearance [m] the shield keeps between the robot's capsules and the static cell.
 CELL_CLEARANCE = 0.02
 #: Index constants for the cell (module doc).
-CELL_D = (CELL_CLEARANCE + 0.03) ** 2
-CELL_K_PHI = 0.15
+CELL_D = (CELL_CLEARANCE + 0.005) ** 2
+CELL_K_PHI = 0.05
+#: Decrease rate ``η`` of the cell index while positive [m²/s]: small against ``D_cell`` (the
+#: humans' ``η`` would hold the arm ``√(D_cell + η t_s)`` ≈ 7.5 cm off the table).
+CELL_ETA = 0.002
 
 
 class WorkcellSource:
@@ -55,7 +59,7 @@ class WorkcellSource:
             raise ShieldInputError(f"the shield was built for at most {self._boxes} workcell boxes, got {len(cell)}")
         capsules = self._moving if step.view.payload is None else self._moving_payload
         G, h, phi, d = _cell_rows(*step.robot_args, capsules, cell.centre, cell.rotation, cell.half_size,
-                                  self._payload, step.u_lin, self.shield.params.eta, step.dt)
+                                  self._payload, step.u_lin, CELL_ETA, step.dt)
         return SourceRows(G, h, phi, d) if len(h) else None
 
 
