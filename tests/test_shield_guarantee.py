@@ -25,9 +25,12 @@ from shields import SafeSetShield
 STANDSTILL = 2e-3
 
 CASES = [
-    ("rsis/PlanarReach-v0", dict(name="approach"), 3, 200),
-    ("rsis/NeutralHold-v0", dict(name="approach", hand="both", approach_time=1.0, retreat_time=1.0), 3, 200),
-    ("rsis/PickPlace-v0", dict(name="approach", chase=True), 3, 300),
+    ("rsis/PlanarReach-v0", dict(name="approach"), 2, 200),
+    ("rsis/PlanarReach-v0", dict(name="adversary-elbow"), 2, 200),
+    ("rsis/NeutralHold-v0", dict(name="approach", hand="both", approach_time=1.0, retreat_time=1.0), 2, 200),
+    ("rsis/NeutralHold-v0", dict(name="adversary-tool"), 2, 200),
+    ("rsis/PickPlace-v0", dict(name="approach", chase=True), 2, 300),
+    ("rsis/PickPlace-v0", dict(name="adversary-pincer"), 2, 200),
 ]
 
 
@@ -63,7 +66,7 @@ def contact_onsets(env_id, human, episodes, steps, seed=0, **shield):
     return moving, still, pushed, contact_steps
 
 
-@pytest.mark.parametrize("env_id, human, episodes, steps", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("env_id, human, episodes, steps", CASES, ids=[f"{c[0]}-{c[1]['name']}" for c in CASES])
 def test_no_contact_with_the_robot_moving(env_id, human, episodes, steps):
     moving, *_ = contact_onsets(env_id, human, episodes, steps)
     assert moving == 0
@@ -71,6 +74,5 @@ def test_no_contact_with_the_robot_moving(env_id, human, episodes, steps):
 
 def test_without_the_stop_the_same_attacks_touch_a_moving_robot():
     """The test above can fail: SSA alone (stop=False) is touched while moving under the same attack."""
-    moving = sum(contact_onsets(env_id, human, episodes, steps, stop=False)[0]
-                 for env_id, human, episodes, steps in CASES[2:])
-    assert moving > 0
+    env_id, human, _, steps = CASES[1]  # the elbow adversary on the planar arm
+    assert contact_onsets(env_id, human, 1, steps, stop=False)[0] > 0

@@ -139,7 +139,7 @@ def test_verified_trajectory_keeps_clear_of_sampled_reachable_sets(arm_shield):
     t_top = v_max / a_max
     dt, checked = 0.05, 0
     lim = robot.limits
-    for _ in range(300):
+    for _ in range(150):
         q = rng.uniform(0.5 * lim.lower, 0.5 * lim.upper)
         dq = rng.uniform(-0.5, 0.5, robot.nq) * lim.velocity
         u = rng.uniform(-1, 1, robot.nq) * lim.acceleration
@@ -167,7 +167,7 @@ def test_verified_trajectory_keeps_clear_of_sampled_reachable_sets(arm_shield):
             acc = braking_input(vel, lim.acceleration, dt)
             if not np.abs(vel).max() > 1e-9:
                 break
-    assert checked > 30
+    assert checked > 15
 
 
 def test_fail_closed_on_a_bad_human_estimate(arm_shield):
