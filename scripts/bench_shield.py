@@ -183,7 +183,8 @@ def main(argv=None):
         elif diag.ssa_status == "fallback":
             # Least violation reached (m² of predicted φ overshoot): the shield's vs SLSQP's.
             u_sl = np.clip(sl.x[: robot.nq], lo, hi)
-            u_ssa = u if diag.status == "fallback" else shield._projection.solve(u_ref, G, h, lo, hi, -view.dq / view.control_dt).u
+            u_ssa = u if diag.status == "fallback" else shield._projection.solve(
+                u_ref, G, h, lo, hi, -view.dq / view.control_dt).u
             fallback_violation.append((_violation(G, h, u_ssa), _violation(G, h, u_sl), bool(sl.success)))
 
     def stat(x):

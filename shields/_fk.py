@@ -97,7 +97,7 @@ def joint_frames(q, parent, rot, trans, axis, dof):  # pragma: no cover - compil
 
 @kernel
 def capsule_axes(R, o, cap_joint, cap_local):  # pragma: no cover - compiled
-    """World axis end points ``a, b`` ``(k, 3)`` of capsules fixed to joints ``cap_joint`` (local ends ``(k, 2, 3)``)."""
+    """World axis ends ``a, b`` ``(k, 3)`` of capsules fixed to joints ``cap_joint`` (local ends ``(k, 2, 3)``)."""
     k = cap_joint.shape[0]
     a = np.empty((k, 3))
     b = np.empty((k, 3))

@@ -348,7 +348,8 @@ class SafeSetAlgorithm:
         u = braking_input(dq, self.robot.limits.acceleration, dt)
         change = u - u_ref
         elapsed = time.perf_counter() - t0
-        return u, ShieldDiagnostics(active=True, phi=np.inf, min_distance=-np.inf, correction=math.sqrt(change @ change),
+        return u, ShieldDiagnostics(active=True, phi=np.inf, min_distance=-np.inf,
+                                    correction=math.sqrt(change @ change),
                                     status="stop", time=elapsed, build_time=elapsed, path=why,
                                     stop_clearance=-np.inf, u=u)
 

@@ -13,7 +13,8 @@ alone: less conservative while the prediction is confident, and only as safe as 
 
 Info keys added every step: ``shield_active`` (bool), ``shield_phi`` (max φ [m²]),
 ``shield_correction`` (‖u − u_ref‖ [rad/s²]), ``shield_status`` (``"inactive"``, ``"solved"``,
-``"fallback"``, ``"stop"``: the certified stop braked), ``shield_time`` (s; wall time, so it differs between two runs of the same seed:
+``"fallback"``, ``"stop"``: the certified stop braked), ``shield_time`` (s; wall time, so it
+differs between two runs of the same seed:
 ``timing=False`` leaves it out, e.g. for Gymnasium's ``check_env``, which compares the infos of two
 such runs).
 """

@@ -14,7 +14,6 @@ standstill since it was last touched.
 """
 
 import gymnasium as gym
-import numpy as np
 import pytest
 
 import agents

@@ -69,7 +69,7 @@ def shield_problems():
 
     env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=agents.make_human(
         "approach", hand="both", approach_time=1.0, retreat_time=1.0)))
-    robot, scale = env.algorithm.robot, env.unwrapped.action_scale
+    scale = env.unwrapped.action_scale
     problems: dict[str, list] = {"fallback": [], "qp": []}
     for episode in range(20):
         env.reset(seed=episode)

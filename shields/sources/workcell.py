@@ -58,8 +58,9 @@ class WorkcellSource:
 
             raise ShieldInputError(f"the shield was built for at most {self._boxes} workcell boxes, got {len(cell)}")
         capsules = self._moving if step.view.payload is None else self._moving_payload
-        G, h, phi, d = _cell_rows(*step.robot_args, capsules, cell.centre, cell.rotation, cell.half_size,
-                                  self._payload, step.u_lin, CELL_ETA, step.dt)
+        args = step.robot_args + (capsules, cell.centre, cell.rotation, cell.half_size, self._payload, step.u_lin,
+                                  CELL_ETA, step.dt)
+        G, h, phi, d = _cell_rows(*args)
         return SourceRows(G, h, phi, d) if len(h) else None
 
 
