@@ -78,6 +78,36 @@ def _segment_point(a, b, p):  # pragma: no cover - compiled
 
 
 @kernel
+def _window_speed(a, b, x, vel, acc, tau, w, lever, parent, o, z, dof, joint, step):  # pragma: no cover - compiled
+    """Bound on the top speed of the points of segment ``[a, b]`` (fixed to ``joint``) over a window of ``step``.
+
+    The speed at the sample is exact: ``ẋ = Σ_i θ̇_i z_i × (x − o_i)`` over the joints of the
+    chain, largest at an end point (it is affine along the segment). Over the window it changes by
+    at most ``step · (Σ_i |θ̈_i| ℓ_i + (Σ_i |θ̇_i|)(Σ_i |θ̇_i| ℓ_i))`` (``w`` bounds ``|θ̇|``).
+    """
+    top = 0.0
+    for end in range(2):
+        p = a if end == 0 else b
+        v0, v1, v2 = 0.0, 0.0, 0.0
+        j = joint
+        while j > 0:
+            i = dof[j]
+            rate = vel[i] + acc[i] * tau
+            r0, r1, r2 = p[0] - o[j, 0], p[1] - o[j, 1], p[2] - o[j, 2]
+            v0 += rate * (z[j, 1] * r2 - z[j, 2] * r1)
+            v1 += rate * (z[j, 2] * r0 - z[j, 0] * r2)
+            v2 += rate * (z[j, 0] * r1 - z[j, 1] * r0)
+            j = parent[j]
+        top = max(top, np.sqrt(v0 * v0 + v1 * v1 + v2 * v2))
+    spin, reach, push = 0.0, 0.0, 0.0
+    for i in range(w.shape[0]):
+        spin += w[i]
+        reach += w[i] * lever[i]
+        push += abs(acc[i]) * lever[i]
+    return top + step * (push + spin * reach)
+
+
+@kernel
 def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
                       cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
                       margin, box_centre, box_rot, box_half, cell_margin, tool_speed,
@@ -91,7 +121,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
 
     Args (arrays as in :class:`shields._fk.Chain`; capsules ``(k, …)``): ``lever`` ``(k, nv)``;
     ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands while no point of theirs moves
-    faster than ``tool_speed`` [m/s] (bounded by the lever arms); hands ``hp, hv`` ``(H, 3)``,
+    faster than ``tool_speed`` [m/s] (:func:`_window_speed`); hands ``hp, hv`` ``(H, 3)``,
     ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
     clearance ``cell_margin`` [m]: a capsule that starts at least that far from a box may not touch
     it; one that starts closer (the tool at a grasp) is not checked against that box;
@@ -123,6 +153,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     w = np.empty(nv)
     centre = np.empty(3)
     delta = np.empty(k)
+    tool_fast = np.zeros(k, dtype=np.bool_)
     first = True
     period = 0
     while True:
@@ -145,7 +176,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 w[i] = max(abs(vel[i] + acc[i] * tau), abs(vel[i] + acc[i] * (tau + step)))
                 if w[i] != 0.0:
                     moving = True
-            R, o, _ = joint_frames(x, parent, rot, trans, axis, dof)
+            R, o, z = joint_frames(x, parent, rot, trans, axis, dof)
             a, b = capsule_axes(R, o, cap_joint, cap_local)
             d_max = 0.0
             for c in range(k):
@@ -154,6 +185,9 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                     s += w[i] * lever[c, i]
                 delta[c] = step * s
                 d_max = max(d_max, delta[c])
+                if tool[c]:  # the tool's true top speed over the window (for the hands it may meet)
+                    tool_fast[c] = _window_speed(a[c], b[c], x, vel, acc, tau, w, lever[c], parent, o, z, dof,
+                                                 cap_joint[c], step) > tool_speed
             for bx in range(B):  # the cell, from the first sample on
                 for c in range(k):
                     if not cell_guarded[c]:
@@ -176,7 +210,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 for j in range(3):
                     centre[j] = hp[h, j] + hv[h, j] * t
                 for c in range(k):
-                    if not reachable[c] or (goal[h] and tool[c] and delta[c] <= tool_speed * step):
+                    if not reachable[c] or (goal[h] and tool[c] and not tool_fast[c]):
                         continue  # unreachable, or the tool meeting a hand it hands over to, slowly
                     base = cap_radius[c] + hr[h] + delta[c] + margin
                     clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1

@@ -4,8 +4,10 @@ Each moving capsule × box pair gets the sampled row of :mod:`shields.safe_set` 
 obstacle (``a_max = v_max = 0``): the closest points come from the exact segment–box distance
 (:mod:`shields._box`), the normal ``n`` points from the box to the capsule, and the index
 ``φ = D_cell − d|d| − k_cell ḋ`` uses its own constants, since the arm works close to the table
-(``D_cell = (d_cell + 0.005)²``, ``k_cell = 0.05`` s·m with ``d_cell`` = :data:`CELL_CLEARANCE`:
-at rest 2.5 cm from a box; coming down towards it at ``(d² − D_cell)/k_cell``, 0.19 m/s at 10 cm;
+(``D_cell = (d_cell + 0.005)²``, ``k_cell = 0.02`` s·m with ``d_cell`` = :data:`CELL_CLEARANCE`:
+at rest 2.5 cm from a box; coming down towards it at ``(d² − D_cell)/k_cell``, 0.47 m/s at 10 cm,
+0.09 m/s at 5 cm, where the tool meets a workpiece on the table; the certified stop checks the
+braking against the table too;
 ``η_cell`` = :data:`CELL_ETA`). A carried payload is guarded only once it
 is clear of the cell (it is picked up from the table it rests on).
 """
@@ -23,7 +25,7 @@ from shields.sources.base import SourceRows, Step
 CELL_CLEARANCE = 0.02
 #: Index constants for the cell (module doc).
 CELL_D = (CELL_CLEARANCE + 0.005) ** 2
-CELL_K_PHI = 0.05
+CELL_K_PHI = 0.02
 #: Decrease rate ``η`` of the cell index while positive [m²/s]: small against ``D_cell`` (the
 #: humans' ``η`` would hold the arm ``√(D_cell + η t_s)`` ≈ 7.5 cm off the table).
 CELL_ETA = 0.002
