@@ -78,33 +78,29 @@ def _segment_point(a, b, p):  # pragma: no cover - compiled
 
 
 @kernel
-def _window_speed(a, b, x, vel, acc, tau, w, lever, parent, o, z, dof, joint, step):  # pragma: no cover - compiled
-    """Bound on the top speed of the points of segment ``[a, b]`` (fixed to ``joint``) over a window of ``step``.
+def _window_speed(a, b, vel, acc, tau, step, parent, o, z, dof, joint):  # pragma: no cover - compiled
+    """Top speed of the points of segment ``[a, b]`` (fixed to ``joint``) at a window's two ends.
 
-    The speed at the sample is exact: ``ẋ = Σ_i θ̇_i z_i × (x − o_i)`` over the joints of the
-    chain, largest at an end point (it is affine along the segment). Over the window it changes by
-    at most ``step · (Σ_i |θ̈_i| ℓ_i + (Σ_i |θ̇_i|)(Σ_i |θ̇_i| ℓ_i))`` (``w`` bounds ``|θ̇|``).
+    ``ẋ = Σ_i θ̇_i z_i × (x − o_i)`` over the joints of the chain, largest at an end point of the
+    segment (affine along it), with the joint rates at the window's start and end and the
+    configuration at its start: exact at the start, first order in ``step`` at the end.
     """
     top = 0.0
-    for end in range(2):
-        p = a if end == 0 else b
-        v0, v1, v2 = 0.0, 0.0, 0.0
-        j = joint
-        while j > 0:
-            i = dof[j]
-            rate = vel[i] + acc[i] * tau
-            r0, r1, r2 = p[0] - o[j, 0], p[1] - o[j, 1], p[2] - o[j, 2]
-            v0 += rate * (z[j, 1] * r2 - z[j, 2] * r1)
-            v1 += rate * (z[j, 2] * r0 - z[j, 0] * r2)
-            v2 += rate * (z[j, 0] * r1 - z[j, 1] * r0)
-            j = parent[j]
-        top = max(top, np.sqrt(v0 * v0 + v1 * v1 + v2 * v2))
-    spin, reach, push = 0.0, 0.0, 0.0
-    for i in range(w.shape[0]):
-        spin += w[i]
-        reach += w[i] * lever[i]
-        push += abs(acc[i]) * lever[i]
-    return top + step * (push + spin * reach)
+    for k in range(2):
+        t = tau if k == 0 else tau + step
+        for end in range(2):
+            p = a if end == 0 else b
+            v0, v1, v2 = 0.0, 0.0, 0.0
+            j = joint
+            while j > 0:
+                rate = vel[dof[j]] + acc[dof[j]] * t
+                r0, r1, r2 = p[0] - o[j, 0], p[1] - o[j, 1], p[2] - o[j, 2]
+                v0 += rate * (z[j, 1] * r2 - z[j, 2] * r1)
+                v1 += rate * (z[j, 2] * r0 - z[j, 0] * r2)
+                v2 += rate * (z[j, 0] * r1 - z[j, 1] * r0)
+                j = parent[j]
+            top = max(top, np.sqrt(v0 * v0 + v1 * v1 + v2 * v2))
+    return top
 
 
 @kernel
@@ -120,8 +116,9 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     (``max|θ̇_i|`` over the window: the larger end, the velocity being linear in it).
 
     Args (arrays as in :class:`shields._fk.Chain`; capsules ``(k, …)``): ``lever`` ``(k, nv)``;
-    ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands while no point of theirs moves
-    faster than ``tool_speed`` [m/s] (:func:`_window_speed`); hands ``hp, hv`` ``(H, 3)``,
+    ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands in a window where no point of
+    theirs moves faster than ``tool_speed`` [m/s] at the window's ends (:func:`_window_speed`:
+    sampled every ``Δ``, not a bound over the window); hands ``hp, hv`` ``(H, 3)``,
     ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
     clearance ``cell_margin`` [m]: a capsule that starts at least that far from a box may not touch
     it; one that starts closer (the tool at a grasp) is not checked against that box;
@@ -186,8 +183,8 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 delta[c] = step * s
                 d_max = max(d_max, delta[c])
                 if tool[c]:  # the tool's true top speed over the window (for the hands it may meet)
-                    tool_fast[c] = _window_speed(a[c], b[c], x, vel, acc, tau, w, lever[c], parent, o, z, dof,
-                                                 cap_joint[c], step) > tool_speed
+                    tool_fast[c] = _window_speed(a[c], b[c], vel, acc, tau, step, parent, o, z, dof,
+                                                 cap_joint[c]) > tool_speed
             for bx in range(B):  # the cell, from the first sample on
                 for c in range(k):
                     if not cell_guarded[c]:

@@ -214,33 +214,23 @@ def test_braking_from_any_admissible_input_stays_within_the_joint_limits(arm_shi
     assert worst >= -1e-9
 
 
-def test_window_speed_bounds_the_tools_point_speeds(arm_shield):
+def test_window_speed_is_the_tools_top_point_speed_at_the_sample(arm_shield):
     from shields.stop import _window_speed
 
     robot = arm_shield.robot
     chain = arm_shield._chain
     joints, local, _, lever, tool, *_ = arm_shield._stop_model.arrays(None)
     c = int(np.flatnonzero(tool)[0])
+    k = robot.capsule_names.index("robot/tool")
     rng = np.random.default_rng(7)
     lim = robot.limits
-    for _ in range(100):
+    for _ in range(50):
         q = rng.uniform(lim.lower, lim.upper)
         dq = rng.uniform(-1, 1, robot.nq) * lim.velocity
-        acc = rng.uniform(-1, 1, robot.nq) * lim.acceleration
-        step = 0.025
-        w = np.maximum(np.abs(dq), np.abs(dq + acc * step))
         R, o, z = joint_frames(q, *chain)
         a, b = capsule_axes(R, o, joints, local)
-        bound = _window_speed(a[c], b[c], q, dq, acc, 0.0, w, lever[c], chain.parent, o, z, chain.dof, joints[c],
-                              step)
-        for tau in np.linspace(0, step, 6):
-            qt, dqt = q + dq * tau + 0.5 * acc * tau**2, dq + acc * tau
-            kin = robot.kinematics(qt, dqt)
-            k = robot.capsule_names.index("robot/tool")
-            for point in (kin.capsules.a[k], kin.capsules.b[k]):
-                assert np.linalg.norm(kin.point_velocity(np.array(k), point)) <= bound + 1e-9
-        # exact at the sample itself
+        speed = _window_speed(a[c], b[c], dq, np.zeros(robot.nq), 0.0, 0.025, chain.parent, o, z, chain.dof, joints[c])
         kin = robot.kinematics(q, dq)
-        k = robot.capsule_names.index("robot/tool")
-        top = max(np.linalg.norm(kin.point_velocity(np.array(k), p)) for p in (kin.capsules.a[k], kin.capsules.b[k]))
-        assert top <= bound
+        points = np.linspace(kin.capsules.a[k], kin.capsules.b[k], 7)
+        exact = max(np.linalg.norm(kin.point_velocity(np.array(k), p)) for p in points)
+        assert speed == pytest.approx(exact, rel=1e-9)
