@@ -13,17 +13,22 @@ For one task's human bounds, ``d_min`` and robot, evaluates the current defaults
   along the normal to its level set. Settings reject different draws (a level set outside the
   workspace), which shifts ``infeas%`` between settings; ``paired%`` compares them on the same
   situations;
+* ``stuck%``: the infeasible states per draw (rejected draws count as not stuck: the shield never
+  meets that situation on its boundary);
 * ``capab%``: ``infeas%`` among states whose level-set pair can accelerate away at ``≥ 2 a_max``
   (the rest check's exclusion; below it a point cannot out-accelerate the hand whatever the
   parameters); ``pair%``: states where some single row is unsatisfiable on its own;
 * ``standoff``: ``√(D + k_φ a_max t_s + η t_s)``, the distance the sampled rows keep from a resting
   hand when the arm rests [m] (smaller: less conservative).
 
-The recommended setting is the least conservative rest-feasible one whose ``paired%`` is within
-``--tolerance`` (or two standard errors) of the table's minimum. Then the dependence on the
-sampled joint speed for the defaults and the recommended setting.
+The recommended setting is the least conservative rest-feasible one whose ``infeas%`` (or, with
+``--criterion paired``, ``paired%``) is within ``--tolerance`` (or two standard errors) of the
+table's minimum; restrict the grid (``--d-offsets 0.1 --etas 0.1``) to choose ``k_phi`` alone. Then
+the dependence on the sampled joint speed for the defaults (or ``--baseline``) and the recommended
+setting, each speed's pair compared on common draws.
 
     python scripts/feasibility_sweep.py --task neutral_hold --draws 6000 --json sweep.json
+    python scripts/feasibility_sweep.py --task planar_reach --d-offsets 0.1 --etas 0.1 --baseline 0.1,0.35,0.1
     python scripts/feasibility_sweep.py --task planar_reach --quick
 """
 
@@ -92,6 +97,7 @@ def evaluate(robot, bounds, dt, d_min, setting: dict, args, speed: float) -> dic
         standoff=standoff(setting["D_offset"], setting["k_phi"], setting["eta"], d_min, bounds.max_acceleration, dt),
         rest_feasible=rest.feasible, worst_continuous=rest.worst_continuous, worst_sampled=rest.worst_sampled,
         n_moving=n, n_rejected=rejected, n_capable=int(capable.sum()), infeasible=mean(infeasible),
+        stuck=float(infeasible.sum()) / args.draws,
         capable_infeasible=mean(infeasible[capable]), pair_infeasible=mean(np.array([b.any() for b in alone])),
         per_capsule=per_capsule, worst_slack=None if worst is None else worst.slack,
         worst_pair=None if worst is None else list(worst.pair),
@@ -112,15 +118,20 @@ def pair_up(rows: list[dict]) -> int:
     return len(common)
 
 
-def recommend(rows: list[dict], tolerance: float) -> dict | None:
-    """The least conservative rest-feasible row whose ``paired`` fraction is near the minimum."""
-    ok = [r for r in rows if r["rest_feasible"] and r["n_paired"]]
+def recommend(rows: list[dict], tolerance: float, key: str = "infeasible") -> dict | None:
+    """The least conservative rest-feasible row whose ``key`` fraction is near the minimum.
+
+    Near: within ``tolerance`` or two standard errors of the minimum (``key`` is ``"infeasible"``
+    over the row's states or ``"paired"`` over the common draws).
+    """
+    ok = [r for r in rows if r["rest_feasible"] and r["n_moving"]]
     if not ok:
         return None
-    best = min(ok, key=lambda r: r["paired"])
-    se = math.sqrt(max(best["paired"] * (1 - best["paired"]), 1e-12) / best["n_paired"])
-    near = [r for r in ok if r["paired"] <= best["paired"] + max(tolerance, 2 * se)]
-    return min(near, key=lambda r: (round(r["standoff"], 6), r["paired"]))
+    best = min(ok, key=lambda r: r[key])
+    n = best["n_paired"] if key == "paired" else best["n_moving"]
+    se = math.sqrt(max(best[key] * (1 - best[key]), 1e-12) / max(n, 1))
+    near = [r for r in ok if r[key] <= best[key] + max(tolerance, 2 * se)]
+    return min(near, key=lambda r: (round(r["standoff"], 6), r[key]))
 
 
 def pareto(rows: list[dict]) -> list[dict]:
@@ -136,12 +147,12 @@ def fmt(r: dict, mark: str = "") -> str:
     paired = f"{100 * r['paired']:>7.1f}" if "paired" in r else f"{'':>7}"
     return (f"{r['D_offset']:>8.3g} {r['k_phi']:>5.3g} {r['eta']:>5.3g} {r['speed_fraction']:>5.2f} "
             f"{r['standoff']:>8.3f} {'yes' if r['rest_feasible'] else 'NO':>4} {r['worst_continuous']:>7.3f} "
-            f"{100 * r['infeasible']:>7.1f} {paired} {100 * r['capable_infeasible']:>7.1f} "
+            f"{100 * r['infeasible']:>7.1f} {paired} {100 * r['stuck']:>6.1f} {100 * r['capable_infeasible']:>7.1f} "
             f"{100 * r['pair_infeasible']:>6.1f} {r['n_moving']:>5} {r['n_capable']:>5}  {mark}")
 
 
 HEADER = (f"{'D_offset':>8} {'k_phi':>5} {'eta':>5} {'speed':>5} {'standoff':>8} {'rest':>4} {'φ̇+η':>7} "
-          f"{'infeas%':>7} {'paired%':>7} {'capab%':>7} {'pair%':>6} {'n':>5} {'n_cap':>5}")
+          f"{'infeas%':>7} {'paired%':>7} {'stuck%':>6} {'capab%':>7} {'pair%':>6} {'n':>5} {'n_cap':>5}")
 
 
 def main(argv=None) -> int:
@@ -161,7 +172,11 @@ def main(argv=None) -> int:
     ap.add_argument("--speeds", type=floats, default=floats("0,0.25,0.5,1"),
                     help="speed fractions for the speed table")
     ap.add_argument("--speed", type=float, default=1.0, help="speed fraction of the grid")
-    ap.add_argument("--tolerance", type=float, default=0.01, help="'near-minimal' paired fraction margin")
+    ap.add_argument("--tolerance", type=float, default=0.01, help="'near-minimal' fraction margin")
+    ap.add_argument("--criterion", choices=("infeasible", "paired"), default="infeasible",
+                    help="fraction the recommendation minimises (module doc)")
+    ap.add_argument("--baseline", type=floats, default=None, metavar="D_OFFSET,K_PHI,ETA",
+                    help="setting of the first row and the speed table (default: shields.config.DEFAULTS)")
     ap.add_argument("--quick", action="store_true", help="1000 draws, coarse grid")
     ap.add_argument("--json", default=None, help="write all rows to this file")
     ap.add_argument("--no-progress", action="store_true")
@@ -176,6 +191,9 @@ def main(argv=None) -> int:
     d_min = cfg.d_min if args.d_min is None else args.d_min
     base = DEFAULTS.get(robot.name, {})
     defaults = dict(D_offset=base.get("D_offset", 0.1), k_phi=base.get("k_phi", 1.0), eta=base.get("eta", 0.1))
+    label = "← current defaults"
+    if args.baseline is not None:
+        defaults, label = dict(zip(("D_offset", "k_phi", "eta"), args.baseline)), "← baseline"
     grid = [dict(D_offset=a, k_phi=b, eta=c) for a, b, c in itertools.product(args.d_offsets, args.k_phis, args.etas)]
     bar = tqdm(total=1 + len(grid) + 2 * len(args.speeds), desc=f"{args.task}/{robot.name}", file=sys.stderr,
                disable=args.no_progress)
@@ -186,37 +204,40 @@ def main(argv=None) -> int:
         rows.append(evaluate(robot, bounds, dt, d_min, setting, args, args.speed))
         bar.update()
     n_paired = pair_up([default_row] + rows)
-    best = recommend(rows, args.tolerance)
+    best = recommend(rows, args.tolerance, args.criterion)
     speed_rows = []
-    for name, chosen in (("defaults", defaults), ("recommended", best)):
+    for name, chosen in ((label.split()[-1], defaults), ("recommended", best)):
         for speed in args.speeds:
             if chosen is not None:
                 setting = {k: chosen[k] for k in ("D_offset", "k_phi", "eta")}
                 speed_rows.append(dict(evaluate(robot, bounds, dt, d_min, setting, args, speed), which=name))
             bar.update()
     bar.close()
+    for speed in args.speeds:  # pair the defaults with the recommended setting at each speed
+        pair_up([r for r in speed_rows if r["speed_fraction"] == speed])
 
     print(f"\n{args.task}: {robot.name}, d_min={d_min} m, t_s={dt} s, v_max={bounds.max_speed} m/s, "
           f"a_max={bounds.max_acceleration} m/s², keep-out r={bounds.keep_out_radius} m, hands={args.hands}; "
           f"{args.draws} draws and {args.rest_samples} rest states per setting, seed {args.seed}; "
           f"grid at speed fraction {args.speed}; paired over {n_paired} common draws (columns: module doc)\n")
     print(HEADER)
-    print(fmt(default_row, "← current defaults"))
+    print(fmt(default_row, label))
     for r in rows:
         print(fmt(r, "← recommended" if r is best else ""))
     print("\ntrade-off: rest-feasible settings no other beats on both standoff and paired%\n" + HEADER)
     for r in pareto([default_row] + rows):
-        print(fmt(r, "← current defaults" if r is default_row else ("← recommended" if r is best else "")))
+        print(fmt(r, label if r is default_row else ("← recommended" if r is best else "")))
     print()
-    for label, r in (("defaults", default_row), ("recommended", best)):
+    for which, r in ((label.split()[-1], default_row), ("recommended", best)):
         if r is not None:
-            print(f"per-capsule % with a row unsatisfiable alone ({label}): "
+            print(f"per-capsule % with a row unsatisfiable alone ({which}): "
                   + ", ".join(f"{k.split('/')[-1]} {100 * v:.1f}" for k, v in r["per_capsule"].items()))
     if default_row["worst_pair"] is not None:
-        print(f"worst state (defaults): pair {default_row['worst_pair']}, slack {default_row['worst_slack']:.4g} m², "
+        print(f"worst state ({label.split()[-1]}): pair {default_row['worst_pair']}, "
+              f"slack {default_row['worst_slack']:.4g} m², "
               f"q={default_row['worst_q']}, dq={default_row['worst_dq']}, hand {default_row['worst_hand']} "
               f"moving {default_row['worst_hand_velocity']}")
-    print("\nspeed dependence (paired% not applicable)\n" + HEADER)
+    print("\nspeed dependence (paired%: of the two settings at each speed)\n" + HEADER)
     for r in speed_rows:
         print(fmt(r, r["which"]))
     if args.json:
