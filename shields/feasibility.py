@@ -47,6 +47,11 @@ when no ``u`` satisfies all rows inside the interval: the LP ``t* = min_{u ∈ [
 m²: the least predicted next-sample overshoot of φ over ``−η_R t_s`` that any admissible input
 achieves. Per pair, the same test on one row alone has the closed form
 ``Σ_j min(G_ij lo_j, G_ij hi_j) − h_i``.
+
+The moving-state fractions are reported, not enforced (``max_infeasible_fraction`` opts in): for
+the shipped arms under the shipped bounds they are far from zero whatever the parameters — points
+near the base that cannot out-accelerate a hand, and the drift of a fast arm
+(``scripts/feasibility_sweep.py``; the measurements are summarised with ``shields.config.DEFAULTS``).
 """
 
 from __future__ import annotations
@@ -576,7 +581,7 @@ def sample_moving_states(
         robot: the robot model.
         bounds: human-motion bounds.
         control_dt: control period ``t_s`` [s].
-        params: resolved shield parameters.
+        params: shield parameters.
         samples: states wanted.
         rng: random generator.
         speed_fraction: sampled ``|θ̇|`` up to this fraction of the velocity limits.
@@ -588,6 +593,7 @@ def sample_moving_states(
     Returns:
         The states and the number of rejected draws.
     """
+    params = params.resolved()
     a_max, v_max = bounds.max_acceleration, bounds.max_speed
     moving = np.array([i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules], dtype=int)
     names = robot.capsule_names
