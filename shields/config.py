@@ -87,7 +87,8 @@ def _positive(name: str, value) -> None:
 #: fraction of moving states without a safe input is near the minimum. D_offset and η stay 0.1:
 #: 0.05 moves the fractions by ≤ 1 point, and would shrink the gap ``D − d_min²`` (which covers
 #: what the sampled rows neglect) or halve the margin η the closed-loop tests ran with.
-#: planar2link (PlanarReach bounds): ``k_φ = 0.35`` kept. The sweep favours 0.5 for SSA alone; against 0.35: no safe input in
+#: planar2link (PlanarReach bounds): ``k_φ = 0.35`` kept. The sweep favours 0.5 for SSA alone;
+#: against 0.35: no safe input in
 #: 27.7 % of the moving states instead of 29.9 % (paired 17.2 % vs 22.6 %; among states whose
 #: closest point can out-accelerate the hand, 7.3 % vs 12.9 %), rest-state margin
 #: ``min_Ω φ̇ + η`` −0.51 instead of −0.10 m²/s, for a standoff of 0.38 m instead of 0.34 m
@@ -97,7 +98,8 @@ def _positive(name: str, value) -> None:
 #: ``waypoints`` human no contact either way. Under 0.35 a PPO policy succeeded in 0.82 of PlanarReach
 #: seeds 1000–1049 and in 0.80 under the earlier (D_offset, k_φ) = (0.2, 0.7), standoff 0.49 m (paper's
 #: elbow range). With the certified stop no contact depends on k_φ any more, and 0.5 would add 4 cm of
-#: standoff to a reach that ends at the hand, so 0.35 stays. ``lookahead``: the arm's links turn fast (both joints at 3 rad/s); PPO on
+#: standoff to a reach that ends at the hand, so 0.35 stays. ``lookahead``: the arm's links turn fast
+#: (both joints at 3 rad/s); PPO on
 #: PlanarReach touched the hand in 1 of 7981 training episodes without it (seed 2), 0 with it
 #: (seeds 0–2).
 #: lrmate200id7l: unchanged. Over k_φ ∈ [0.6, 1.2] the moving fractions hardly move (NeutralHold

@@ -11,7 +11,8 @@
   and the hand taken to keep its current velocity over the period: the robot works next to this
   hand, which hands over rather than lunges; against a lunge, or a ram, the certified stop (which
   grows every hand's reachable set at the bounds) keeps contact to a robot at standstill. The tool
-  (the capsules of the last joint, and a carried payload) may approach them, at a robot-side approach speed at the next sample of at most
+  (the capsules of the last joint, and a carried payload) may approach them, at a robot-side
+  approach speed at the next sample of at most
   ``v_tool + √(2 a_tool d)`` (it can slow down to ``v_tool`` within the distance ``d`` left):
   the row ``−nᵀ(ċ + (J u + H) t_s) ≤ v_tool + √(2 a_tool d)``.
 """
