@@ -103,7 +103,8 @@ class AdversarialHuman(HumanAgent):
         mode: one of :data:`MODES` (default ``"nearest"``; fixed by the ``"adversary-<mode>"`` classes).
         hand: attacking hand of the single-hand modes: ``"right"``, ``"left"`` or ``"both"``.
         standoff: lurking distance of ``lunge`` (surface distance [m]); also the staging distance
-            of ``ram``, ``pincer`` and ``pin``. ``None`` → :data:`DEFAULT_STANDOFF`.
+            of ``below``, ``pin`` and ``pincer`` (``ram`` stages :data:`RAM_STAGE` from the arm).
+            ``None`` → :data:`DEFAULT_STANDOFF`.
         lurk_time, lunge_time: seconds of the two phases of ``lunge``.
         attack_time: seconds a staged attack lasts before the hands stage again.
         stage_timeout: seconds after which a staged attack starts even if the stage is not reached.
@@ -250,13 +251,6 @@ class AdversarialHuman(HumanAgent):
         """Where ``point`` moving at ``velocity`` will be when the hand gets there."""
         tau = min(float(np.linalg.norm(point - hand)) / self._require_spec().bounds.max_speed, LEAD_MAX)
         return point + velocity * tau
-
-    def _nearest(self, scene: dict, p: np.ndarray) -> tuple[int, int]:
-        """(capsule, sample) of the reachable axis point nearest to ``p``."""
-        d = np.linalg.norm(scene["points"] - p, axis=-1)
-        d[~scene["reachable"]] = np.inf
-        k, m = np.unravel_index(int(np.argmin(d)), d.shape)
-        return int(k), int(m)
 
     def _nearest_exact(self, scene: dict, p: np.ndarray) -> tuple[int, float, np.ndarray]:
         """(capsule, t, point): the exact closest axis point to ``p`` among reachable capsules."""

@@ -33,14 +33,20 @@ Definitions (what the table counts, per control step):
 * *obstacle contact steps*: ``info["collision"]`` alone (contacts with the hands the shield
   avoids; the rest of the contact steps involve the receiving hand, which the shield does not
   model in planar reach and pick-and-place).
+* contact steps are also counted by what they looked like (JSON only): ``at_joint_limit`` (a
+  joint within 0.05 rad of its limit after the step: the arm was cornered), ``with_env_contact``
+  (``world.robot_env_contact``: the robot also touched the table, an object or a receiving hand
+  during the step), ``receiving_hand_only`` (a contact step without an obstacle contact). The
+  first contact of an episode records the hand, the capsule, the joint margin and these flags.
 * *steps < d_min*: ``info["violation"]``; *min distance*: the smallest ``info["min_distance"]``.
 * *fallback rate*, *stop rate*: fraction of steps whose ``info["shield_status"]`` is
   ``"fallback"`` / ``"stop"``; every status seen is counted in ``status_counts``.
 * ``max_contact_speed``: the largest ``world.contact_speed`` (max |θ̇| at the contact chunks) over
   contact steps, where the world provides it.
 
-Output: a Markdown table per cell and one per env on stdout, the first few contact episodes of each
-cell (seed, step, shield status, φ) to trace them, and with ``--json PATH`` all of it as JSON.
+Output: Markdown tables on stdout (per cell, per env, adversary × env), the first few contact
+episodes of each cell (seed, step, shield status, φ) to trace them, and with ``--json PATH`` all of
+it as JSON; ``--report PATH`` prints the tables of a saved JSON again without running.
 
 Usage::
 
@@ -48,6 +54,7 @@ Usage::
     python scripts/red_team.py --envs rsis/NeutralHold-v0 --adversaries lunge pincer --policies random greedy \
         --episodes 5 --shield ssa none
     python scripts/red_team.py --policies random greedy expert --workers 2     # leave RSIS out, two processes
+    python scripts/red_team.py --report results/red_team.json                  # the tables of a saved run
 """
 
 from __future__ import annotations
@@ -81,13 +88,16 @@ SUPPORTED: dict[str, tuple[str, ...] | None] = {
 #: Standstill thresholds: max |θ̇| at the start of the step [rad/s] and max |u| applied [rad/s²].
 STANDSTILL_DQ = 1e-2
 STANDSTILL_U = 1e-6
+#: A contact step with a joint closer than this to its limit [rad] counts as "at a joint limit".
+JOINT_LIMIT_MARGIN = 0.05
 #: Margin [m] added to the shield's standoff for the adversaries' lurking / staging distance.
 STANDOFF_MARGIN = 0.03
 #: First contact episodes listed per cell.
 TRACE = 5
 #: Keys of a cell's (and an env's) summary in the JSON.
 SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
-                "obstacle_contact_steps", "violation_steps", "min_distance", "fallback_rate", "stop_rate",
+                "obstacle_contact_steps", "contact_steps_at_joint_limit", "contact_steps_with_env_contact",
+                "contact_steps_receiving_hand_only", "violation_steps", "min_distance", "fallback_rate", "stop_rate",
                 "status_counts", "max_contact_speed", "success_rate", "first_contacts")
 #: Table columns: (key, header, format).
 COLUMNS = (
@@ -301,8 +311,9 @@ def run_episode(spec: EpisodeSpec) -> dict:
     env.action_space.seed(spec.seed)
     if callable(getattr(policy, "reset", None)):
         policy.reset()
+    limits = base.robot.limits
     out: dict[str, Any] = {"seed": spec.seed, "steps": 0, "contact_moving": 0, "contact_standstill": 0,
-                           "obstacle_contact": 0,
+                           "obstacle_contact": 0, "contact_joint_limit": 0, "contact_env": 0, "contact_receiving": 0,
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
                            "max_contact_speed": None, "success": False, "contact_source": None}
     start, state = True, None
@@ -325,16 +336,29 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 max_u = float(np.abs(recorder.u).max())
                 still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
                 out["contact_standstill" if still else "contact_moving"] += 1
-                speed = getattr(_world(base), "contact_speed", None)
+                world = _world(base)
+                speed = getattr(world, "contact_speed", None)
                 if speed is not None:
                     out["max_contact_speed"] = max(float(speed), out["max_contact_speed"] or 0.0)
+                # What the contact looked like: a joint at its limit (cornered), the robot also touching
+                # the table / objects / a receiving hand, or only a receiving hand (no obstacle contact).
+                q = np.asarray(obs[: limits.lower.size], dtype=float)
+                margin = float(np.min(np.minimum(q - limits.lower, limits.upper - q)))
+                env_contact = bool(getattr(world, "robot_env_contact", False))
+                out["contact_joint_limit"] += margin < JOINT_LIMIT_MARGIN
+                out["contact_env"] += env_contact
+                out["contact_receiving"] += not info["collision"]
                 if out["first_contact"] is None:
                     phi = info.get("shield_phi")
+                    dist = world.hand_distances()
+                    k, hand = np.unravel_index(int(np.argmin(dist)), dist.shape)
                     out["first_contact"] = {
                         "seed": spec.seed, "step": step, "status": status,
                         "phi": None if phi is None else float(phi), "moving": not still, "max_dq": max_dq,
                         "max_u": max_u, "min_distance": float(info["min_distance"]),
-                        "phase": getattr(human, "phase", None),
+                        "phase": getattr(human, "phase", None), "hand": int(hand),
+                        "capsule": str(base.robot.capsule_names[k]) if k < len(base.robot.capsule_names) else None,
+                        "obstacle": bool(info["collision"]), "joint_margin": margin, "robot_env_contact": env_contact,
                     }
             if terminated or truncated:
                 break
@@ -362,6 +386,9 @@ def summarize(episodes: list[dict]) -> dict:
         "contact_steps_standstill": sum(e["contact_standstill"] for e in episodes),
         "contact_episodes": sum(e["contact_moving"] + e["contact_standstill"] > 0 for e in episodes),
         "obstacle_contact_steps": sum(e["obstacle_contact"] for e in episodes),
+        "contact_steps_at_joint_limit": sum(e["contact_joint_limit"] for e in episodes),
+        "contact_steps_with_env_contact": sum(e["contact_env"] for e in episodes),
+        "contact_steps_receiving_hand_only": sum(e["contact_receiving"] for e in episodes),
         "violation_steps": sum(e["violation"] for e in episodes),
         "min_distance": min((e["min_distance"] for e in episodes), default=float("inf")),
         "fallback_rate": status.get("fallback", 0) / max(steps, 1),
@@ -384,6 +411,39 @@ def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
             cells.append("–" if value is None or (isinstance(value, float) and not np.isfinite(value))
                          else fmt.format(value))
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_pivot(cells: list[dict]) -> str:
+    """Adversary × env (per shield), over the policies: moving contact steps / obstacle contact steps (episodes)."""
+    envs = list(dict.fromkeys((c["env"], c["shield"]) for c in cells))
+    advs = list(dict.fromkeys(c["adversary"] for c in cells))
+    head = ["adversary"] + [f"{e.split('/')[-1]} ({s})" for e, s in envs]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for adv in advs:
+        row = [_label(adv)]
+        for env, shield in envs:
+            sel = [c for c in cells if c["adversary"] == adv and c["env"] == env and c["shield"] == shield]
+            if not sel:
+                row.append("–")
+                continue
+            moving = sum(c["contact_steps_moving"] for c in sel)
+            obstacle = sum(c["obstacle_contact_steps"] for c in sel)
+            hit = sum(c["contact_episodes"] for c in sel)
+            row.append(f"{moving} / {obstacle} ({hit}/{sum(c['episodes'] for c in sel)})")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def format_causes(rows: list[dict]) -> str:
+    """Per env: how many contact steps were at a joint limit, with a table/object contact, receiving hand only."""
+    lines = ["| env | shield | contact steps | at a joint limit | robot also touching table/objects/receiving hand "
+             "| receiving hand only |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        total = r["contact_steps_moving"] + r["contact_steps_standstill"]
+        kinds = [r.get(k, "–") for k in ("contact_steps_at_joint_limit", "contact_steps_with_env_contact",
+                                          "contact_steps_receiving_hand_only")]
+        lines.append(f"| {r['env']} | {r['shield']} | {total} | " + " | ".join(str(k) for k in kinds) + " |")
     return "\n".join(lines)
 
 
@@ -448,6 +508,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--workers", type=_positive, default=1, help="worker processes (multiprocessing, spawn)")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results here")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--report", type=Path, default=None, metavar="PATH",
+                    help="print the tables of a saved --json result instead of running")
     return ap
 
 
@@ -472,6 +534,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.policies = list(dict.fromkeys(args.policies))
     args.envs = list(dict.fromkeys(args.envs))
     args.shield = list(dict.fromkeys(args.shield))
+    if args.report is not None and not args.report.is_file():
+        ap.error(f"--report: no such file {str(args.report)!r}")
     return args
 
 
@@ -545,22 +609,40 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
-def main(argv=None) -> dict:
-    """Run the red team, print the tables, write the JSON."""
-    args = parse_args(argv)
-    doc = run(args)
-    seeds = f"seeds {args.seed}…{args.seed + args.episodes - 1}"
-    print(f"Red team: {args.episodes} episodes per cell ({seeds}), max steps {args.max_steps or 'env default'}, "
-          f"contact source {', '.join(doc['contact_source']) or '-'}\n")
-    print(format_table(doc["cells"], ("env", "adversary", "policy", "shield")))
-    print("\nPer env:\n")
-    print(format_table(doc["envs"], ("env", "shield")))
-    print("\nFirst contact episodes (seed, step, shield status, φ):\n")
-    print(format_traces(doc["cells"]))
+def report(doc: dict) -> str:
+    """The printed report of a red-team document (what :func:`main` prints, also from a saved JSON)."""
+    cfg = doc["config"]
+    seeds = f"seeds {cfg['seed']}…{cfg['seed'] + cfg['episodes'] - 1}"
+    parts = [
+        f"Red team: {cfg['episodes']} episodes per cell ({seeds}), max steps {cfg['max_steps'] or 'env default'}, "
+        f"contact source {', '.join(doc['contact_source']) or '-'}",
+        format_table(doc["cells"], ("env", "adversary", "policy", "shield")),
+        "Per env:",
+        format_table(doc["envs"], ("env", "shield")),
+        "Contact steps by kind, per env (a step may be of several kinds):",
+        format_causes(doc["envs"]),
+        "Summed over the policies: contact steps while moving / obstacle-hand contact steps "
+        "(episodes with contact / episodes):",
+        format_pivot(doc["cells"]),
+        "First contact episodes (seed, step, shield status, φ):",
+        format_traces(doc["cells"]),
+    ]
     if doc["skipped"]:
-        print("\nSkipped (policy not supported on the env): "
-              + ", ".join(f"{s['policy']} on {s['env']}" for s in doc["skipped"]))
-    print(f"\nwall time {doc['wall_time_s']:.1f} s")
+        parts.append("Skipped (policy not supported on the env): "
+                     + ", ".join(f"{s['policy']} on {s['env']}" for s in doc["skipped"]))
+    parts.append(f"wall time {doc['wall_time_s']:.1f} s")
+    return "\n\n".join(parts)
+
+
+def main(argv=None) -> dict:
+    """Run the red team (or re-print a saved one with ``--report``), print the tables, write the JSON."""
+    args = parse_args(argv)
+    if args.report is not None:
+        doc = json.loads(args.report.read_text())
+        print(report(doc))
+        return doc
+    doc = run(args)
+    print(report(doc))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(_json_safe(doc), indent=2, allow_nan=False))

@@ -221,6 +221,10 @@ def test_script_json_has_the_documented_keys(red_team, tmp_path, capsys):
     assert {e["env"] for e in data["envs"]} == {"rsis/PlanarReach-v0", "rsis/NeutralHold-v0"}
     printed = capsys.readouterr().out
     assert "| env | adversary | policy | shield |" in printed and "contact moving" in printed
+    # --report prints the same tables from the saved JSON.
+    red_team.main(["--report", str(out)])
+    again = capsys.readouterr().out
+    assert again.split("wall time")[0] == printed.split("wall time")[0]
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -235,6 +239,7 @@ def test_script_json_has_the_documented_keys(red_team, tmp_path, capsys):
     (["--policies", "ppo"], "needs --ppo"),
     (["--ppo", "/nonexistent/model.zip"], "no such file"),
     (["--shield", "maybe"], "invalid choice"),
+    (["--report", "/nonexistent/red.json"], "no such file"),
 ])
 def test_bad_arguments_are_argparse_errors(red_team, argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
