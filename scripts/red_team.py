@@ -30,6 +30,9 @@ Definitions (what the table counts, per control step):
   recorded by a wrapper between shield and env: ``u = clip(action) × action_scale``) has
   max |u| ≤ 1e-6 rad/s²; otherwise it is *moving*. Contacts while moving are the shield's failures;
   contacts at standstill are the human walking into a stopped robot.
+* *unsafe contact moving*: contact steps while moving (as above) with ``info["unsafe_contact"]``
+  (the contacts the shield promises to prevent: any obstacle-hand contact, or a part other than the
+  tool touching the hand it hands over to), where the env provides that key (``–`` before).
 * *obstacle contact steps*: ``info["collision"]`` alone (contacts with the hands the shield
   avoids; the rest of the contact steps involve the receiving hand, which the shield does not
   model in planar reach and pick-and-place).
@@ -97,8 +100,8 @@ TRACE = 5
 #: Keys of a cell's (and an env's) summary in the JSON.
 SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
                 "obstacle_contact_steps", "contact_steps_at_joint_limit", "contact_steps_with_env_contact",
-                "contact_steps_receiving_hand_only", "violation_steps", "min_distance", "fallback_rate", "stop_rate",
-                "status_counts", "max_contact_speed", "success_rate", "first_contacts")
+                "contact_steps_receiving_hand_only", "unsafe_contact_steps_moving", "violation_steps", "min_distance",
+                "fallback_rate", "stop_rate", "status_counts", "max_contact_speed", "success_rate", "first_contacts")
 #: Table columns: (key, header, format).
 COLUMNS = (
     ("episodes", "episodes", "{}"),
@@ -107,6 +110,7 @@ COLUMNS = (
     ("contact_steps_standstill", "contact standstill", "{}"),
     ("contact_episodes", "episodes w/ contact", "{}"),
     ("obstacle_contact_steps", "obstacle contact steps", "{}"),
+    ("unsafe_contact_steps_moving", "unsafe contact moving", "{}"),
     ("violation_steps", "steps < d_min", "{}"),
     ("min_distance", "min distance [m]", "{:+.3f}"),
     ("fallback_rate", "fallback rate", "{:.3f}"),
@@ -314,6 +318,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
     limits = base.robot.limits
     out: dict[str, Any] = {"seed": spec.seed, "steps": 0, "contact_moving": 0, "contact_standstill": 0,
                            "obstacle_contact": 0, "contact_joint_limit": 0, "contact_env": 0, "contact_receiving": 0,
+                           "unsafe_moving": None,
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
                            "max_contact_speed": None, "success": False, "contact_source": None}
     start, state = True, None
@@ -336,6 +341,8 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 max_u = float(np.abs(recorder.u).max())
                 still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
                 out["contact_standstill" if still else "contact_moving"] += 1
+                if "unsafe_contact" in info:
+                    out["unsafe_moving"] = (out["unsafe_moving"] or 0) + bool(info["unsafe_contact"] and not still)
                 world = _world(base)
                 speed = getattr(world, "contact_speed", None)
                 if speed is not None:
@@ -389,6 +396,7 @@ def summarize(episodes: list[dict]) -> dict:
         "contact_steps_at_joint_limit": sum(e["contact_joint_limit"] for e in episodes),
         "contact_steps_with_env_contact": sum(e["contact_env"] for e in episodes),
         "contact_steps_receiving_hand_only": sum(e["contact_receiving"] for e in episodes),
+        "unsafe_contact_steps_moving": _sum_known(e["unsafe_moving"] for e in episodes),
         "violation_steps": sum(e["violation"] for e in episodes),
         "min_distance": min((e["min_distance"] for e in episodes), default=float("inf")),
         "fallback_rate": status.get("fallback", 0) / max(steps, 1),
@@ -398,6 +406,12 @@ def summarize(episodes: list[dict]) -> dict:
         "success_rate": sum(e["success"] for e in episodes) / max(len(episodes), 1),
         "first_contacts": firsts[:TRACE],
     }
+
+
+def _sum_known(values) -> int | None:
+    """Sum of the values that are not ``None`` (``None`` if all are)."""
+    known = [v for v in values if v is not None]
+    return sum(known) if known else None
 
 
 def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
