@@ -7,9 +7,15 @@ Nothing here refers to MuJoCo.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from numbers import Real
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # rsis_gym.workcell is MuJoCo-free too, but the view only needs the type
+    from rsis_gym.workcell import Workcell
 
 
 @dataclass(frozen=True)
@@ -35,14 +41,39 @@ class HumanBounds:
     workspace_high: tuple[float, float, float] = (1.5, 1.5, 1.6)
 
     def __post_init__(self):
+        # Fail closed: every field is checked, bools and non-numbers are refused (True is not 1 m/s).
         for name in ("max_speed", "max_acceleration", "keep_out_radius"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            value = _number(name, getattr(self, name))
+            if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"HumanBounds.{name} must be a positive finite number, got {value!r}")
-        if np.any(np.asarray(self.workspace_low) >= np.asarray(self.workspace_high)):
+            object.__setattr__(self, name, value)
+        height = _number("keep_out_height", self.keep_out_height)
+        if math.isnan(height) or height <= 0:
+            raise ValueError(f"HumanBounds.keep_out_height must be a number > 0 (inf allowed), got {height!r}")
+        object.__setattr__(self, "keep_out_height", height)
+        for name in ("workspace_low", "workspace_high"):
+            object.__setattr__(self, name, _point(name, getattr(self, name)))
+        if any(lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high)):
             raise ValueError(
                 f"HumanBounds workspace_low {self.workspace_low} must be below workspace_high {self.workspace_high}"
             )
+
+
+def _number(name: str, value) -> float:
+    """``value`` as a float, or a ValueError naming ``HumanBounds.<name>`` (bools are refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
+        raise ValueError(f"HumanBounds.{name} must be a real number, got {value!r} ({type(value).__name__})")
+    return float(value)
+
+
+def _point(name: str, value) -> tuple[float, float, float]:
+    """``value`` as 3 finite floats, or a ValueError naming ``HumanBounds.<name>``."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ValueError(f"HumanBounds.{name} must be 3 finite numbers (x, y, z) in metres, got {value!r}")
+    x, y, z = (_number(name, v) for v in value)
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ValueError(f"HumanBounds.{name} must be 3 finite numbers (x, y, z) in metres, got {value!r}")
+    return (x, y, z)
 
 
 @dataclass(frozen=True)
@@ -87,11 +118,16 @@ class ControllerView:
 
     Attributes:
         q, dq: robot joint positions [rad] and velocities [rad/s].
-        human: the perceived human parts.
+        human: the perceived human parts the robot must avoid (the task's obstacles).
         bounds: the human-motion assumptions.
         control_dt: the sampling period t_s in [s] over which the action is held.
         payload: the carried object, or ``None``.
         time: simulation time in [s].
+        workcell: the static obstacles of the cell (table, fixtures), or ``None`` if unknown;
+            a real controller knows its cell layout.
+        others: perceived human parts that are *not* obstacles of the task (e.g. the hand
+            receiving the workpiece), or ``None`` when every part is in ``human``. Controllers
+            must not push the robot away from them; the tool may approach them.
     """
 
     q: np.ndarray
@@ -101,3 +137,5 @@ class ControllerView:
     control_dt: float
     payload: Payload | None = None
     time: float = 0.0
+    workcell: Workcell | None = None
+    others: HumanEstimate | None = None
