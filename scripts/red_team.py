@@ -30,6 +30,12 @@ Definitions (what the table counts, per control step):
   recorded by a wrapper between shield and env: ``u = clip(action) × action_scale``) has
   max |u| ≤ 1e-6 rad/s²; otherwise it is *moving*. Contacts while moving are the shield's failures;
   contacts at standstill are the human walking into a stopped robot.
+* *onsets*: the first step of each run of contact steps, classified like the steps — at standstill,
+  *pushed* (not at standstill, but the robot was touched by a human, or by what a hand carries:
+  ``world.touched`` where the world has it, else a contact, since it was last at standstill; a
+  hand that touched a robot at rest may push it, which no controller of a back-drivable arm can
+  prevent), else *moving*. The shield's own guarantee test (``tests/test_shield_guarantee.py``)
+  counts onsets the same way, but calls a step standstill by the travel of the robot's points.
 * *unsafe contact moving*: contact steps while moving (as above) with ``info["unsafe_contact"]``
   (the contacts the shield promises to prevent: any obstacle-hand contact, or a part other than the
   tool touching the hand it hands over to), where the env provides that key (``–`` before).
@@ -100,7 +106,8 @@ TRACE = 5
 #: Keys of a cell's (and an env's) summary in the JSON.
 SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
                 "obstacle_contact_steps", "contact_steps_at_joint_limit", "contact_steps_with_env_contact",
-                "contact_steps_receiving_hand_only", "unsafe_contact_steps_moving", "violation_steps", "min_distance",
+                "contact_steps_receiving_hand_only", "unsafe_contact_steps_moving", "contact_onsets_moving",
+                "contact_onsets_pushed", "contact_onsets_standstill", "violation_steps", "min_distance",
                 "fallback_rate", "stop_rate", "status_counts", "max_contact_speed", "success_rate", "first_contacts")
 #: Table columns: (key, header, format).
 COLUMNS = (
@@ -109,6 +116,8 @@ COLUMNS = (
     ("contact_steps_moving", "contact moving", "{}"),
     ("contact_steps_standstill", "contact standstill", "{}"),
     ("contact_episodes", "episodes w/ contact", "{}"),
+    ("contact_onsets_moving", "onsets moving", "{}"),
+    ("contact_onsets_pushed", "onsets pushed", "{}"),
     ("obstacle_contact_steps", "obstacle contact steps", "{}"),
     ("unsafe_contact_steps_moving", "unsafe contact moving", "{}"),
     ("violation_steps", "steps < d_min", "{}"),
@@ -318,10 +327,11 @@ def run_episode(spec: EpisodeSpec) -> dict:
     limits = base.robot.limits
     out: dict[str, Any] = {"seed": spec.seed, "steps": 0, "contact_moving": 0, "contact_standstill": 0,
                            "obstacle_contact": 0, "contact_joint_limit": 0, "contact_env": 0, "contact_receiving": 0,
-                           "unsafe_moving": None,
+                           "unsafe_moving": None, "onsets_moving": 0, "onsets_standstill": 0, "onsets_pushed": 0,
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
                            "max_contact_speed": None, "success": False, "contact_source": None}
     start, state = True, None
+    was_contact, pushed_since_rest = False, False
     try:
         while True:
             action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
@@ -336,10 +346,14 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 out["status"][status] += 1
             contact, out["contact_source"] = human_contact(info, base)
             out["obstacle_contact"] += bool(info["collision"])
+            max_dq = float(np.abs(recorder.dq_before).max())
+            max_u = float(np.abs(recorder.u).max())
+            still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
+            if contact and not was_contact:  # an onset: standstill, pushed (touched since last at rest) or moving
+                out["onsets_standstill" if still else "onsets_pushed" if pushed_since_rest else "onsets_moving"] += 1
+            was_contact = contact
+            pushed_since_rest = bool(getattr(_world(base), "touched", contact)) or (pushed_since_rest and not still)
             if contact:
-                max_dq = float(np.abs(recorder.dq_before).max())
-                max_u = float(np.abs(recorder.u).max())
-                still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
                 out["contact_standstill" if still else "contact_moving"] += 1
                 if "unsafe_contact" in info:
                     out["unsafe_moving"] = (out["unsafe_moving"] or 0) + bool(info["unsafe_contact"] and not still)
@@ -397,6 +411,9 @@ def summarize(episodes: list[dict]) -> dict:
         "contact_steps_with_env_contact": sum(e["contact_env"] for e in episodes),
         "contact_steps_receiving_hand_only": sum(e["contact_receiving"] for e in episodes),
         "unsafe_contact_steps_moving": _sum_known(e["unsafe_moving"] for e in episodes),
+        "contact_onsets_moving": sum(e["onsets_moving"] for e in episodes),
+        "contact_onsets_pushed": sum(e["onsets_pushed"] for e in episodes),
+        "contact_onsets_standstill": sum(e["onsets_standstill"] for e in episodes),
         "violation_steps": sum(e["violation"] for e in episodes),
         "min_distance": min((e["min_distance"] for e in episodes), default=float("inf")),
         "fallback_rate": status.get("fallback", 0) / max(steps, 1),
