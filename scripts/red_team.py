@@ -438,7 +438,7 @@ def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
     for row in rows:
         cells = [_label(str(row[k])) for k in labels]
         for key, _, fmt in COLUMNS:
-            value = row[key]
+            value = row.get(key)  # None: not measured (e.g. a JSON written before the key existed)
             cells.append("–" if value is None or (isinstance(value, float) and not np.isfinite(value))
                          else fmt.format(value))
         lines.append("| " + " | ".join(cells) + " |")
@@ -446,7 +446,7 @@ def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
 
 
 def format_pivot(cells: list[dict]) -> str:
-    """Adversary × env (per shield), over the policies: moving contact steps / obstacle contact steps (episodes)."""
+    """Adversary × env (per shield), over the policies: contact steps and onsets while moving (episodes)."""
     envs = list(dict.fromkeys((c["env"], c["shield"]) for c in cells))
     advs = list(dict.fromkeys(c["adversary"] for c in cells))
     head = ["adversary"] + [f"{e.split('/')[-1]} ({s})" for e, s in envs]
@@ -460,8 +460,9 @@ def format_pivot(cells: list[dict]) -> str:
                 continue
             moving = sum(c["contact_steps_moving"] for c in sel)
             obstacle = sum(c["obstacle_contact_steps"] for c in sel)
+            onsets = "–" if "contact_onsets_moving" not in sel[0] else sum(c["contact_onsets_moving"] for c in sel)
             hit = sum(c["contact_episodes"] for c in sel)
-            row.append(f"{moving} / {obstacle} ({hit}/{sum(c['episodes'] for c in sel)})")
+            row.append(f"{moving} / {obstacle} / {onsets} ({hit}/{sum(c['episodes'] for c in sel)})")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -652,8 +653,8 @@ def report(doc: dict) -> str:
         format_table(doc["envs"], ("env", "shield")),
         "Contact steps by kind, per env (a step may be of several kinds):",
         format_causes(doc["envs"]),
-        "Summed over the policies: contact steps while moving / obstacle-hand contact steps "
-        "(episodes with contact / episodes):",
+        "Summed over the policies: contact steps while moving / obstacle-hand contact steps / contact onsets "
+        "while moving (episodes with contact / episodes):",
         format_pivot(doc["cells"]),
         "First contact episodes (seed, step, shield status, φ):",
         format_traces(doc["cells"]),
