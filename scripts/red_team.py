@@ -30,6 +30,8 @@ Definitions (what the table counts, per control step):
   recorded by a wrapper between shield and env: ``u = clip(action) × action_scale``) has
   max |u| ≤ 1e-6 rad/s²; otherwise it is *moving*. Contacts while moving are the shield's failures;
   contacts at standstill are the human walking into a stopped robot.
+* *braking at rest*: contact steps (and moving onsets) that count as moving only because the
+  shield's |u| exceeds 1e-6 rad/s² while max |θ̇| ≤ 1e-2 rad/s (e.g. a stop's residual braking).
 * *onsets*: the first step of each run of contact steps, classified like the steps — at standstill,
   *pushed* (not at standstill, but the robot was touched by a human, or by what a hand carries:
   ``world.touched`` where the world has it, else a contact, since it was last at standstill; a
@@ -107,7 +109,8 @@ TRACE = 5
 SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
                 "obstacle_contact_steps", "contact_steps_at_joint_limit", "contact_steps_with_env_contact",
                 "contact_steps_receiving_hand_only", "unsafe_contact_steps_moving", "contact_onsets_moving",
-                "contact_onsets_pushed", "contact_onsets_standstill", "violation_steps", "min_distance",
+                "contact_onsets_pushed", "contact_onsets_standstill", "contact_steps_braking_at_rest",
+                "contact_onsets_braking_at_rest", "violation_steps", "min_distance",
                 "fallback_rate", "stop_rate", "status_counts", "max_contact_speed", "success_rate", "first_contacts")
 #: Table columns: (key, header, format).
 COLUMNS = (
@@ -328,6 +331,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
     out: dict[str, Any] = {"seed": spec.seed, "steps": 0, "contact_moving": 0, "contact_standstill": 0,
                            "obstacle_contact": 0, "contact_joint_limit": 0, "contact_env": 0, "contact_receiving": 0,
                            "unsafe_moving": None, "onsets_moving": 0, "onsets_standstill": 0, "onsets_pushed": 0,
+                           "braking_at_rest": 0, "onsets_braking_at_rest": 0,
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
                            "max_contact_speed": None, "success": False, "contact_source": None}
     start, state = True, None
@@ -349,12 +353,17 @@ def run_episode(spec: EpisodeSpec) -> dict:
             max_dq = float(np.abs(recorder.dq_before).max())
             max_u = float(np.abs(recorder.u).max())
             still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
+            # Not at standstill only because the shield commands |u| > STANDSTILL_U (a stop's residual braking).
+            creeping = max_dq <= STANDSTILL_DQ and not still
             if contact and not was_contact:  # an onset: standstill, pushed (touched since last at rest) or moving
-                out["onsets_standstill" if still else "onsets_pushed" if pushed_since_rest else "onsets_moving"] += 1
+                kind = "onsets_standstill" if still else "onsets_pushed" if pushed_since_rest else "onsets_moving"
+                out[kind] += 1
+                out["onsets_braking_at_rest"] += kind == "onsets_moving" and creeping
             was_contact = contact
             pushed_since_rest = bool(getattr(_world(base), "touched", contact)) or (pushed_since_rest and not still)
             if contact:
                 out["contact_standstill" if still else "contact_moving"] += 1
+                out["braking_at_rest"] += creeping
                 if "unsafe_contact" in info:
                     out["unsafe_moving"] = (out["unsafe_moving"] or 0) + bool(info["unsafe_contact"] and not still)
                 world = _world(base)
@@ -414,6 +423,8 @@ def summarize(episodes: list[dict]) -> dict:
         "contact_onsets_moving": sum(e["onsets_moving"] for e in episodes),
         "contact_onsets_pushed": sum(e["onsets_pushed"] for e in episodes),
         "contact_onsets_standstill": sum(e["onsets_standstill"] for e in episodes),
+        "contact_steps_braking_at_rest": sum(e["braking_at_rest"] for e in episodes),
+        "contact_onsets_braking_at_rest": sum(e["onsets_braking_at_rest"] for e in episodes),
         "violation_steps": sum(e["violation"] for e in episodes),
         "min_distance": min((e["min_distance"] for e in episodes), default=float("inf")),
         "fallback_rate": status.get("fallback", 0) / max(steps, 1),
@@ -468,14 +479,17 @@ def format_pivot(cells: list[dict]) -> str:
 
 
 def format_causes(rows: list[dict]) -> str:
-    """Per env: how many contact steps were at a joint limit, with a table/object contact, receiving hand only."""
+    """Per env: kinds of contact steps (joint limit, other contacts, receiving hand, braking at rest) and onsets."""
+    keys = ("contact_steps_at_joint_limit", "contact_steps_with_env_contact", "contact_steps_receiving_hand_only",
+            "contact_steps_braking_at_rest", "contact_onsets_moving", "contact_onsets_braking_at_rest",
+            "contact_onsets_pushed", "contact_onsets_standstill")
     lines = ["| env | shield | contact steps | at a joint limit | robot also touching table/objects/receiving hand "
-             "| receiving hand only |", "|---|---|---|---|---|---|"]
+             "| receiving hand only | moving only by u (braking at rest) | onsets moving | of which braking at rest "
+             "| onsets pushed | onsets standstill |", "|" + "---|" * 11]
     for r in rows:
         total = r["contact_steps_moving"] + r["contact_steps_standstill"]
-        kinds = [r.get(k, "–") for k in ("contact_steps_at_joint_limit", "contact_steps_with_env_contact",
-                                          "contact_steps_receiving_hand_only")]
-        lines.append(f"| {r['env']} | {r['shield']} | {total} | " + " | ".join(str(k) for k in kinds) + " |")
+        kinds = ["–" if r.get(k) is None else str(r[k]) for k in keys]
+        lines.append(f"| {r['env']} | {r['shield']} | {total} | " + " | ".join(kinds) + " |")
     return "\n".join(lines)
 
 
@@ -651,7 +665,7 @@ def report(doc: dict) -> str:
         format_table(doc["cells"], ("env", "adversary", "policy", "shield")),
         "Per env:",
         format_table(doc["envs"], ("env", "shield")),
-        "Contact steps by kind, per env (a step may be of several kinds):",
+        "Contact steps and onsets by kind, per env (a step may be of several kinds):",
         format_causes(doc["envs"]),
         "Summed over the policies: contact steps while moving / obstacle-hand contact steps / contact onsets "
         "while moving (episodes with contact / episodes):",
