@@ -25,19 +25,22 @@ Definitions (what the table counts, per control step):
   every physics chunk) or a non-obstacle hand at signed distance ≤ 0 at the end of the step, or
   within 2 cm while ``world.robot_env_contact`` reports a robot contact with something other
   than an obstacle hand during the step (the JSON's ``contact_source`` says which was used).
-* a contact step is *at standstill* when the robot's max |θ̇| at the start of the step is
-  ≤ 1e-2 rad/s **and** the joint acceleration the env received that step (the shield's output,
-  recorded by a wrapper between shield and env: ``u = clip(action) × action_scale``) has
-  max |u| ≤ 1e-6 rad/s²; otherwise it is *moving*. Contacts while moving are the shield's failures;
-  contacts at standstill are the human walking into a stopped robot.
+* a contact step is *at standstill* when no robot point can move more than 2 mm during the step
+  (``SafeSetAlgorithm.max_travel`` of the joint velocity at the start of the step and the joint
+  acceleration the env received, recorded by a wrapper between shield and env:
+  ``u = clip(action) × action_scale``; a braked arm keeps a residual speed of 1–2 % of its last
+  speed change for a step); otherwise it is *moving*. Contacts at standstill are the human
+  walking into a stopped robot.
 * *braking at rest*: contact steps (and moving onsets) that count as moving only because the
   shield's |u| exceeds 1e-6 rad/s² while max |θ̇| ≤ 1e-2 rad/s (e.g. a stop's residual braking).
-* *onsets*: the first step of each run of contact steps, classified like the steps — at standstill,
+* *onsets*: the first step of each run of ``info["unsafe_contact"]`` steps (any obstacle-hand
+  contact, or a part other than the tool touching another hand: the contacts the shield promises
+  to prevent while the robot moves), classified like the steps — at standstill,
   *pushed* (not at standstill, but the robot was touched by a human, or by what a hand carries:
   ``world.touched`` where the world has it, else a contact, since it was last at standstill; a
   hand that touched a robot at rest may push it, which no controller of a back-drivable arm can
-  prevent), else *moving*. The shield's own guarantee test (``tests/test_shield_guarantee.py``)
-  counts onsets the same way, but calls a step standstill by the travel of the robot's points.
+  prevent), else *moving*: a failure of the shield's claim. The shield's guarantee test
+  (``tests/test_shield_guarantee.py``) counts onsets the same way.
 * *unsafe contact moving*: contact steps while moving (as above) with ``info["unsafe_contact"]``
   (the contacts the shield promises to prevent: any obstacle-hand contact, or a part other than the
   tool touching the hand it hands over to), where the env provides that key (``–`` before).
@@ -99,6 +102,8 @@ SUPPORTED: dict[str, tuple[str, ...] | None] = {
 #: Standstill thresholds: max |θ̇| at the start of the step [rad/s] and max |u| applied [rad/s²].
 STANDSTILL_DQ = 1e-2
 STANDSTILL_U = 1e-6
+#: Largest travel of any robot point in a step [m] that counts as standstill (tests/test_shield_guarantee.py).
+STANDSTILL_TRAVEL = 2e-3
 #: A contact step with a joint closer than this to its limit [rad] counts as "at a joint limit".
 JOINT_LIMIT_MARGIN = 0.05
 #: Margin [m] added to the shield's standoff for the adversaries' lurking / staging distance.
@@ -335,7 +340,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
                            "max_contact_speed": None, "success": False, "contact_source": None}
     start, state = True, None
-    was_contact, pushed_since_rest = False, False
+    was_unsafe, pushed_since_rest = False, False
     try:
         while True:
             action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
@@ -351,15 +356,19 @@ def run_episode(spec: EpisodeSpec) -> dict:
             contact, out["contact_source"] = human_contact(info, base)
             out["obstacle_contact"] += bool(info["collision"])
             max_dq = float(np.abs(recorder.dq_before).max())
-            max_u = float(np.abs(recorder.u).max())
-            still = max_dq <= STANDSTILL_DQ and max_u <= STANDSTILL_U
+            # Standstill as in tests/test_shield_guarantee.py: no robot point can move more than
+            # STANDSTILL_TRAVEL during the step (a braked arm keeps the world's small tracking error).
+            travel = shielded.algorithm.max_travel(recorder.dq_before, recorder.u, base.control_dt,
+                                                   base.controller_view().payload)
+            still = travel <= STANDSTILL_TRAVEL
             # Not at standstill only because the shield commands |u| > STANDSTILL_U (a stop's residual braking).
             creeping = max_dq <= STANDSTILL_DQ and not still
-            if contact and not was_contact:  # an onset: standstill, pushed (touched since last at rest) or moving
+            unsafe = bool(info.get("unsafe_contact", contact))
+            if unsafe and not was_unsafe:  # an onset: standstill, pushed (touched since last at rest) or moving
                 kind = "onsets_standstill" if still else "onsets_pushed" if pushed_since_rest else "onsets_moving"
                 out[kind] += 1
                 out["onsets_braking_at_rest"] += kind == "onsets_moving" and creeping
-            was_contact = contact
+            was_unsafe = unsafe
             pushed_since_rest = bool(getattr(_world(base), "touched", contact)) or (pushed_since_rest and not still)
             if contact:
                 out["contact_standstill" if still else "contact_moving"] += 1
@@ -385,7 +394,8 @@ def run_episode(spec: EpisodeSpec) -> dict:
                     out["first_contact"] = {
                         "seed": spec.seed, "step": step, "status": status,
                         "phi": None if phi is None else float(phi), "moving": not still, "max_dq": max_dq,
-                        "max_u": max_u, "min_distance": float(info["min_distance"]),
+                        "max_u": float(np.abs(recorder.u).max()), "travel": travel,
+                        "min_distance": float(info["min_distance"]),
                         "phase": getattr(human, "phase", None), "hand": int(hand),
                         "capsule": str(base.robot.capsule_names[k]) if k < len(base.robot.capsule_names) else None,
                         "obstacle": bool(info["collision"]), "joint_margin": margin, "robot_env_contact": env_contact,
