@@ -144,8 +144,8 @@ def test_train_human_script_smoke(tmp_path):
     spec.loader.exec_module(module)
     out = tmp_path / "adv"
     summary = module.main(["--task", "planar_reach", "--robot", "zero", "--timesteps", "256", "--n-steps", "128",
-                           "--batch-size", "64", "--eval-episodes", "2", "--out", str(out), "--no-progress",
-                           "--json", str(tmp_path / "s.json")])
+                           "--batch-size", "64", "--bc-steps", "100", "--bc-epochs", "1", "--eval-episodes", "2",
+                           "--out", str(out), "--no-progress", "--json", str(tmp_path / "s.json")])
     row = summary["evaluation"]["learned_vs_none"]
     assert row["episodes"] == 2 and 0 <= row["contacts_per_1000_episodes"] <= 1000
     assert json.loads(sidecar_path(out.with_suffix(".zip")).read_text())["task"] == "planar_reach"
@@ -158,14 +158,19 @@ def test_train_human_script_smoke(tmp_path):
 
 
 @pytest.mark.slow
-def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it(tmp_path):
-    """The README's red-team numbers in small: ~3 min of CPU."""
+def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_moving(tmp_path):
+    """The README's red-team numbers in small: ~6 min of CPU.
+
+    Unshielded, the learned human touches the moving arm; under the SSA with its certified stop it
+    still reaches the arm (which a stop allows) but only at standstill or while pushing it.
+    """
     spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    common = ["--task", "neutral_hold", "--robot", "expert", "--timesteps", "30000", "--eval-episodes", "50",
-              "--no-progress"]
+    common = ["--task", "neutral_hold", "--robot", "expert", "--timesteps", "20000", "--bc-steps", "6000",
+              "--eval-episodes", "50", "--no-progress"]
     free = module.main(common + ["--shield", "none", "--out", str(tmp_path / "none")])
     guarded = module.main(common + ["--shield", "ssa", "--out", str(tmp_path / "ssa")])
-    assert free["evaluation"]["learned_vs_none"]["contacts_per_1000_episodes"] > 0
-    assert guarded["evaluation"]["learned_vs_ssa"]["contacts_per_1000_episodes"] == 0
+    assert free["evaluation"]["learned_vs_none"]["onsets_moving"] > 0
+    row = guarded["evaluation"]["learned_vs_ssa"]
+    assert row["contact_episodes"] > 0 and row["onsets_moving"] == 0, row["moving_onsets"]
