@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rsis_gym.checks import finite_array
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -52,15 +54,7 @@ class Workcell:
             raise ValueError(f"Workcell.names must be strings, got {names!r}")
         n = len(names)
         for field_name, shape in (("centre", (n, 3)), ("rotation", (n, 3, 3)), ("half_size", (n, 3))):
-            value = getattr(self, field_name)
-            try:
-                a = np.array(value, dtype=float)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"Workcell.{field_name} must be a numeric array of shape {shape}") from err
-            if a.shape != shape:
-                raise ValueError(f"Workcell.{field_name} must have shape {shape} for {n} boxes, got {a.shape}")
-            if not np.isfinite(a).all():
-                raise ValueError(f"Workcell.{field_name} must be finite, got {a}")
+            a = np.array(finite_array(getattr(self, field_name), shape, f"Workcell.{field_name}"))  # a copy
             a.setflags(write=False)
             object.__setattr__(self, field_name, a)
         object.__setattr__(self, "names", names)

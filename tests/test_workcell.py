@@ -56,7 +56,7 @@ def test_workcell_arrays_are_read_only_copies():
     ({"centre": np.zeros((2, 3))}, r"centre must have shape \(1, 3\)"),
     ({"rotation": np.eye(3)}, r"rotation must have shape \(1, 3, 3\)"),
     ({"half_size": [[0.1, 0.0, 0.1]]}, "half_size must be > 0"),
-    ({"half_size": [[0.1, np.nan, 0.1]]}, "half_size must be finite"),
+    ({"half_size": [[0.1, np.nan, 0.1]]}, r"half_size of shape \(1, 3\) must be finite"),
 ])
 def test_workcell_rejects_bad_arrays(kwargs, pattern):
     args = {"names": ("cell/box",), "centre": np.zeros((1, 3)), "rotation": np.eye(3)[None],
