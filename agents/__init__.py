@@ -19,7 +19,7 @@ from agents.recording import (
     load_recording,
 )
 from agents.replay import ReplayHuman
-from agents.scripted import ApproachHuman, HandoverHuman, RandomHuman, WaypointHuman
+from agents.scripted import ApproachHuman, HandoverHuman, RandomHuman, ReachHuman, WaypointHuman
 from agents.teleop import KeyboardTeleop, TeleopHuman
 
 #: Registered human agents by name.
@@ -27,6 +27,7 @@ HUMANS: dict[str, type[HumanAgent]] = {
     "waypoints": WaypointHuman,
     "random": RandomHuman,
     "approach": ApproachHuman,
+    "reach": ReachHuman,
     "handover": HandoverHuman,
     "replay": ReplayHuman,
     "learned": LearnedHuman,
@@ -59,7 +60,7 @@ def register_human(name: str, cls: type) -> None:
 
 
 __all__ = ["ADVERSARIES", "ADVERSARY_MODES", "ADVERSARY_NAMES", "AdversarialHuman",
-           "HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
+           "HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "ReachHuman", "UnknownHumanError",
            "WaypointHuman", "make_human", "register_human",
            "KeyboardTeleop", "LearnedHuman", "LearnedHumanError", "LearnedHumanSpaceError", "RecordHuman", "Recording",
            "RecordingError", "RecordingFormatError", "RecordingMismatchError", "ReplayHuman", "TeleopHuman",

@@ -5,6 +5,9 @@
 * :class:`RandomHuman` — smoothly varying random accelerations (an Ornstein–Uhlenbeck process).
 * :class:`ApproachHuman` — one hand goes for the robot as fast as the bounds allow, then leaves
   (the Fig. 10 scenario), optionally repeatedly.
+* :class:`ReachHuman` — one hand reaches for the robot along a minimum-jerk profile (Flash &
+  Hogan 1985: the smooth, bell-shaped speed of human point-to-point arm movements), dwells there
+  and returns, after a reaction time (the paper's human subject in Fig. 10).
 * :class:`HandoverHuman` — the left hand comes to a hand-over point in front of the robot to
   receive the workpiece and stays; the right hand idles.
 """
@@ -160,6 +163,120 @@ class ApproachHuman(HumanAgent):
                 cmd[i] = change / max(np.linalg.norm(change), 1e-9)  # norm 1 = the acceleration bound
         self._t += spec.control_dt
         return cmd.astype(np.float32).ravel()
+
+
+def minimum_jerk(start: np.ndarray, goal: np.ndarray, duration: float, t: float) -> tuple[np.ndarray, ...]:
+    """Position, velocity and acceleration at ``t`` of the minimum-jerk move ``start → goal`` in ``duration``.
+
+    Flash & Hogan (1985): ``x(s) = x₀ + (x₁ − x₀)(10 s³ − 15 s⁴ + 6 s⁵)``, ``s = t / T``; peak speed
+    ``1.875 ‖x₁ − x₀‖ / T``, peak acceleration ``5.77 ‖x₁ − x₀‖ / T²``. Before 0 the move rests at
+    ``start``, after ``T`` at ``goal``.
+    """
+    s = min(max(t / duration, 0.0), 1.0)
+    delta = goal - start
+    pos = start + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    vel = delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+    acc = delta * (60 * s - 180 * s**2 + 120 * s**3) / duration**2
+    if s in (0.0, 1.0):
+        vel, acc = np.zeros_like(delta), np.zeros_like(delta)
+    return pos, vel, acc
+
+
+class ReachHuman(HumanAgent):
+    """A hand reaches for the robot along a minimum-jerk profile, dwells, and returns (paper Fig. 10).
+
+    After ``delay`` seconds (the reaction time included) the hand aims at the robot's capsule
+    point closest to it, stopping ``stop_short`` metres before that point's axis, and moves there
+    in ``duration`` seconds along :func:`minimum_jerk`; it stays ``dwell`` seconds (following the
+    aim if ``track``), returns home in ``duration`` seconds, and, with ``repeat``, waits ``delay``
+    again. The profile is tracked with its own acceleration plus a PD term, clipped to the bounds;
+    the peak speed of a 0.4 m reach in 1 s is 0.75 m/s, of human arm reaches at a comfortable pace.
+
+    Args:
+        hand: ``"right"`` or ``"left"``.
+        delay: seconds before each reach (≥ 0).
+        duration: seconds of each reach and return (> 0).
+        dwell: seconds at the aim (≥ 0).
+        stop_short: distance [m] before the aimed capsule axis point the reach ends (≥ 0).
+        repeat: cycle for the whole episode.
+    """
+
+    #: PD gains [1/s², 1/s] that hold the hand on its profile.
+    track_kp: float = 60.0
+    track_kd: float = 15.0
+
+    def __init__(self, hand: str = "right", delay: float = 2.0, duration: float = 1.0, dwell: float = 6.0,
+                 stop_short: float = 0.0, repeat: bool = False):
+        super().__init__()
+        if hand not in ("left", "right"):
+            raise ValueError(f"hand must be 'left' or 'right', got {hand!r}")
+        for name, value, low in (("delay", delay, 0.0), ("dwell", dwell, 0.0), ("stop_short", stop_short, 0.0)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < low:
+                raise ValueError(f"{name} must be a finite number ≥ {low:g}, got {value!r}")
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (
+                np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        self.hand = {"left": 0, "right": 1}[hand]
+        self.delay, self.duration, self.dwell = float(delay), float(duration), float(dwell)
+        self.stop_short, self.repeat = float(stop_short), bool(repeat)
+        self._t = 0.0
+        self._home: np.ndarray | None = None
+        self._aim: np.ndarray | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Restart the cycle."""
+        super().reset(seed)
+        self._t, self._home, self._aim = 0.0, None, None
+
+    def _profile(self, t: float) -> tuple[np.ndarray, ...] | None:
+        """The hand's desired (position, velocity, acceleration) at cycle time ``t``, or ``None`` at home."""
+        assert self._home is not None and self._aim is not None
+        home = self._home[self.hand]
+        if t < 0:
+            return None
+        if t < self.duration:
+            return minimum_jerk(home, self._aim, self.duration, t)
+        t -= self.duration
+        if t < self.dwell:
+            return self._aim, np.zeros(3), np.zeros(3)
+        t -= self.dwell
+        if t < self.duration:
+            return minimum_jerk(self._aim, home, self.duration, t)
+        return None
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Profile acceleration plus PD to the profile for the reaching hand; the other hand holds still."""
+        spec = self._require_spec()
+        pos, vel = self.hands(obs)
+        if self._home is None:
+            self._home = pos.copy()
+        cmd = self.kp * (self._home - pos) - self.kd * vel  # PD to home (the reaching hand is overridden)
+        period = self.delay + 2 * self.duration + self.dwell
+        t = self._t - self.delay
+        if self.repeat:
+            t = (self._t % period) - self.delay
+        if t < 0 or (not self.repeat and self._t >= period):
+            self._aim = None
+        else:
+            i = self.hand
+            if self._aim is None:
+                a, b = self.capsules(obs)
+                sp = segment_point(a, b, pos[i])
+                k = int(np.argmin(sp.distance))
+                target = sp.closest[k]
+                offset = pos[i] - target
+                if spec.planar:
+                    offset[2] = 0.0
+                norm = float(np.linalg.norm(offset))
+                self._aim = target + offset / max(norm, 1e-9) * min(self.stop_short, norm)
+                if spec.planar:
+                    self._aim[2] = pos[i][2]
+            profile = self._profile(t)
+            if profile is not None:
+                p_des, v_des, a_des = profile
+                cmd[i] = a_des + self.track_kp * (p_des - pos[i]) + self.track_kd * (v_des - vel[i])
+        self._t += spec.control_dt
+        return normalise(cmd, spec.bounds.max_acceleration)
 
 
 class HandoverHuman(HumanAgent):

@@ -56,6 +56,8 @@ class EpisodeResult:
         min_distance: smallest ``min_distance`` [m].
         shield_active_steps: steps where the shield modified the action.
         compute_time: mean wall time per step of the policy and shield [s].
+        onsets: contact onsets by kind (:class:`ContactOnsets`), or ``None`` if no travel bound
+            was available to classify them.
         distances: ``min_distance`` of every step (for plots).
         frames: rendered frames when requested.
     """
@@ -69,6 +71,7 @@ class EpisodeResult:
     min_distance: float = float("inf")
     shield_active_steps: int = 0
     compute_time: float = 0.0
+    onsets: dict | None = None
     distances: list = field(default_factory=list, repr=False)
     frames: list = field(default_factory=list, repr=False)
 
@@ -80,8 +83,23 @@ class EpisodeResult:
         return out
 
 
-def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps: int | None = None) -> EpisodeResult:
-    """Roll out ``policy`` for one episode from ``env.reset(seed=seed)``."""
+def _shield_in(env) -> Any:
+    """The first wrapper in ``env``'s chain with a shield's ``algorithm`` and ``last_diagnostics``, or ``None``."""
+    while env is not None:
+        if hasattr(env, "algorithm") and hasattr(env, "last_diagnostics"):
+            return env
+        env = getattr(env, "env", None)
+    return None
+
+
+def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps: int | None = None,
+                travel: Any = None) -> EpisodeResult:
+    """Roll out ``policy`` for one episode from ``env.reset(seed=seed)``.
+
+    ``travel``: an object with ``max_travel(dq, u, dt, payload)`` (``shields.SafeSetAlgorithm``)
+    that classifies contact onsets (:class:`ContactOnsets`); default: the shield's in ``env``'s
+    wrapper chain, if there is one. The applied input is the shield's output, or the action.
+    """
     obs, info = env.reset(seed=seed)
     env.action_space.seed(seed)
     if callable(getattr(policy, "reset", None)):
@@ -89,13 +107,24 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
     result = EpisodeResult(seed=seed)
     base: Any = env.unwrapped
     dt = base.control_dt
+    shield = _shield_in(env)
+    travel = shield.algorithm if travel is None and shield is not None else travel
+    world = getattr(getattr(base, "core", None), "world", None)
+    onsets = ContactOnsets() if travel is not None and world is not None else None
     start, compute = True, 0.0
     state = None
     while True:
         t0 = time.perf_counter()
         action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
         t1 = time.perf_counter()
+        dq = world.dq.copy() if onsets is not None else None
         obs, _, term, trunc, info = env.step(action)
+        if onsets is not None:
+            n = dq.size
+            u = shield.last_diagnostics.u if shield is not None else (
+                np.clip(np.asarray(action, dtype=float)[:n], -1.0, 1.0) * np.asarray(base.action_scale)[:n])
+            moved = travel.max_travel(dq, u, dt, base.controller_view().payload)
+            onsets.update(bool(info.get("unsafe_contact", info["collision"])), moved, bool(world.touched))
         compute += (t1 - t0) + info.get("shield_time", 0.0)
         start = False
         result.steps += 1
@@ -112,6 +141,7 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
             break
     result.success = bool(info["is_success"])
     result.compute_time = compute / result.steps
+    result.onsets = None if onsets is None else dict(onsets.counts)
     return result
 
 
@@ -130,4 +160,45 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "mean_time_to_success": float(np.mean(times)) if times else float("nan"),
         "shield_activity": sum(r.shield_active_steps for r in results) / max(steps, 1),
         "compute_ms_per_step": 1e3 * float(np.mean([r.compute_time for r in results])),
+        **{f"contact_onsets_{kind}": (sum(r.onsets[kind] for r in results) if all(r.onsets for r in results)
+                                      else None) for kind in ContactOnsets.KINDS},
     }
+
+
+#: Largest travel [m] of any robot point during a step that counts as standstill (docs/safety.md):
+#: a braked arm keeps, for a step, a residual speed of 1–2 % of its last speed change.
+STANDSTILL_TRAVEL = 2e-3
+
+
+class ContactOnsets:
+    """Counts the onsets of unsafe contact by kind: at standstill, pushed, or moving (docs/safety.md).
+
+    An onset is the first step of a run of ``info["unsafe_contact"]`` steps. It is *at standstill*
+    if no robot point could move more than :data:`STANDSTILL_TRAVEL` during the step (the caller
+    passes that travel, e.g. ``SafeSetAlgorithm.max_travel`` of the joint velocity at the start of
+    the step and the applied input); *pushed* if a hand or what it carries touched the robot
+    (``world.touched``) since the robot was last at standstill; otherwise *moving*, which the
+    shield's Claim 1 excludes.
+    """
+
+    KINDS = ("standstill", "pushed", "moving")
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the counts (call at every episode start, or keep counting across episodes)."""
+        self.counts = dict.fromkeys(self.KINDS, 0)
+        self._was_unsafe = False
+        self._pushed = False
+
+    def update(self, unsafe: bool, travel: float, touched: bool) -> str | None:
+        """Record one step; returns the kind of the onset it starts, or ``None``."""
+        still = float(travel) <= STANDSTILL_TRAVEL
+        kind = None
+        if unsafe and not self._was_unsafe:
+            kind = "standstill" if still else "pushed" if self._pushed else "moving"
+            self.counts[kind] += 1
+        self._was_unsafe = bool(unsafe)
+        self._pushed = bool(touched) or (self._pushed and not still)
+        return kind

@@ -200,7 +200,8 @@ def main(argv=None):
         solve_slsqp=stat(np.array(t_slsqp)[~np.isnan(t_slsqp)]),
         # Everything the shield does per step: build, projection and the certified stop.
         filter_total=stat(t_total),
-        stop_fraction=sum(p == "certified stop" for p in paths) / len(paths),
+        # The certified stop overrode SSA (braked, or ran part of SSA's input: ShieldDiagnostics.path).
+        stop_fraction=sum(p.startswith("certified stop") for p in paths) / len(paths),
         # SLSQP solves what the shield solves: eq. (14) where it has a solution, the fallback's
         # slack QP where it has none (_slsqp_fallback).
         slsqp_over_shield_median=_ratio([(a, b) for a, b in zip(t_solve, t_slsqp) if not np.isnan(b)]),
@@ -216,6 +217,8 @@ def main(argv=None):
         slsqp_over_shield_median_solved=_ratio(pairs_solved),
         solved_fraction=statuses.count("solved") / len(statuses),
         fallback_fraction=statuses.count("fallback") / len(statuses),
+        # SSA accepted the reference and only the stop acted.
+        ssa_inactive_fraction=statuses.count("inactive") / len(statuses),
         # What produced u (ShieldDiagnostics.path): "box projection", "active set" and "slack
         # certificate" are KKT-certified solutions, OSQP not called (shields/projection.py).
         path_fractions={p: paths.count(p) / len(paths) for p in sorted(set(paths))},

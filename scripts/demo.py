@@ -8,9 +8,8 @@ at the arm as fast as its bounds allow), over the same seeded episodes:
 
 * ``unshielded`` — the long-term planner alone (it keeps only ``d_min`` + its margin from the
   *predicted* hand);
-* ``ssa`` — under ``shields.SafeSetShield`` with its defaults, which pass the paper's
-  feasibility condition (Section IV-B) under the human bounds (k_φ = 0.8, D = (d_min + 0.1)²),
-  taking the worst case over every human motion the bounds allow;
+* ``ssa`` — under ``shields.SafeSetShield`` with its defaults (sampled SSA, worst case over every
+  human motion the bounds allow, and the certified stop; ``docs/permissive_shield.md``);
 * ``ssa-predicted`` — the same shield taking the worst case over the uncertainty set of a
   constant-velocity predictor (eq. 13's Γ̇_H: a ball around the predicted next velocity whose
   radius is three RMS prediction errors), within the bounds: less conservative while the
@@ -45,8 +44,8 @@ from planners.residual import make_base_policy  # noqa: E402
 from planners.shielding import shield_env  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
 
-COLUMNS = ["success_rate", "contact_steps", "episodes_with_contact", "violation_steps", "min_distance",
-           "mean_time_to_success", "shield_activity", "compute_ms_per_step"]
+COLUMNS = ["success_rate", "mean_time_to_success", "time_vs_unshielded", "min_distance", "episodes_with_contact",
+           "contact_onsets_moving", "violation_steps", "shield_activity", "compute_ms_per_step"]
 
 
 def make_policy(name: str, env: gym.Env):
@@ -66,9 +65,14 @@ def run(mode: str, args, render_first: bool):
                    render_width=400, render_height=320)
     env = shield_env(env, MODES[mode])
     policy = make_policy(args.policy, env)
+    travel = None
+    if MODES[mode] == "none":  # the shield's lever arms classify the unshielded contact onsets too
+        from shields import SafeSetAlgorithm
+
+        travel = SafeSetAlgorithm(env.unwrapped.robot, d_min=env.unwrapped.d_min)
     results = []
     for i in tqdm(range(args.episodes), desc=f"{mode:13s}", leave=False):
-        results.append(run_episode(env, policy, seed=args.seed + i, render=render_first and i == 0))
+        results.append(run_episode(env, policy, seed=args.seed + i, render=render_first and i == 0, travel=travel))
     env.close()
     return results
 
@@ -105,26 +109,44 @@ def write_video(out: Path, runs: dict, fps: int) -> Path:
     return path
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=5)
-    parser.add_argument("--human", default="waypoints", help="registered human agent (waypoints, approach, ...)")
-    parser.add_argument("--policy", default="rsis", help="controller: rsis (CFS planner + tracking) or expert")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("results/demo"))
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def main(argv=None) -> None:
+    import agents
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--episodes", type=_positive_int, default=5, help="seeded episodes per mode")
+    parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
+                        help="registered human agent (waypoints, approach, reach, ...)")
+    parser.add_argument("--policy", default="rsis", choices=["rsis", "expert"],
+                        help="controller: rsis (CFS planner + tracking) or expert")
+    parser.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …)")
+    parser.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
 
     runs = {mode: run(mode, args, render_first=not args.no_video) for mode in MODES}
     summary = {mode: summarize(r) for mode, r in runs.items()}
+    base = summary["unshielded"]["mean_time_to_success"]
+    for s in summary.values():
+        s["time_vs_unshielded"] = s["mean_time_to_success"] / base if base == base and base > 0 else float("nan")
 
     print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} · {args.episodes} episodes (seeds "
           f"{args.seed}–{args.seed + args.episodes - 1})")
     print(f"{'':14s}" + "".join(f"{c:>22s}" for c in COLUMNS))
     for mode, s in summary.items():
-        print(f"{mode:14s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]:22d}" for c in COLUMNS))
+        print(f"{mode:14s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]!s:>22s}" for c in COLUMNS))
     with open(args.out / "table.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["mode", *COLUMNS])

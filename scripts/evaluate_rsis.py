@@ -7,9 +7,15 @@ episodes, contacts (``info["collision"]``), ``d_min`` violations, how often the 
 plan (``info["shield_active"]``, overall and per task phase, with the median correction), the time
 spent in each phase, and the planner's times: the whole long-term step (reference, IK, set-up and
 CFS; ``planner_solve_time``) and CFS alone (``cfs_time``). ``--time-limits`` also reports the
-success rate the same episodes would have had under shorter time limits.
+success rate the same episodes would have had under shorter time limits. Contacts are also counted
+as onsets by kind (:class:`rsis_gym.evaluation.ContactOnsets`: at standstill, pushed, moving).
+
+``--compare`` runs every ``--humans`` entry with and without the shield on the same seeds and prints
+the efficiency table of ``docs/permissive_shield.md`` (success, task time, its ratio to the
+unshielded planner's, min distance, contacts, onsets with the robot moving, shield activity).
 
 Usage: ``python scripts/evaluate_rsis.py --episodes 20 --seed 0 --human waypoints --json results/rsis.json``
+or ``python scripts/evaluate_rsis.py --compare --humans waypoints approach --episodes 100 --json results/rsis.json``
 """
 
 from __future__ import annotations
@@ -38,10 +44,30 @@ def make_policy(name: str, env, args):
     return RSISPolicy(env, background=args.background, **options)
 
 
-def run_episode(env, policy, seed: int) -> dict:
-    """One seeded episode; per-phase times and the shield's corrections are recorded too."""
+def _shield(env):
+    """The SafeSetShield in ``env``'s wrapper chain, or ``None``."""
+    while env is not None:
+        if hasattr(env, "algorithm") and hasattr(env, "last_diagnostics"):
+            return env
+        env = getattr(env, "env", None)
+    return None
+
+
+def run_episode(env, policy, seed: int, travel=None) -> dict:
+    """One seeded episode; per-phase times, the shield's corrections and contact onsets are recorded too.
+
+    ``travel``: a ``shields.SafeSetAlgorithm`` whose ``max_travel`` classifies the onsets (default:
+    the shield's; unshielded, onsets are counted only if one is given).
+    """
+    from rsis_gym.evaluation import ContactOnsets
+
     obs, info = env.reset(seed=seed)
     policy.reset()
+    shield = _shield(env)
+    base = env.unwrapped
+    world = base.core.world
+    travel = shield.algorithm if travel is None and shield is not None else travel
+    onsets = ContactOnsets()
     steps = contacts = violations = active = fallback = 0
     min_d = np.inf
     corrections: list[float] = []
@@ -51,7 +77,13 @@ def run_episode(env, policy, seed: int) -> dict:
     while True:
         phase = int(info["phase"])  # the phase the action is chosen in
         action, _ = policy.predict(obs)
+        dq = world.dq.copy()
         obs, _, terminated, truncated, info = env.step(action)
+        if travel is not None:
+            u = shield.last_diagnostics.u if shield is not None else (
+                np.clip(np.asarray(action, dtype=float)[: dq.size], -1, 1) * base.action_scale[: dq.size])
+            moved = travel.max_travel(dq, u, base.control_dt, base.controller_view().payload)
+            onsets.update(bool(info["unsafe_contact"]), moved, bool(world.touched))
         steps += 1
         contacts += bool(info["collision"])
         violations += bool(info["violation"])
@@ -69,7 +101,8 @@ def run_episode(env, policy, seed: int) -> dict:
                violation_steps=violations, shield_active_steps=active, shield_fallback_steps=fallback,
                shield_correction_median=float(np.median(corrections)) if corrections else 0.0,
                min_distance=min_d, final_phase=int(info["phase"]), phase_steps=phase_steps,
-               phase_active_steps=phase_active, wall_time=time.perf_counter() - t0)
+               phase_active_steps=phase_active, wall_time=time.perf_counter() - t0,
+               onsets=dict(onsets.counts) if travel is not None else None)
     if hasattr(policy, "summary"):
         out["planner"] = policy.summary()
     return out
@@ -98,6 +131,9 @@ def summarise(episodes: list[dict], dt: float, time_limit: float, cut_at=()) -> 
         "task_time_median_s": float(np.median(times)) if wins else None,
         "task_time_max_s": float(times.max()) if wins else None,
         "episodes_with_contact": sum(e["contact_steps"] > 0 for e in episodes),
+        **{f"contact_onsets_{kind}": (sum(e["onsets"][kind] for e in episodes)
+                                      if all(e.get("onsets") for e in episodes) else None)
+           for kind in ("moving", "pushed", "standstill")},
         "contact_steps": sum(e["contact_steps"] for e in episodes),
         "violation_steps": sum(e["violation_steps"] for e in episodes),
         "min_distance": min(e["min_distance"] for e in episodes),
@@ -116,55 +152,175 @@ def summarise(episodes: list[dict], dt: float, time_limit: float, cut_at=()) -> 
     }
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …)")
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--human", default="waypoints", help="scripted human: waypoints, random, approach, handover")
-    ap.add_argument("--policy", choices=["rsis", "expert"], default="rsis")
-    ap.add_argument("--no-shield", action="store_true", help="run without SafeSetShield")
-    ap.add_argument("--background", action="store_true", help="plan in a worker thread (computation delay modelled)")
-    ap.add_argument("--margin", type=float, default=None,
-                    help="long-term margin on the shield's standoff and on d_min [m] (default: RSISOptions)")
-    ap.add_argument("--replan-period", type=float, default=None,
-                    help="long-term replanning period [s] (default: RSISOptions)")
-    ap.add_argument("--speed", type=float, default=None, help="reference end-point speed [m/s] (default: RSISOptions)")
-    ap.add_argument("--max-episode-steps", type=int, default=None,
-                    help="time limit in control steps (default: the task's); task times up to --time-limits are "
-                         "also reported from the same episodes")
-    ap.add_argument("--time-limits", type=float, nargs="*", default=[],
-                    help="also report the success rate had the episodes been cut at these times [s]")
-    ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
-    args = ap.parse_args(argv)
-    if args.max_episode_steps is not None and args.max_episode_steps <= 0:
-        ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _shield_param(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` of a numeric ShieldParams field."""
+    from shields.config import ShieldParams
+
+    name, sep, value = text.partition("=")
+    if not sep or name not in ShieldParams.__dataclass_fields__:
+        raise argparse.ArgumentTypeError(
+            f"expected NAME=VALUE with NAME a shield parameter ({', '.join(ShieldParams.__dataclass_fields__)}), "
+            f"got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"shield parameter {name} needs a number, got {value!r}") from None
+
+
+def evaluate(human: str, shielded: bool, args, shield_params: dict, progress: str = "episodes") -> dict:
+    """``args.episodes`` seeded RSIS (or expert) episodes against ``human``; returns the summary and episodes."""
+    import shields
 
     kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
-    env = gym.make("rsis/PickPlace-v0", human=args.human, **kwargs)
-    if not args.no_shield:
-        import shields
-
-        env = shields.SafeSetShield(env)
+    env = gym.make("rsis/PickPlace-v0", human=human, **kwargs)
+    travel = None
+    if shielded:
+        env = shields.SafeSetShield(env, **shield_params)
+    else:  # the same lever arms classify the unshielded onsets
+        travel = shields.SafeSetAlgorithm(env.unwrapped.robot, d_min=env.unwrapped.d_min)
     policy = make_policy(args.policy, env, args)
     dt = env.unwrapped.control_dt
     episodes = []
     try:
-        for k in tqdm(range(args.episodes), desc="episodes", file=sys.stderr):
-            episodes.append(run_episode(env, policy, args.seed + k))
+        for k in tqdm(range(args.episodes), desc=progress, file=sys.stderr):
+            episodes.append(run_episode(env, policy, args.seed + k, travel))
     finally:
         if hasattr(policy, "close"):
             policy.close()
-    head = summarise(episodes, dt, env.spec.max_episode_steps * dt, args.time_limits)
-    shield = "no shield" if args.no_shield else "SafeSetShield"
-    print(f"\n{args.policy} + {shield}, human={args.human}, {args.episodes} episodes from seed {args.seed}")
-    for key, value in head.items():
-        if isinstance(value, dict):
-            value = {k: round(v, 3) if isinstance(v, float) else v for k, v in value.items()}
-        print(f"  {key:>30}: {value:.4g}" if isinstance(value, float) else f"  {key:>30}: {value}")
+    return {"summary": summarise(episodes, dt, env.spec.max_episode_steps * dt, args.time_limits),
+            "episodes": episodes}
+
+
+def efficiency_table(results: dict) -> str:
+    """Markdown table of :func:`evaluate` results keyed ``(human, "ssa" | "none" | label)``."""
+    rows = ["| human | shield | success | task time mean [s] | × unshielded | median [s] | min distance [m] | "
+            "episodes with contact | onsets moving / pushed / standstill | steps inside d_min | shield active |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (human, shield), res in results.items():
+        h = res["summary"]
+        base = res.get("baseline_time") or results.get((human, "none"), {}).get("summary", {}).get("task_time_mean_s")
+        mean = h["task_time_mean_s"]
+        ratio = f"{mean / base:.2f}" if mean and base else "–"
+        onsets = " / ".join(str(h[f"contact_onsets_{k}"]) for k in ("moving", "pushed", "standstill"))
+        rows.append(
+            f"| {human} | {shield} | {h['success_rate']:.2f} | {mean:.2f} | {ratio} | {h['task_time_median_s']:.2f} | "
+            f"{h['min_distance']:+.3f} | {h['episodes_with_contact']} | {onsets} | {h['violation_steps']} | "
+            f"{h['shield_active_fraction']:.2f} |" if mean is not None else
+            f"| {human} | {shield} | {h['success_rate']:.2f} | – | – | – | {h['min_distance']:+.3f} | "
+            f"{h['episodes_with_contact']} | {onsets} | {h['violation_steps']} | {h['shield_active_fraction']:.2f} |")
+    return "\n".join(rows)
+
+
+def report(paths: list[Path]) -> str:
+    """The efficiency table of saved ``--json`` files; a run's shield label names its overrides."""
+    results: dict = {}
+    baseline: dict = {}
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        params = data["config"].get("shield_param") or {}
+        runs = data.get("runs") or [{"human": data["config"].get("human") or "waypoints",
+                                     "shield": "none" if data["config"].get("no_shield") else "ssa",
+                                     "summary": data["summary"]}]
+        for run in runs:
+            label = run["shield"]
+            if label == "ssa" and params:
+                label = "ssa " + ", ".join(f"{k}={v:g}" for k, v in params.items())
+            if label == "none":
+                baseline[run["human"]] = run["summary"]["task_time_mean_s"]
+            results[(run["human"], label)] = {"summary": run["summary"]}
+    for (human, _), res in results.items():
+        res["baseline_time"] = baseline.get(human)
+    return efficiency_table(results)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …; default 0)")
+    ap.add_argument("--episodes", type=_positive_int, default=20, help="episodes per configuration (default 20)")
+    ap.add_argument("--human", default=None,
+                    help="scripted human: waypoints, random, approach, handover, reach (default waypoints)")
+    ap.add_argument("--humans", nargs="+", default=None, metavar="HUMAN",
+                    help="several humans, one configuration each (with --compare: default waypoints approach)")
+    ap.add_argument("--compare", action="store_true",
+                    help="run every human with and without the shield on the same seeds; print the efficiency table")
+    ap.add_argument("--policy", choices=["rsis", "expert"], default="rsis", help="controller (default rsis)")
+    ap.add_argument("--no-shield", action="store_true", help="run without SafeSetShield")
+    ap.add_argument("--shield-param", type=_shield_param, action="append", default=[], metavar="NAME=VALUE",
+                    help="override a shield parameter (repeatable), e.g. k_phi=0.3; the feasibility check still runs")
+    ap.add_argument("--background", action="store_true", help="plan in a worker thread (computation delay modelled)")
+    ap.add_argument("--margin", type=float, default=None,
+                    help="long-term margin on the shield's standoff and on d_min [m] (default: RSISOptions)")
+    ap.add_argument("--replan-period", type=_positive_float, default=None,
+                    help="long-term replanning period [s] (default: RSISOptions)")
+    ap.add_argument("--speed", type=_positive_float, default=None,
+                    help="reference end-point speed [m/s] (default: RSISOptions)")
+    ap.add_argument("--max-episode-steps", type=_positive_int, default=None,
+                    help="time limit in control steps (default: the task's); task times up to --time-limits are "
+                         "also reported from the same episodes")
+    ap.add_argument("--time-limits", type=_positive_float, nargs="*", default=[],
+                    help="also report the success rate had the episodes been cut at these times [s]")
+    ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
+    ap.add_argument("--report", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="print the efficiency table of earlier --json files (one row per run) and exit")
+    args = ap.parse_args(argv)
+    if args.report:
+        print(report(args.report))
+        return 0
+    if args.human is not None and args.humans is not None:
+        ap.error("give --human or --humans, not both")
+    humans = args.humans or ([args.human] if args.human else (["waypoints", "approach"] if args.compare
+                                                              else ["waypoints"]))
+    import agents
+
+    for human in humans:
+        if human not in agents.HUMANS:
+            ap.error(f"unknown human {human!r}; expected one of {sorted(agents.HUMANS)}")
+    if args.compare and args.no_shield:
+        ap.error("--compare runs both; drop --no-shield")
+    shield_params = dict(args.shield_param)
+    configs = [(h, m) for h in humans for m in (("none", "ssa") if args.compare else
+                                              ("none",) if args.no_shield else ("ssa",))]
+    results = {}
+    for human, mode in configs:
+        results[(human, mode)] = evaluate(human, mode == "ssa", args, shield_params, progress=f"{human}, {mode}")
+        head = results[(human, mode)]["summary"]
+        shield = "no shield" if mode == "none" else "SafeSetShield"
+        print(f"\n{args.policy} + {shield}, human={human}, {args.episodes} episodes from seed {args.seed}")
+        for key, value in head.items():
+            if isinstance(value, dict):
+                value = {k: round(v, 3) if isinstance(v, float) else v for k, v in value.items()}
+            print(f"  {key:>30}: {value:.4g}" if isinstance(value, float) else f"  {key:>30}: {value}")
+    if args.compare:
+        print("\n" + efficiency_table(results))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"config": vars(args) | {"json": str(args.json)}, "summary": head,
-                                         "episodes": episodes}, indent=2, default=float))
+        config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+        config["shield_param"] = shield_params
+        out = {"config": config,
+               "runs": [{"human": h, "shield": m, **results[(h, m)]} for h, m in configs]}
+        if len(configs) == 1:  # the single-run layout of earlier releases
+            out.update(summary=results[configs[0]]["summary"], episodes=results[configs[0]]["episodes"])
+        args.json.write_text(json.dumps(out, indent=2, default=float))
     return 0
 
 

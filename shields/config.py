@@ -80,40 +80,17 @@ def _positive(name: str, value) -> None:
 
 
 #: Per-robot defaults; ``d_min`` is normally taken from the env (``env.unwrapped.d_min``).
-#: Chosen with ``scripts/feasibility_sweep.py`` (moving states of :func:`shields.check_feasibility`,
-#: 6000 draws per setting, t_s = 0.05 s, full joint speeds; "paired": on the draws every setting
-#: accepts) over D_offset ∈ {0.05 … 0.2}, k_φ ∈ {0.3 … 1.2}, η ∈ {0.05, 0.1}, as the least
-#: conservative setting (standoff from a resting hand ``√(D + k_φ a_max t_s + η t_s)``) whose
-#: fraction of moving states without a safe input is near the minimum. D_offset and η stay 0.1:
-#: 0.05 moves the fractions by ≤ 1 point, and would shrink the gap ``D − d_min²`` (which covers
-#: what the sampled rows neglect) or halve the margin η the closed-loop tests ran with.
-#: planar2link (PlanarReach bounds): ``k_φ = 0.35`` kept. The sweep favours 0.5 for SSA alone;
-#: against 0.35: no safe input in
-#: 27.7 % of the moving states instead of 29.9 % (paired 17.2 % vs 22.6 %; among states whose
-#: closest point can out-accelerate the hand, 7.3 % vs 12.9 %), rest-state margin
-#: ``min_Ω φ̇ + η`` −0.51 instead of −0.10 m²/s, for a standoff of 0.38 m instead of 0.34 m
-#: (k_φ 0.6: 27.2 %, 0.41 m; the fraction rises again above 0.7). Closed loop
-#: (``scripts/stress_shield.py`` rollouts, random policy, ``approach`` human, seeds 0–59): 125
-#: steps with d < d_min and 74 steps in contact instead of 219 and 90 (k_φ 0.6: 82, 29); with the
-#: ``waypoints`` human no contact either way. Under 0.35 a PPO policy succeeded in 0.82 of PlanarReach
-#: seeds 1000–1049 and in 0.80 under the earlier (D_offset, k_φ) = (0.2, 0.7), standoff 0.49 m (paper's
-#: elbow range). With the certified stop no contact depends on k_φ any more, and 0.5 would add 4 cm of
-#: standoff to a reach that ends at the hand, so 0.35 stays. ``lookahead``: the arm's links turn fast
-#: (both joints at 3 rad/s); PPO on
-#: PlanarReach touched the hand in 1 of 7981 training episodes without it (seed 2), 0 with it
-#: (seeds 0–2).
-#: lrmate200id7l: unchanged. Over k_φ ∈ [0.6, 1.2] the moving fractions hardly move (NeutralHold
-#: 75–78 %, paired 72–73 %; PickPlace 72–75 %, paired 67–70 %): they are set by the upper arm near
-#: the shoulder, whose guarded points cannot out-accelerate a hand (``a_max`` 6 m/s²) whatever the
-#: parameters, and by the drift of a fast arm; below k_φ 0.6 the rest-state condition fails or
-#: holds by < 0.13 m²/s. The
-#: less conservative 0.6/0.7 gave d < d_min in closed loop (NeutralHold, ``approach`` human, 60
-#: seeds: 25/52 steps, 0/2 in contact; none under 0.8). ``lookahead=False``: with it,
-#: ``scripts/bench_shield.py`` measured build + solve 103 µs (59 without) and shielded/unshielded
-#: env steps 0.58 (0.70), over its targets.
+#: The certified stop (``stop=True``) alone keeps contact to a robot at standstill, so the index
+#: is chosen for what it adds, the distance d_min and efficiency, not for a contact guarantee:
+#: the least conservative setting that passes the sampled feasibility condition of
+#: :func:`shields.check_feasibility` and keeps d_min in the paper's Fig. 10 scenario and on the
+#: RSIS benchmark (``docs/permissive_shield.md`` has the sweep and its commands). The standoff
+#: from a hand at rest is ``√(D + k_φ a_max t_s + η t_s)``: 0.24 m on PickPlace (it was 0.49 m
+#: with the earlier ``k_φ = 0.8``, ``D_offset = η = 0.1``, chosen when SSA was the only layer).
+#: planar2link keeps ``k_φ = 0.35`` and the look-ahead rows (PPO on PlanarReach, ``README``).
 DEFAULTS: dict[str, dict] = {
     "planar2link": dict(D_offset=0.1, k_phi=0.35, eta=0.1, lookahead=True),
-    "lrmate200id7l": dict(D_offset=0.1, k_phi=0.8, eta=0.1),
+    "lrmate200id7l": dict(D_offset=0.05, k_phi=0.15, eta=0.02),
 }
 
 

@@ -51,7 +51,8 @@ class ShieldDiagnostics:
         min_distance: minimum surface distance of the guarded pairs (uncertainty included) [m].
         correction: ``‖u − u_ref‖`` [rad/s²].
         status: ``"inactive"``, ``"solved"``, ``"fallback"`` (no safe input: the slack QP's
-            minimiser, verified by the stop) or ``"stop"`` (the certified stop braked).
+            minimiser, verified by the stop) or ``"stop"`` (the certified stop refused SSA's
+            input and braked, or executed the largest verified part of it; ``path`` says which).
         time: wall time of ``filter`` [s].
         constraint: the ``Constraint(L, S)`` of the step (``None`` without human parts).
         build_time: part of ``time`` spent building ``Ω ∩ U_S`` (input checks, kinematics, safety
@@ -294,10 +295,11 @@ class SafeSetAlgorithm:
         t2 = time.perf_counter()
         clearance, ssa_status, pair = np.inf, status, (-1, 0)
         if p.stop:
-            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, _stop_hands(obstacles, others), p)
+            hands = _stop_hands(obstacles, others)
+            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, p)
             if not verified:
-                u, status = braking_input(dq, self.robot.limits.acceleration, dt), "stop"
-                path = "certified stop"
+                u, clearance, pair, path = self._fall_back_to_stop(q, dq, u, dt, view, hands, clearance, pair)
+                status = "stop"
         t3 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
@@ -317,6 +319,26 @@ class SafeSetAlgorithm:
             ssa_status=ssa_status,
             stop_pair=pair,
         )
+
+    #: Fractions of the way from the braking input to SSA's refused input the stop tries, largest first.
+    stop_fractions = (0.5, 0.25)
+
+    def _fall_back_to_stop(self, q, dq, u, dt, view, hands, clearance, pair) -> tuple[np.ndarray, float, tuple, str]:
+        """The input to execute when the certified stop refuses SSA's ``u``: part of it if verified, else braking.
+
+        The braking input continues the trajectory the last executed step verified, so it needs
+        no check. A point ``b + α (u − b)`` between it and ``u`` is executed only if its own
+        trajectory is verified, so the guarantee is the same; it keeps an arm that the stop
+        refused at standstill (a large first-window sweep next to the table, say) from staying
+        there while a gentler start is safe.
+        """
+        brake = braking_input(dq, self.robot.limits.acceleration, dt)
+        for alpha in self.stop_fractions:
+            candidate = brake + alpha * (u - brake)
+            ok, c, pr = self._stop_model.verify(q, dq, candidate, dt, view, hands, self.params)
+            if ok:
+                return candidate, c, pr, f"certified stop: {alpha:g} of SSA's input"
+        return brake, clearance, pair, "certified stop"
 
     def _braking_limits(self, dt: float) -> JointLimits:
         """Γ with the position limits pulled in by ``ū t_s²/8`` (cached per period).

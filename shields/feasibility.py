@@ -17,8 +17,11 @@ point", the human kept away from the base, the robot away from singular points):
 
 and evaluates both the continuous condition ``min_Ω φ̇ < −η_R`` (eq. 12–13, worst ``p̈``) and
 the sampled one: the next-sample row of :func:`shields.safe_set.sampled_set_of_safe_control`
-is satisfiable inside Ω on the level set ``φ = 0``. These give :attr:`FeasibilityReport.feasible`
-and :class:`ShieldConfigError` when they fail.
+is satisfiable inside Ω on the level set ``φ = 0``. :attr:`FeasibilityReport.feasible`, and the
+:class:`ShieldConfigError` when it fails, judge the condition of the set the shield runs
+(``ShieldParams.discretization``): the sampled condition for ``"sampled"`` (the default: its rows
+are what keeps φ ≤ 0 on the sampled loop; the continuous-time rows are never evaluated), the
+continuous one for ``"paper"``. Both numbers are always reported.
 
 **Moving states** (``moving=True``, the states a running shield meets):
 
@@ -40,7 +43,7 @@ and :class:`ShieldConfigError` when they fail.
 For every moving state, the sampled row of *every* guarded pair is built
 (:func:`shields.safe_set.sampled_set_of_safe_control`), each linearised at its own threshold —
 the row is the tangent of the concave next-sample φ₁, so it is exact there and conservative
-elsewhere; two Newton steps from ``u = 0`` find it — and intersected with the joint-limit
+elsewhere; Newton steps from ``u = 0`` find it (to 1e-12, at most :data:`NEWTON_STEPS`) — and intersected with the joint-limit
 interval Γ ∩ Ω of :func:`shields.joint_limits.joint_limit_interval`. The state is infeasible
 when no ``u`` satisfies all rows inside the interval: the LP ``t* = min_{u ∈ [lo, hi]} max_i
 (G_i u − h_i)`` (solved with DAQP, a dependency of the shield) has ``t* > 0``. ``t*`` is in
@@ -146,6 +149,8 @@ class FeasibilityReport:
         n_checked: samples evaluated.
         n_excluded: samples skipped as near-singular (capability below ``min_capability``).
         worst_q: configuration of the worst sample [rad].
+        discretization: the set whose condition :attr:`feasible` judges (``"sampled"``: the
+            sampled condition; ``"paper"``: the continuous one).
 
     Moving states (``moving=True``; zeros and ``None`` otherwise):
 
@@ -174,6 +179,7 @@ class FeasibilityReport:
     n_checked: int
     n_excluded: int
     worst_q: np.ndarray
+    discretization: str = "sampled"
     moving: bool = False
     speed_fraction: float = 0.0
     n_moving: int = 0
@@ -188,8 +194,10 @@ class FeasibilityReport:
 
     @property
     def feasible(self) -> bool:
-        """Both conditions hold on every checked rest state."""
-        return self.worst_continuous < 0.0 and self.worst_sampled <= 0.0
+        """The condition of :attr:`discretization` holds on every checked rest state."""
+        if self.discretization == "paper":
+            return self.worst_continuous < 0.0
+        return self.worst_sampled <= 0.0
 
     @property
     def moving_feasible(self) -> bool:
@@ -266,14 +274,15 @@ def check_feasibility(
     )
     if n_checked == 0:
         raise ShieldConfigError(f"no sampled state of {robot.name} reaches min_capability={min_cap} m/s²")
-    report = FeasibilityReport(float(worst_c), float(worst_s), n_checked, n_excluded, worst_q)
+    report = FeasibilityReport(float(worst_c), float(worst_s), n_checked, n_excluded, worst_q, p.discretization)
     if raise_on_failure and not report.feasible:
+        condition = (f"min_Ω φ̇ + η = {worst_c:.4g} (must be < 0; discretization='paper')"
+                     if p.discretization == "paper" else
+                     f"sampled slack {worst_s:.4g} (must be ≤ 0; discretization='sampled')")
         raise ShieldConfigError(
             f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
             f"{robot.name} under v_max={v_max} m/s, a_max={a_max} m/s², t_s={control_dt} s: "
-            f"at θ={np.round(worst_q, 3)} "
-            f"min_Ω φ̇ + η = {worst_c:.4g} (must be < 0), sampled slack {worst_s:.4g} (must be ≤ 0). "
-            "Increase k_phi or decrease D, eta or control_dt."
+            f"at θ={np.round(worst_q, 3)} {condition}. Increase k_phi or decrease D, eta or control_dt."
         )
     if moving:
         states, rejected = sample_moving_states(
@@ -342,14 +351,14 @@ def _finite_params(params: ShieldParams | None, overrides: dict) -> None:
 
 
 def _rest_states(robot, p, a_max, v_max, control_dt, samples, rng, min_cap, part_radius):
-    """Worst continuous and sampled slack over ``samples`` rest states (module doc)."""
+    """Worst continuous and sampled slack over ``samples`` rest states (module doc); ``worst_q`` is judged's."""
     ubar = robot.limits.acceleration
     moving = [i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules]
     tip = int(moving[-1])
     lo, hi = robot.limits.lower, robot.limits.upper
     D = float(p.D)
     d = np.sqrt(D + p.k_phi * v_max)
-    worst_c, worst_s, worst_q = -np.inf, -np.inf, robot.neutral.copy()
+    worst_c, worst_s, worst_q, worst_judged = -np.inf, -np.inf, robot.neutral.copy(), -np.inf
     n_checked = n_excluded = 0
     zeros = np.zeros(robot.nq)
     for _ in range(samples):
@@ -374,8 +383,9 @@ def _rest_states(robot, p, a_max, v_max, control_dt, samples, rng, min_cap, part
         cont = best - S[0]  # min φ̇ + η_R
         samp = -np.abs(Ls[0]) @ ubar - Ss[0]
         n_checked += 1
-        if max(cont, samp) > max(worst_c, worst_s):
-            worst_q = q
+        judged = cont if p.discretization == "paper" else samp
+        if judged > worst_judged:
+            worst_q, worst_judged = q, judged
         worst_c, worst_s = max(worst_c, cont), max(worst_s, samp)
     return worst_c, worst_s, worst_q, n_checked, n_excluded
 
@@ -494,9 +504,13 @@ def _place_hand(draw: tuple, kin: Kinematics, guarded, segments, region: _Region
     return position, velocity, int(guarded[i])
 
 
+#: Most Newton steps that linearise a row at its own threshold (quadratic convergence: 2–5 suffice).
+NEWTON_STEPS = 8
+
+
 def _pair_rows(index: SafetyIndex, p: ShieldParams, a_max: float, v_max: float, dt: float,
                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled rows of every pair, each linearised at its own threshold (two Newton steps from the clipped 0).
+    """Sampled rows of every pair, each linearised at its own threshold (Newton steps from the clipped 0).
 
     A row depends on the linearisation only through ``β₀ = nᵀ(J_c u_lin + H_c)``; the next-sample
     φ₁ is concave and decreasing in β, so each tangent row demands ``nᵀJ_c u ≥ τ`` with ``τ`` at
@@ -515,9 +529,13 @@ def _pair_rows(index: SafetyIndex, p: ShieldParams, a_max: float, v_max: float, 
         if nn < 1e-18:  # the capsule cannot move along n: the row does not depend on u
             continue
         pair = SafetyIndex(*(f[i : i + 1] for f in index))
-        for _ in range(2):
+        previous = np.inf
+        for _ in range(NEWTON_STEPS):
             slope = float(G[i] @ nJ) / nn  # G_i = slope nᵀJ_c, slope < 0
             tau = h[i] / slope  # the row: nᵀJ_c u ≥ τ
+            if abs(tau - previous) <= 1e-12 * (1.0 + abs(tau)):
+                break
+            previous = tau
             Gi, h_i = sampled_set_of_safe_control(pair, p.k_phi, p.eta, a_max, dt, D, nJ * (tau / nn), v_max)
             G[i], h[i] = Gi[0], h_i[0]
     return G, h

@@ -180,7 +180,7 @@ _CHECKED: dict = {}
 
 def _checked(robot, bounds, control_dt: float, params: ShieldParams) -> None:
     """:func:`check_feasibility` once per (robot, bounds, period, parameters) in this process."""
-    key = (robot.name, bounds, control_dt, params.D, params.k_phi, params.eta, params.d_min)
+    key = (robot.name, bounds, control_dt, params.D, params.k_phi, params.eta, params.d_min, params.discretization)
     if key not in _CHECKED:
         try:
             check_feasibility(robot, bounds, control_dt, params, samples=200)

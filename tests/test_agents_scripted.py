@@ -124,3 +124,56 @@ def test_humans_that_need_a_file_say_so(name):
         agents.make_human(name)
     with pytest.raises(ValueError, match="needs exactly one of path="):
         gym.make("rsis/NeutralHold-v0", human=name)
+
+
+def test_minimum_jerk_profile_is_flash_and_hogans():
+    from agents.scripted import minimum_jerk
+
+    start, goal, T = np.array([0.0, 0.0, 0.0]), np.array([0.4, -0.2, 0.1]), 0.8
+    dist = np.linalg.norm(goal - start)
+    p0, v0, a0 = minimum_jerk(start, goal, T, 0.0)
+    p1, v1, a1 = minimum_jerk(start, goal, T, T)
+    np.testing.assert_allclose(p0, start)
+    np.testing.assert_allclose(p1, goal)
+    assert not v0.any() and not a0.any() and not v1.any() and not a1.any()
+    pm, vm, am = minimum_jerk(start, goal, T, T / 2)
+    np.testing.assert_allclose(pm, (start + goal) / 2)
+    assert np.linalg.norm(vm) == pytest.approx(1.875 * dist / T) and np.allclose(am, 0.0, atol=1e-12)
+    for t in np.linspace(0.05, T - 0.05, 7):  # velocity and acceleration are the derivatives
+        h = 1e-6
+        pp, vp, _ = minimum_jerk(start, goal, T, t + h)
+        pn, vn, _ = minimum_jerk(start, goal, T, t - h)
+        _, v, a = minimum_jerk(start, goal, T, t)
+        np.testing.assert_allclose((pp - pn) / (2 * h), v, atol=1e-6)
+        np.testing.assert_allclose((vp - vn) / (2 * h), a, atol=1e-5)
+
+
+def test_reach_human_reaches_dwells_and_returns():
+    """Rest, a minimum-jerk reach to the arm's closest point, dwell there, return home."""
+    env = gym.make("rsis/NeutralHold-v0", human=agents.make_human("reach", delay=0.5, duration=1.0, dwell=1.0),
+                   control_dt=0.05)
+    env.reset(seed=0)
+    world = env.unwrapped.core.world
+    home = world.hands.position[1].copy()
+    aim = None
+    travelled, speed = [], []
+    for k in range(90):  # 4.5 s: rest 0.5, reach 1, dwell 1, return 1, rest
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        travelled.append(np.linalg.norm(world.hands.position[1] - home))
+        speed.append(np.linalg.norm(world.hands.velocity[1]))
+        if k == 39:
+            aim = world.hands.position[1].copy()
+    travelled, speed = np.array(travelled), np.array(speed)
+    assert travelled[:9].max() < 1e-9  # at rest until the reach starts
+    reach = float(np.linalg.norm(aim - home))
+    assert reach > 0.3 and travelled[30:49].max() - travelled[30:49].min() < 0.01  # dwelling at the aim
+    assert speed[10:30].max() == pytest.approx(1.875 * reach / 1.0, rel=0.15)  # the bell-shaped reach's peak
+    assert travelled[-10:].max() < 0.01  # back home
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(duration=0.0), "duration"), (dict(delay=-1.0), "delay"), (dict(dwell=float("nan")), "dwell"),
+    (dict(hand="both"), "hand"), (dict(stop_short="0.1"), "stop_short")])
+def test_reach_human_refuses_bad_options(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        agents.make_human("reach", **kwargs)

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -19,7 +20,7 @@ def test_bench_shield_writes_its_numbers(tmp_path):
     data = json.loads(out.read_text())
     assert {"build_U_S", "solve_shield", "build_plus_solve", "solve_slsqp", "slsqp_over_shield_median",
             "slsqp_over_shield_median_fallback", "env_shielded_over_unshielded"} <= set(data)
-    assert data["solved_fraction"] + data["fallback_fraction"] == 1.0
+    assert data["solved_fraction"] + data["fallback_fraction"] + data["ssa_inactive_fraction"] == pytest.approx(1.0)
     assert data["max_solution_difference_vs_slsqp"] < 1e-4  # both solve eq. (14) to the same input
 
 

@@ -13,11 +13,30 @@ from rsis_gym.geometry import segment_point
 from rsis_gym.state import ControllerView, HumanEstimate
 
 
+#: A conservative index (the 6-DOF arm's defaults before the certified stop): its 0.5 m standoff
+#: from a hand at rest is what the geometry of these tests is laid out for, and where the
+#: planner's model of the shield matters most. ``test_defaults_*`` check the default index.
+CONSERVATIVE = dict(k_phi=0.8, D_offset=0.1, eta=0.1)
+
+
 @pytest.fixture(scope="module")
 def shielded():
     import shields
 
-    return shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+    return shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"), **CONSERVATIVE)
+
+
+def test_defaults_standoff_is_the_default_shields():
+    import shields
+
+    env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"))
+    standoff = ShieldStandoff.from_env(env)
+    p, bounds, dt = env.algorithm.params, env.unwrapped.core.bounds, env.unwrapped.control_dt
+    travel, w1 = bounds.max_acceleration * dt * dt / 2, bounds.max_acceleration * dt  # a lunge from rest
+    rest = float(standoff.distance(0.0))
+    # At rest the next-sample row holds with equality: D − (d − travel)² + k_φ w₁ = −η t_s.
+    assert p.D - (rest - travel) ** 2 + p.k_phi * w1 == pytest.approx(-p.eta * dt, abs=1e-9)
+    assert rest < 0.3  # the permissive default: 0.24 m on PickPlace
 
 
 def test_standoff_is_read_from_the_shield_in_the_wrapper_chain(shielded):

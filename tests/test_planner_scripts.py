@@ -33,6 +33,24 @@ def test_evaluate_rsis_writes_json(tmp_path):
     assert {"success_rate", "task_time_mean_s", "contact_steps", "shield_active_fraction"} <= set(data["summary"])
 
 
+def test_evaluate_rsis_compare_writes_the_efficiency_table(tmp_path):
+    out = tmp_path / "rsis.json"
+    proc = run("evaluate_rsis.py", "--compare", "--humans", "waypoints", "--episodes", "1", "--json", str(out))
+    assert "| waypoints | none |" in proc.stdout and "| waypoints | ssa |" in proc.stdout
+    data = json.loads(out.read_text())
+    runs = {(r["human"], r["shield"]): r["summary"] for r in data["runs"]}
+    assert set(runs) == {("waypoints", "none"), ("waypoints", "ssa")}
+    for summary in runs.values():
+        assert summary["contact_onsets_moving"] == 0 and summary["episodes"] == 1
+
+
+def test_evaluate_rsis_refuses_bad_arguments():
+    for args in (["--episodes", "0"], ["--shield-param", "k_phi"], ["--shield-param", "nope=1"], ["--human", "nobody"]):
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate_rsis.py"), *args], capture_output=True,
+                              text=True, cwd=ROOT, timeout=120)
+        assert proc.returncode == 2 and args[0] in proc.stderr + proc.stdout, (args, proc.stderr)
+
+
 def test_scripts_have_help():
     for script in ("bench_planners.py", "evaluate_rsis.py"):
         assert "--json" in run(script, "--help").stdout

@@ -34,9 +34,23 @@ def test_fast_human_is_infeasible():
 
 def test_report_without_raising():
     report = check_feasibility(
-        RobotModel.load("planar2link"), CASES[0][1], 0.05, k_phi=0.05, samples=50, raise_on_failure=False
+        RobotModel.load("planar2link"), CASES[0][1], 0.05, k_phi=0.01, samples=50, raise_on_failure=False
     )
-    assert not report.feasible and np.isfinite(report.worst_continuous)
+    assert not report.feasible and np.isfinite(report.worst_continuous) and report.worst_sampled > 0
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.1])
+def test_the_check_judges_the_set_the_shield_runs(dt):
+    """The sampled defaults of the 6-DOF arm pass the sampled condition; the paper's set needs its own, which they fail."""
+    robot, bounds = RobotModel.load("lrmate200id7l"), CASES[1][1]
+    report = check_feasibility(robot, bounds, dt, d_min=0.2, samples=100, moving=False)
+    assert report.discretization == "sampled" and report.feasible
+    assert report.worst_sampled <= 0 < report.worst_continuous  # both numbers are reported
+    with pytest.raises(ShieldConfigError, match="discretization='paper'"):
+        check_feasibility(robot, bounds, dt, d_min=0.2, samples=100, moving=False, discretization="paper")
+    paper = check_feasibility(robot, bounds, dt, d_min=0.2, samples=100, moving=False, discretization="paper",
+                              k_phi=0.8, D_offset=0.1, eta=0.1)  # the paper's run in reproduce_neutral_hold.py
+    assert paper.feasible and paper.worst_continuous < 0
 
 
 @pytest.mark.parametrize(

@@ -234,3 +234,32 @@ def test_window_speed_is_the_tools_top_point_speed_at_the_sample(arm_shield):
         points = np.linspace(kin.capsules.a[k], kin.capsules.b[k], 7)
         exact = max(np.linalg.norm(kin.point_velocity(np.array(k), p)) for p in points)
         assert speed == pytest.approx(exact, rel=1e-9)
+
+
+def test_a_refused_input_is_scaled_down_before_braking():
+    """The stop executes the largest verified fraction of a refused input; a robot at rest is not kept there."""
+    from rsis_gym.state import ControllerView
+
+    shield = SafeSetAlgorithm(RobotModel.load("lrmate200id7l"), d_min=0.05, sources=[])  # the stop alone
+    robot = shield.robot
+    q, dq = robot.neutral, np.zeros(robot.nq)
+    u = robot.limits.acceleration.copy()  # every joint at full acceleration
+    tcp = robot.frame_position(q, "robot/tcp")
+    bounds = HumanBounds(keep_out_radius=0.3)
+    for gap in np.linspace(0.05, 0.8, 76):  # a hand at rest that the full input's sweep reaches, a quarter's not
+        hand = tcp + [gap, 0.0, 0.0]
+        if not _verify(shield, q, dq, u, hand, bounds=bounds)[0] and _verify(shield, q, dq, 0.25 * u, hand,
+                                                                               bounds=bounds)[0]:
+            break
+    else:
+        pytest.fail("no hand position separates the full input from a quarter of it")
+    view = ControllerView(q, dq, HumanEstimate(("h",), hand[None], np.zeros((1, 3)), np.array([0.06])), bounds, 0.05)
+    out, diag = shield.filter(view, u)
+    assert diag.ssa_status == "inactive" and diag.status == "stop" and "of SSA's input" in diag.path
+    assert 0 < np.abs(out).max() < np.abs(u).max()  # it moves, gentler
+    np.testing.assert_allclose(out / u, out[0] / u[0])  # along the refused input (braking at rest is 0)
+    assert _verify(shield, q, dq, out, hand, bounds=bounds)[0]  # what runs is verified
+    close = ControllerView(q, dq, HumanEstimate(("h",), (tcp + [0.02, 0, 0])[None], np.zeros((1, 3)),
+                                                np.array([0.06])), bounds, 0.05)
+    out, diag = shield.filter(close, u)  # nothing verified: brake (at rest, stay)
+    assert diag.status == "stop" and diag.path == "certified stop" and not out.any()

@@ -28,18 +28,19 @@ def test_unknown_name_is_refused_with_the_choices():
 
 
 def test_predicted_shield_uses_the_predictors_set_and_stays_safe():
-    """Same seeds and actions: the predictor's set changes the projection, and no contact occurs."""
+    """Same seeds and actions: the predictor's set changes the rows (it caps the approach), and no contact occurs."""
     out = {}
     for name in ("ssa", "ssa-predicted"):
         env = shield_env(gym.make("rsis/NeutralHold-v0", human="approach"), name)
         env.reset(seed=3)
         env.action_space.seed(3)
-        actions, contacts = [], 0
+        bounds, contacts = [], 0
         for _ in range(60):
             _, _, _, _, info = env.step(env.action_space.sample())
-            actions.append(env.last_diagnostics.correction)
+            constraint = env.last_diagnostics.constraint
+            bounds.append(np.sort(constraint.h)[:2] if constraint is not None and len(constraint.h) >= 2 else [0, 0])
             contacts += info["collision"]
-        out[name] = (np.array(actions), contacts)
+        out[name] = (np.array(bounds), contacts)
     assert out["ssa"][1] == out["ssa-predicted"][1] == 0
     assert not np.allclose(out["ssa"][0], out["ssa-predicted"][0])
 
