@@ -24,6 +24,7 @@ from rsis_gym.perception import PerceptionConfig
 from rsis_gym.robot import JointLimits, RobotModel, RobotModelError
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.workcell import Workcell
+from rsis_gym.wrappers import SafetyGymStep, SafetyStatistics
 
 __version__ = "0.1.0"
 
@@ -58,5 +59,5 @@ _register()
 __all__ = [
     "ENV_IDS", "ControllerView", "HumanAgentError", "HumanBounds", "HumanEnv", "HumanEstimate", "HumanSpec",
     "JointLimits", "Payload", "PerceptionConfig", "RSISActionError", "RSISOptionError", "RSISParallelEnv",
-    "RobotEnv", "RobotModel", "RobotModelError", "Workcell", "parallel_env",
+    "RobotEnv", "RobotModel", "RobotModelError", "SafetyGymStep", "SafetyStatistics", "Workcell", "parallel_env",
 ]

@@ -99,6 +99,10 @@ class RSISParallelEnv(ParallelEnv):
         terminate_on_collision: end the episode on a robot–human contact.
         human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+
+    Infos (one dict, shared by the agents): ``min_distance``, ``collision``, ``human_contact``,
+    ``unsafe_contact``, ``violation``, ``is_success``, the task's keys (``phase``), and the
+    safe-RL costs ``cost`` = float(``collision``) and ``cost_d_min`` = float(``violation``).
     """
 
     metadata = {"name": "rsis_v0", "render_modes": list(RENDER_MODES), "render_fps": 20, "is_parallelizable": True}
@@ -333,13 +337,17 @@ class RSISParallelEnv(ParallelEnv):
     def _info(self) -> dict:
         world = self.world
         d = world.min_distance()
+        collision, violation = bool(world.collision), bool(d < self.d_min)
         info = {
             "min_distance": d,
-            "collision": bool(world.collision),
+            "collision": collision,
             "human_contact": bool(world.human_contact),
             "unsafe_contact": bool(world.unsafe_contact),
-            "violation": bool(d < self.d_min),
+            "violation": violation,
             "is_success": bool(self.task.success(world)),
+            # Safe-RL costs (safety-gymnasium convention): one home for both, floats.
+            "cost": float(collision),
+            "cost_d_min": float(violation),
         }
         info.update(self.task.info(world))
         return info

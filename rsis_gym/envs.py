@@ -76,7 +76,9 @@ class RobotEnv(_CoreView, gym.Env):
     Observation: see :mod:`rsis_gym.core` (robot row).
 
     Info (every step): ``min_distance``, ``collision``, ``violation``, ``is_success``, and
-    ``phase`` for pick-and-place.
+    ``phase`` for pick-and-place; the safe-RL costs ``cost`` (1.0 on a step with a contact with a
+    hand to avoid, i.e. ``collision``, else 0.0) and ``cost_d_min`` (1.0 when ``violation``).
+    :class:`rsis_gym.wrappers.SafetyGymStep` returns ``cost`` as safety-gymnasium's 6-tuple.
 
     Args:
         task: task name of the core.
@@ -134,6 +136,9 @@ class HumanEnv(_CoreView, gym.Env):
             :class:`shields.SafeSetAlgorithm`) applied to the robot's joint accelerations.
         human_reward: default ``"adversarial"``.
         render_mode, **options: as for :class:`RobotEnv`.
+
+    Info: the same keys as :class:`RobotEnv`'s; ``cost`` and ``cost_d_min`` still count the
+    robot's contacts and d_min violations (what an adversarial human's reward seeks).
     """
 
     #: Whose actions this env takes: the hands' accelerations, not the robot's.
