@@ -22,6 +22,12 @@ human      hand positions (2×3), hand velocities (2×3), θ (n), θ̇ (n), caps
 =========  ===================================================================================
 
 ``human_layout`` gives the slices of the human observation by name.
+
+Observation spaces are finite boxes derived from what each entry holds (:mod:`rsis_gym.spaces`:
+joint ranges, reachable joint speeds, the arm's reach, the human bounds' workspace box and speed,
+the task's own bounds). Observations are clipped to them, which acts on the *perceived* hands
+(noise, dropout extrapolation) and the task entries computed from them, on joints a hand presses
+past their range, and on a pick-and-place workpiece knocked off the table.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from rsis_gym.perception import Perception, PerceptionConfig
+from rsis_gym.spaces import Interval, observation_bounds
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.tasks import TASKS, Task
 from rsis_gym.world import HAND_NAMES, World
@@ -163,11 +170,24 @@ class RSISParallelEnv(ParallelEnv):
             layout[name] = slice(start, start + size)
             start += size
         self.human_layout = layout
-        inf = np.inf
-        self._obs_spaces = {
-            "robot": gymnasium.spaces.Box(-inf, inf, (robot_obs,), np.float32),
-            "human": gymnasium.spaces.Box(-inf, inf, (start,), np.float32),
+        parts = observation_bounds(self.world)
+        task_part = self.task.observation_bounds(self.world, parts)
+        hands = len(HAND_NAMES)
+        pos, vel, reach = [parts.hand_position] * hands, [parts.hand_velocity] * hands, [parts.reach]
+        self._obs_bounds = {
+            "robot": Interval.concatenate([parts.q, parts.dq, *reach, *pos, *vel, task_part]),
+            "human": Interval.concatenate([*pos, *vel, parts.q, parts.dq, *reach * (2 * k + 1), task_part]),
         }
+        self._obs_spaces = {
+            agent: gymnasium.spaces.Box(b.low.astype(np.float32), b.high.astype(np.float32), dtype=np.float32)
+            for agent, b in self._obs_bounds.items()
+        }
+        sizes = {agent: space.shape[0] for agent, space in self._obs_spaces.items()}
+        if sizes != {"robot": robot_obs, "human": start}:  # a task whose two hooks disagree
+            raise ValueError(
+                f"task {task!r}: observation_bounds() has {len(task_part.low)} entries, observation() "
+                f"{self.task.obs_size} (obs_size); the bounds must match the observation entry for entry"
+            )
         self._act_spaces = {
             "robot": gymnasium.spaces.Box(-1.0, 1.0, (n + int(self.has_suction),), np.float32),
             "human": gymnasium.spaces.Box(-1.0, 1.0, (3 * len(HAND_NAMES),), np.float32),
@@ -353,7 +373,17 @@ class RSISParallelEnv(ParallelEnv):
         return info
 
     def _observations(self) -> dict[str, np.ndarray]:
-        world, est = self.world, self._require_estimate()
+        rows = self._raw_observations(self._require_estimate())
+        return {agent: self._clip(agent, row) for agent, row in rows.items()}
+
+    def _clip(self, agent: str, row: np.ndarray) -> np.ndarray:
+        """``row`` clipped to ``agent``'s observation bounds, as float32 (module doc)."""
+        b = self._obs_bounds[agent]
+        return np.minimum(np.maximum(row, b.low), b.high).astype(np.float32)
+
+    def _raw_observations(self, est: HumanEstimate) -> dict[str, np.ndarray]:
+        """The unclipped float64 rows for the hand estimate ``est`` (the human row has the true hands)."""
+        world = self.world
         q, dq, tcp = world.q, world.dq, world.tcp
         task_obs = self.task.observation(world, est)
         robot = np.concatenate([q, dq, tcp, est.position.ravel(), est.velocity.ravel(), task_obs])
@@ -361,7 +391,7 @@ class RSISParallelEnv(ParallelEnv):
         human = np.concatenate([
             world.hands.position.ravel(), world.hands.velocity.ravel(), q, dq, a.ravel(), b.ravel(), tcp, task_obs,
         ])
-        return {"robot": robot.astype(np.float32), "human": human.astype(np.float32)}
+        return {"robot": robot, "human": human}
 
 
 def _check_agent(agent: str) -> str:

@@ -73,7 +73,8 @@ class RobotEnv(_CoreView, gym.Env):
     plus one suction entry (> 0 = on) for pick-and-place. Out-of-range entries saturate; NaN/inf
     or a wrong shape raise :class:`rsis_gym.core.RSISActionError`.
 
-    Observation: see :mod:`rsis_gym.core` (robot row).
+    Observation: see :mod:`rsis_gym.core` (robot row), a finite Box (:mod:`rsis_gym.spaces`);
+    observations are clipped to it (perceived hands under noise or dropout can leave it).
 
     Info (every step): ``min_distance``, ``collision``, ``violation``, ``is_success``, and
     ``phase`` for pick-and-place; the safe-RL costs ``cost`` (1.0 on a step with a contact with a
@@ -136,6 +137,9 @@ class HumanEnv(_CoreView, gym.Env):
             :class:`shields.SafeSetAlgorithm`) applied to the robot's joint accelerations.
         human_reward: default ``"adversarial"``.
         render_mode, **options: as for :class:`RobotEnv`.
+
+    Observation: see :mod:`rsis_gym.core` (human row), a finite Box (:mod:`rsis_gym.spaces`),
+    clipped like the robot's.
 
     Info: the same keys as :class:`RobotEnv`'s; ``cost`` and ``cost_d_min`` still count the
     robot's contacts and d_min violations (what an adversarial human's reward seeks).

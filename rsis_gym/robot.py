@@ -233,6 +233,11 @@ class RobotModel:
         return cls(ASSETS / ROBOTS[name])
 
     @property
+    def capsule_local(self) -> tuple[np.ndarray, np.ndarray]:
+        """Capsule axis end points ``(a, b)`` in their joints' frames [m], each ``(n_capsules, 3)`` (copies)."""
+        return self._capsule_local_a.copy(), self._capsule_local_b.copy()
+
+    @property
     def n_capsules(self) -> int:
         """Number of controller capsules."""
         return len(self.capsule_names)

@@ -164,6 +164,5 @@ def test_statistics_pass_gymnasium_check_env(shielded):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
-    # Accepted: check_env was given a wrapped env (as intended here); the ±infinity observation box.
-    accepted = ("different from the unwrapped", "infinity")
-    assert [str(w.message) for w in caught if not any(a in str(w.message) for a in accepted)] == []
+    # The only accepted warning says check_env was given a wrapped env (as intended here).
+    assert [str(w.message) for w in caught if "different from the unwrapped" not in str(w.message)] == []

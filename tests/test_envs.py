@@ -25,10 +25,8 @@ def test_gymnasium_check_env(env_id):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped, skip_render_check=True)
-    # No unexplained warnings: the only accepted ones say the observation box is ±infinity,
-    # which are unbounded by design (positions and velocities have no natural box).
-    messages = [str(w.message) for w in caught if "infinity" not in str(w.message)]
-    assert messages == []
+    # No warnings at all: the observation boxes are finite (rsis_gym.spaces).
+    assert [str(w.message) for w in caught] == []
     env.close()
 
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rsis_gym.spaces import Interval, ObservationBounds
 from rsis_gym.state import HumanBounds, HumanEstimate
 from rsis_gym.world import World
 
@@ -90,6 +91,10 @@ class Task(ABC):
     @abstractmethod
     def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
         """Task part of the robot observation (uses the *perceived* human)."""
+
+    @abstractmethod
+    def observation_bounds(self, world: World, bounds: ObservationBounds) -> Interval:
+        """Bounds of :meth:`observation` given the bounds of its ingredients (:mod:`rsis_gym.spaces`)."""
 
     def update(self, world: World) -> None:  # noqa: B027 - optional hook, default no-op
         """Advance task-internal state (e.g. the pick-and-place phase) after a physics step."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rsis_gym.spaces import Interval, ObservationBounds
 from rsis_gym.state import HumanBounds, HumanEstimate
 from rsis_gym.tasks.base import HandRegion, Task, TaskConfig
 from rsis_gym.world import World
@@ -54,6 +55,10 @@ class NeutralHold(Task):
     def observation(self, world: World, human: HumanEstimate) -> np.ndarray:
         """Joint deviation from the neutral pose [rad]."""
         return world.q - world.robot.neutral
+
+    def observation_bounds(self, world: World, bounds: ObservationBounds) -> Interval:
+        """θ's bounds less the neutral pose."""
+        return bounds.q.shift(-world.robot.neutral)
 
     def reward(self, world: World, collision: bool) -> float:
         """−‖θ − θ_neutral‖² (−10 on contact)."""

@@ -28,10 +28,11 @@ from enum import IntEnum
 
 import numpy as np
 
+from rsis_gym.spaces import Interval, ObservationBounds, interval
 from rsis_gym.state import HumanEstimate
 from rsis_gym.tasks.base import HandRegion, Task, TaskConfig, sample_hands
 from rsis_gym.tasks.neutral_hold import ARM_BOUNDS
-from rsis_gym.world import World
+from rsis_gym.world import TARGET_OFFSET, World
 
 HALF = 0.025  # workpiece half size [m]
 TRAY_HALF = 0.08  # inner half size of the target box [m]
@@ -177,6 +178,28 @@ class PickPlace(Task):
             one_hot,
             self.goal - world.tcp,
         ])
+
+    def observation_bounds(self, world: World, bounds: ObservationBounds) -> Interval:
+        """Bounds of :meth:`observation`.
+
+        The workpiece is held by the tool, lies on a cell box (the table) or in the target box,
+        its centre within 4·HALF of the reach box, a cell box or the target's floor; a workpiece
+        knocked off the table falls (the floor is visual only) and is clipped by the env. The
+        target rides on the left hand (its box shifted by ``TARGET_OFFSET``); the goal is a
+        workpiece top or the target plus the phase's offsets, or the home pose (a tool-tip point).
+        """
+        target = bounds.hand_position.shift(TARGET_OFFSET)
+        cell = world.workcell
+        cell_boxes = []
+        if len(cell):
+            extent = np.einsum("nij,nj->ni", np.abs(cell.rotation), cell.half_size)  # axis-aligned half sizes
+            cell_boxes = [interval(c - e, c + e) for c, e in zip(cell.centre, extent)]
+        workpiece = bounds.reach.union(target, *cell_boxes).pad(4 * HALF)
+        lift = np.array([0.0, 0.0, HOVER])
+        goal = workpiece.pad(HALF).shift(0.0, lift).union(target.shift(_PLACE, _PLACE + lift), bounds.reach)
+        unit = interval(np.zeros(1), np.ones(1))
+        return Interval.concatenate([workpiece, target, unit, interval(np.zeros(8), np.ones(8)),
+                                     goal.minus(bounds.reach)])
 
     def reward(self, world: World, collision: bool) -> float:
         """Phase progress + closeness to the phase goal; +10 on success, −10 on contact."""

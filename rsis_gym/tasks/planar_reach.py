@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rsis_gym.spaces import Interval, ObservationBounds, interval
 from rsis_gym.state import HumanBounds, HumanEstimate
 from rsis_gym.tasks.base import HandRegion, Task, TaskConfig, sample_hands
 from rsis_gym.world import World
@@ -56,6 +57,11 @@ class PlanarReach(Task):
         """Vector from end point to the (perceived) left hand and its length."""
         rel = human.position[0] - world.tcp
         return np.append(rel, np.linalg.norm(rel))
+
+    def observation_bounds(self, world: World, bounds: ObservationBounds) -> Interval:
+        """Hand box less the reach box, and its norm bound."""
+        rel = bounds.hand_position.minus(bounds.reach)
+        return Interval.concatenate([rel, interval([0.0], [rel.norm_bound()])])
 
     def _reach_distance(self, world: World) -> float:
         return float(np.linalg.norm(world.hands.position[0] - world.tcp) - world.hand_radius[0])
