@@ -28,6 +28,10 @@ joint ranges, reachable joint speeds, the arm's reach, the human bounds' workspa
 the task's own bounds). Observations are clipped to them, which acts on the *perceived* hands
 (noise, dropout extrapolation) and the task entries computed from them, on joints a hand presses
 past their range, and on a pick-and-place workpiece knocked off the table.
+
+``state()`` (PettingZoo's global state) is the robot row computed from the *true* hands: θ, θ̇,
+tool tip, true hand positions and velocities, and the task part as the env knows it; its space
+``state_space`` is the robot's observation space.
 """
 
 from __future__ import annotations
@@ -192,6 +196,10 @@ class RSISParallelEnv(ParallelEnv):
             "robot": gymnasium.spaces.Box(-1.0, 1.0, (n + int(self.has_suction),), np.float32),
             "human": gymnasium.spaces.Box(-1.0, 1.0, (3 * len(HAND_NAMES),), np.float32),
         }
+        #: PettingZoo's dicts of the spaces, and the global state's space (the robot row, true hands).
+        self.observation_spaces = dict(self._obs_spaces)
+        self.action_spaces = dict(self._act_spaces)
+        self.state_space = self._obs_spaces["robot"]
         self.human_spec = HumanSpec(task, bounds, cfg.hand_regions, self.control_dt, layout, cfg.planar)
         self.np_random, _ = seeding.np_random(None)
         self._estimate: HumanEstimate | None = None
@@ -216,6 +224,11 @@ class RSISParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """Action space of ``agent``: normalised accelerations in [−1, 1]."""
         return self._act_spaces[_check_agent(agent)]
+
+    def state(self) -> np.ndarray:
+        """The global state (module doc): the robot row with the true hands, in ``state_space``."""
+        self._require_estimate()  # reset first, as for observations
+        return self._clip("robot", self._raw_observations(self._true_hands())["robot"])
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; same seed, same episode."""
@@ -392,6 +405,12 @@ class RSISParallelEnv(ParallelEnv):
             world.hands.position.ravel(), world.hands.velocity.ravel(), q, dq, a.ravel(), b.ravel(), tcp, task_obs,
         ])
         return {"robot": robot, "human": human}
+
+    def _true_hands(self) -> HumanEstimate:
+        """The hands as they are (what perception estimates)."""
+        hands = self.world.hands
+        return HumanEstimate(HAND_NAMES, hands.position, hands.velocity, self.world.hand_radius,
+                             np.zeros(len(HAND_NAMES)))
 
 
 def _check_agent(agent: str) -> str:

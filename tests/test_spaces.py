@@ -1,10 +1,14 @@
-"""Finite observation bounds and their containment on random rollouts."""
+"""Finite observation bounds, their containment on random rollouts, and PettingZoo's global state."""
 
 from __future__ import annotations
+
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from pettingzoo.test import parallel_api_test, state_test
+from pettingzoo.utils.conversions import parallel_to_aec
 
 import rsis_gym
 from rsis_gym.robot import RobotModel
@@ -12,6 +16,7 @@ from rsis_gym.spaces import interval, reach_box
 
 ROBOT_IDS = list(rsis_gym.ENV_IDS)
 HUMAN_IDS = [i.replace("-v0", "Human-v0") for i in ROBOT_IDS]
+TASKS = list(rsis_gym.ENV_IDS.values())
 NOISY = dict(noise_std=0.05, velocity_noise_std=0.3, dropout=0.2)
 
 
@@ -151,3 +156,47 @@ def test_interval_algebra():
     assert np.array_equal(a.minus(b).low, [-0.5, 0.5]) and np.array_equal(a.minus(b).high, [2.0, 2.0])
     assert np.array_equal(a.union(b).low, [-1.0, 0.0]) and np.array_equal(a.union(b).high, [1.0, 2.0])
     assert a.norm_bound() == pytest.approx(np.sqrt(5.0))
+
+
+# --- PettingZoo: spaces dicts, state() and state_space -----------------------------------------
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_parallel_env_spaces_dicts_and_state(task):
+    env = rsis_gym.parallel_env(task, human_reward="adversarial")
+    assert env.observation_spaces == {a: env.observation_space(a) for a in env.possible_agents}
+    assert env.action_spaces == {a: env.action_space(a) for a in env.possible_agents}
+    with pytest.raises(RuntimeError, match="reset"):
+        env.state()
+    observations, _ = env.reset(seed=1)
+    n = env.robot.nq
+    for _ in range(100):
+        state = env.state()
+        assert state.dtype == np.float32 and env.state_space.contains(state)
+        # Exact perception: the state is the robot's observation, built from the true hands.
+        assert np.array_equal(state, observations["robot"])
+        hands = env.world.hands
+        assert np.allclose(state[2 * n + 3 : 2 * n + 15], np.concatenate([hands.position.ravel(),
+                                                                            hands.velocity.ravel()]), atol=1e-6)
+        observations, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+        if not env.agents:
+            break
+
+
+def test_state_has_the_true_hands_under_noisy_perception():
+    env = rsis_gym.parallel_env("neutral_hold", perception=NOISY)
+    observations, _ = env.reset(seed=0)
+    n = env.robot.nq
+    hands = slice(2 * n + 3, 2 * n + 15)
+    state = env.state()
+    assert not np.allclose(state[hands], observations["robot"][hands])  # the robot perceives noise
+    assert np.allclose(state[hands], observations["human"][:12])  # the human observes the truth
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_pettingzoo_checkers(task):
+    parallel_api_test(rsis_gym.parallel_env(task), num_cycles=30)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        state_test(parallel_to_aec(rsis_gym.parallel_env(task)), rsis_gym.parallel_env(task), num_cycles=30)
+    assert [str(w.message) for w in caught] == []
