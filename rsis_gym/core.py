@@ -22,6 +22,16 @@ human      hand positions (2×3), hand velocities (2×3), θ (n), θ̇ (n), caps
 =========  ===================================================================================
 
 ``human_layout`` gives the slices of the human observation by name.
+
+Observation spaces are finite boxes derived from what each entry holds (:mod:`rsis_gym.spaces`:
+joint ranges, reachable joint speeds, the arm's reach, the human bounds' workspace box and speed,
+the task's own bounds). Observations are clipped to them, which acts on the *perceived* hands
+(noise, dropout extrapolation) and the task entries computed from them, on joints a hand presses
+past their range, and on a pick-and-place workpiece knocked off the table.
+
+``state()`` (PettingZoo's global state) is the robot row computed from the *true* hands: θ, θ̇,
+tool tip, true hand positions and velocities, and the task part as the env knows it; its space
+``state_space`` is the robot's observation space.
 """
 
 from __future__ import annotations
@@ -36,6 +46,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from rsis_gym.perception import Perception, PerceptionConfig
+from rsis_gym.spaces import Interval, observation_bounds
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.tasks import TASKS, Task
 from rsis_gym.world import HAND_NAMES, World
@@ -99,6 +110,10 @@ class RSISParallelEnv(ParallelEnv):
         terminate_on_collision: end the episode on a robot–human contact.
         human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+
+    Infos (one dict, shared by the agents): ``min_distance``, ``collision``, ``human_contact``,
+    ``unsafe_contact``, ``violation``, ``is_success``, the task's keys (``phase``), and the
+    safe-RL costs ``cost`` = float(``collision``) and ``cost_d_min`` = float(``violation``).
     """
 
     metadata = {"name": "rsis_v0", "render_modes": list(RENDER_MODES), "render_fps": 20, "is_parallelizable": True}
@@ -159,15 +174,32 @@ class RSISParallelEnv(ParallelEnv):
             layout[name] = slice(start, start + size)
             start += size
         self.human_layout = layout
-        inf = np.inf
-        self._obs_spaces = {
-            "robot": gymnasium.spaces.Box(-inf, inf, (robot_obs,), np.float32),
-            "human": gymnasium.spaces.Box(-inf, inf, (start,), np.float32),
+        parts = observation_bounds(self.world)
+        task_part = self.task.observation_bounds(self.world, parts)
+        hands = len(HAND_NAMES)
+        pos, vel, reach = [parts.hand_position] * hands, [parts.hand_velocity] * hands, [parts.reach]
+        self._obs_bounds = {
+            "robot": Interval.concatenate([parts.q, parts.dq, *reach, *pos, *vel, task_part]),
+            "human": Interval.concatenate([*pos, *vel, parts.q, parts.dq, *reach * (2 * k + 1), task_part]),
         }
+        self._obs_spaces = {
+            agent: gymnasium.spaces.Box(b.low.astype(np.float32), b.high.astype(np.float32), dtype=np.float32)
+            for agent, b in self._obs_bounds.items()
+        }
+        sizes = {agent: space.shape[0] for agent, space in self._obs_spaces.items()}
+        if sizes != {"robot": robot_obs, "human": start}:  # a task whose two hooks disagree
+            raise ValueError(
+                f"task {task!r}: observation_bounds() has {len(task_part.low)} entries, observation() "
+                f"{self.task.obs_size} (obs_size); the bounds must match the observation entry for entry"
+            )
         self._act_spaces = {
             "robot": gymnasium.spaces.Box(-1.0, 1.0, (n + int(self.has_suction),), np.float32),
             "human": gymnasium.spaces.Box(-1.0, 1.0, (3 * len(HAND_NAMES),), np.float32),
         }
+        #: PettingZoo's dicts of the spaces, and the global state's space (the robot row, true hands).
+        self.observation_spaces = dict(self._obs_spaces)
+        self.action_spaces = dict(self._act_spaces)
+        self.state_space = self._obs_spaces["robot"]
         self.human_spec = HumanSpec(task, bounds, cfg.hand_regions, self.control_dt, layout, cfg.planar)
         self.np_random, _ = seeding.np_random(None)
         self._estimate: HumanEstimate | None = None
@@ -192,6 +224,11 @@ class RSISParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """Action space of ``agent``: normalised accelerations in [−1, 1]."""
         return self._act_spaces[_check_agent(agent)]
+
+    def state(self) -> np.ndarray:
+        """The global state (module doc): the robot row with the true hands, in ``state_space``."""
+        self._require_estimate()  # reset first, as for observations
+        return self._clip("robot", self._raw_observations(self._true_hands())["robot"])
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; same seed, same episode."""
@@ -333,19 +370,33 @@ class RSISParallelEnv(ParallelEnv):
     def _info(self) -> dict:
         world = self.world
         d = world.min_distance()
+        collision, violation = bool(world.collision), bool(d < self.d_min)
         info = {
             "min_distance": d,
-            "collision": bool(world.collision),
+            "collision": collision,
             "human_contact": bool(world.human_contact),
             "unsafe_contact": bool(world.unsafe_contact),
-            "violation": bool(d < self.d_min),
+            "violation": violation,
             "is_success": bool(self.task.success(world)),
+            # Safe-RL costs (safety-gymnasium convention): one home for both, floats.
+            "cost": float(collision),
+            "cost_d_min": float(violation),
         }
         info.update(self.task.info(world))
         return info
 
     def _observations(self) -> dict[str, np.ndarray]:
-        world, est = self.world, self._require_estimate()
+        rows = self._raw_observations(self._require_estimate())
+        return {agent: self._clip(agent, row) for agent, row in rows.items()}
+
+    def _clip(self, agent: str, row: np.ndarray) -> np.ndarray:
+        """``row`` clipped to ``agent``'s observation bounds, as float32 (module doc)."""
+        b = self._obs_bounds[agent]
+        return np.minimum(np.maximum(row, b.low), b.high).astype(np.float32)
+
+    def _raw_observations(self, est: HumanEstimate) -> dict[str, np.ndarray]:
+        """The unclipped float64 rows for the hand estimate ``est`` (the human row has the true hands)."""
+        world = self.world
         q, dq, tcp = world.q, world.dq, world.tcp
         task_obs = self.task.observation(world, est)
         robot = np.concatenate([q, dq, tcp, est.position.ravel(), est.velocity.ravel(), task_obs])
@@ -353,7 +404,13 @@ class RSISParallelEnv(ParallelEnv):
         human = np.concatenate([
             world.hands.position.ravel(), world.hands.velocity.ravel(), q, dq, a.ravel(), b.ravel(), tcp, task_obs,
         ])
-        return {"robot": robot.astype(np.float32), "human": human.astype(np.float32)}
+        return {"robot": robot, "human": human}
+
+    def _true_hands(self) -> HumanEstimate:
+        """The hands as they are (what perception estimates)."""
+        hands = self.world.hands
+        return HumanEstimate(HAND_NAMES, hands.position, hands.velocity, self.world.hand_radius,
+                             np.zeros(len(HAND_NAMES)))
 
 
 def _check_agent(agent: str) -> str:
