@@ -33,6 +33,9 @@ class ShieldParams:
             trajectory it cannot verify. ``False`` leaves SSA alone (no standstill guarantee).
         stop_margin: clearance [m] the stop keeps between any capsule and any hand's reachable set.
         stop_substeps: samples per control period along the verified trajectory (``≥ 1``).
+        stop_creep: relative residual joint speed ``ρ`` the realised stop may keep (assumption A3:
+            the world's tracking error, 2–8 % measured with a carried workpiece); the stop verifies
+            one more period of creeping from ``ρ`` × the last braking period's speed (``[0, 1)``).
     """
 
     d_min: float = 0.1
@@ -47,6 +50,7 @@ class ShieldParams:
     stop: bool = True
     stop_margin: float = 0.005
     stop_substeps: int = 2
+    stop_creep: float = 0.1
 
     def resolved(self) -> ShieldParams:
         """These parameters with ``D`` filled in and validated."""
@@ -64,6 +68,9 @@ class ShieldParams:
         if not (isinstance(params.stop_margin, (int, float)) and np.isfinite(params.stop_margin)
                 and params.stop_margin >= 0) or isinstance(params.stop_margin, bool):
             raise ShieldConfigError(f"stop_margin must be a finite distance ≥ 0 in metres, got {params.stop_margin!r}")
+        if isinstance(params.stop_creep, bool) or not isinstance(params.stop_creep, (int, float)) or not (
+                0.0 <= params.stop_creep < 1.0):
+            raise ShieldConfigError(f"stop_creep must be a fraction in [0, 1), got {params.stop_creep!r}")
         if isinstance(params.stop_substeps, bool) or not isinstance(params.stop_substeps, (int, np.integer)) or (
                 params.stop_substeps < 1):
             raise ShieldConfigError(f"stop_substeps must be an integer ≥ 1, got {params.stop_substeps!r}")

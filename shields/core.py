@@ -453,7 +453,7 @@ class _StopModel:
             q, dq, u, dt, self.robot.limits.acceleration, int(params.stop_substeps), c.parent, c.rot, c.trans, c.axis,
             c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, float(b.max_acceleration),
             float(b.max_speed), float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
-            centre, rot, half, CELL_CLEARANCE, TOOL_SPEED, cell_guarded)
+            centre, rot, half, CELL_CLEARANCE, TOOL_SPEED, cell_guarded, float(params.stop_creep))
         return bool(ok), float(clearance), (int(capsule), int(other))
 
 

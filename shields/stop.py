@@ -107,7 +107,7 @@ def _window_speed(a, b, vel, acc, tau, step, parent, o, z, dof, joint):  # pragm
 def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
                       cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
                       margin, box_centre, box_rot, box_half, cell_margin, tool_speed,
-                      cell_guarded):  # pragma: no cover - compiled
+                      cell_guarded, creep=0.0):  # pragma: no cover - compiled
     """Verify "``u`` for one period, then brake to standstill" (module doc).
 
     The trajectory is cut into windows ``[s, s + Δ]``; a window in which no joint moves is at
@@ -123,7 +123,10 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     clearance ``cell_margin`` [m]: a capsule that starts at least that far from a box may not touch
     it; one that starts closer (the tool at a grasp) is not checked against that box;
     ``cell_guarded`` ``(k,)`` bool: the capsules checked against the cell at all (the links, not
-    a carried workpiece, which comes from the table).
+    a carried workpiece, which comes from the table). ``creep`` (``ρ ≥ 0``): the realised braking
+    may end with a residual ``|θ̇_i| ≤ ρ |θ̇_i|`` of the joint speed at the start of the last braking
+    period (the tracking error of assumption A3, larger with a carried workpiece); the trajectory is
+    then checked for one more period from that residual, braked to rest (``0``: no such period).
 
     Returns:
         ``(verified, clearance, time, capsule, other)``: the smallest clearance margin found [m]
@@ -151,6 +154,8 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     centre = np.empty(3)
     delta = np.empty(k)
     tool_fast = np.zeros(k, dtype=np.bool_)
+    last_speed = np.zeros(nv)
+    crept = creep <= 0.0
     first = True
     period = 0
     while True:
@@ -161,7 +166,18 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             if vel[i] != 0.0 or acc[i] != 0.0:
                 moving_period = True
         if not moving_period:
-            break  # at rest from here on
+            if crept:
+                break  # at rest from here on
+            crept = True  # the residual of an imperfect stop (A3), braked in one more period
+            moving_period = False
+            for i in range(nv):
+                vel[i] = creep * last_speed[i]
+                moving_period = moving_period or vel[i] != 0.0
+            if not moving_period:
+                break
+            acc = braking_input(vel, u_bar, dt)
+        for i in range(nv):
+            last_speed[i] = vel[i]
         for m in range(substeps):
             tau = m * step
             t = period * dt + tau

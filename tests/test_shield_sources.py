@@ -163,3 +163,34 @@ def test_check_bounds_accepts_the_shipped_tasks():
     for env_id in ("rsis/PlanarReach-v0", "rsis/NeutralHold-v0", "rsis/PickPlace-v0"):
         SafeSetShield(gym.make(env_id))
     assert HumanBounds().keep_out_radius > 0
+
+
+def test_a_carried_workpiece_resting_on_the_table_may_not_be_pressed_into_it():
+    """The workcell's "no approach" row for a payload still on the table: pressing down is refused, lifting is not."""
+    import gymnasium as gym
+
+    from planners.expert import PickPlaceExpert
+    from shields import SafeSetShield
+
+    env = SafeSetShield(gym.make("rsis/PickPlace-v0", human="waypoints"), timing=False)
+    obs, _ = env.reset(seed=0)
+    expert = PickPlaceExpert(env)
+    base = env.unwrapped
+    for _ in range(200):
+        obs, *_ = env.step(expert.predict(obs)[0])
+        if base.core.world.grasped:
+            break
+    assert base.core.world.grasped
+    view = base.controller_view()
+    robot = base.robot
+    kin = robot.kinematics(view.q, view.dq, view.payload)
+    k = robot.n_capsules  # the payload's capsule (last)
+    point = kin.capsules.a[k]
+    J = robot.kinematics(view.q, view.dq, view.payload).point_jacobian(np.array([k]), point[None])[0]
+    down = np.linalg.lstsq(J, np.array([0.0, 0.0, -2.0]), rcond=None)[0]
+    alg = env.algorithm
+    _, diag = alg.filter(view, down)
+    assert diag.active  # pressing the resting workpiece down is modified
+    _, diag_up = alg.filter(view, -down)
+    G, h = diag_up.constraint
+    assert np.all(G @ (-down) <= h + 1e-9)  # lifting it satisfies every row

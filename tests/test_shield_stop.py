@@ -86,7 +86,8 @@ def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=N
         np.asarray(q, float), np.asarray(dq, float), np.asarray(u, float), dt, shield.robot.limits.acceleration, 2,
         c.parent, c.rot, c.trans, c.axis, c.dof, joints, local, radius, lever, tool, hands, vel,
         np.full(len(hands), 0.06), goal, bounds.max_acceleration, bounds.max_speed, bounds.keep_out_radius,
-        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25, links)
+        bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25, links,
+        float(shield.params.stop_creep))
 
 
 @pytest.fixture(scope="module")
@@ -263,3 +264,19 @@ def test_a_refused_input_is_scaled_down_before_braking():
                                                 np.array([0.06])), bounds, 0.05)
     out, diag = shield.filter(close, u)  # nothing verified: brake (at rest, stay)
     assert diag.status == "stop" and diag.path == "certified stop" and not out.any()
+
+
+def test_the_stop_allows_for_a_residual_creep_after_braking(arm_shield):
+    """A hand that could reach the arm just after it stops in the model refuses the input when A3's creep is allowed."""
+    robot = arm_shield.robot
+    q, dq = robot.neutral, np.zeros(robot.nq)
+    u = np.zeros(robot.nq)
+    u[0] = 10.0  # one period of base rotation, then braking
+    tcp = robot.frame_position(q, "robot/tcp")
+    results = []
+    for gap in np.linspace(0.05, 0.6, 56):
+        hand = tcp + [gap, 0.0, 0.0]
+        plain = SafeSetAlgorithm(robot, d_min=0.05, stop_creep=0.0)
+        results.append((_verify(plain, q, dq, u, hand)[0], _verify(arm_shield, q, dq, u, hand)[0]))
+    assert all(plain or not creep for plain, creep in results)  # the creep period only adds checks
+    assert any(plain and not creep for plain, creep in results)  # and it matters somewhere

@@ -9,7 +9,12 @@ at rest 2.5 cm from a box; coming down towards it at ``(d² − D_cell)/k_cell``
 0.09 m/s at 5 cm, where the tool meets a workpiece on the table; the certified stop checks the
 braking against the table too;
 ``η_cell`` = :data:`CELL_ETA`). A carried payload is guarded only once it
-is clear of the cell (it is picked up from the table it rests on).
+is clear of the cell (it is picked up from the table it rests on); until then its row is
+"no approach": its closest point may not move towards the box at the next sample,
+``−nᵀ(ċ + (J u + H) t_s) ≤ 0``. A workpiece held by suction and pressed into the table drags on
+it (friction grows with the press), and the arm then does not realise its input (assumption A3
+of ``docs/safety.md``): traced on PickPlace, a dodge that pushed the resting workpiece down
+left the joint speeds 50–100 % off their commanded change.
 """
 
 from __future__ import annotations
@@ -93,13 +98,18 @@ def _cell_rows(a, b, radius, support, JdJ, dq, capsules, centres, rotations, hal
                         sign = 1.0 if coord >= 0.0 else -1.0
                 for k in range(3):
                     normal[ci, bx, k] = sign * rotations[bx, k, ax]
-    n_jac, n_drift, d, d_dot = _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, payload,
-                                             CELL_CLEARANCE)
+    n_jac, n_drift, d, d_dot, resting = _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal,
+                                                      payload, CELL_CLEARANCE)
     P = d.shape[0]
     G, h = _sampled_rows(n_jac, n_drift, d, d_dot, np.zeros(P), u_lin, CELL_K_PHI, eta, 0.0, 0.0, dt, CELL_D,
                          np.full(P, np.inf), True)
     phi, dmin = -np.inf, np.inf
     for i in range(P):
+        if resting[i]:  # the payload on its box: no approach at the next sample (module doc)
+            for j in range(G.shape[1]):
+                G[i, j] = -dt * n_jac[i, j]
+            h[i] = d_dot[i] + dt * n_drift[i]
+            continue
         phi = max(phi, CELL_D - d[i] * abs(d[i]) - CELL_K_PHI * d_dot[i])
         dmin = min(dmin, d[i])
     return G, h, phi, dmin
@@ -110,8 +120,8 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
                   clearance):  # pragma: no cover - compiled
     """``nᵀJ``, ``nᵀH``, surface distance and ``ḋ`` of the closest capsule point of every capsule × box pair.
 
-    The payload's pairs are left out while the payload is within ``clearance`` of a box, and so
-    are pairs no joint can move along their normal (their row would be ``0 ≤ h``).
+    Pairs no joint can move along their normal are left out (their row would be ``0 ≤ h``);
+    ``resting`` marks the payload's pairs with a box it is within ``clearance`` of.
     """
     C, B = dist.shape
     nv = dq.shape[0]
@@ -120,6 +130,7 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
     n_drift = np.empty(P)
     d = np.empty(P)
     d_dot = np.empty(P)
+    resting = np.zeros(P, dtype=np.bool_)
     tw = np.empty(12)
     x = np.empty(3)
     n = np.empty(3)
@@ -133,8 +144,6 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
             tw[r] = acc
         for bx in range(B):
             gap = dist[ci, bx] - radius[c]
-            if c == payload and gap < clearance:
-                continue
             for k in range(3):
                 x[k] = a[c, k] + t[ci, bx] * (b[c, k] - a[c, k])
                 n[k] = normal[ci, bx, k]
@@ -158,5 +167,6 @@ def _static_pairs(a, b, radius, support, JdJ, dq, capsules, dist, t, normal, pay
                 + pxn2 * tw[11] + w_vn
             d[m] = gap
             d_dot[m] = n[0] * v0 + n[1] * v1 + n[2] * v2
+            resting[m] = c == payload and gap < clearance
             m += 1
-    return n_jac[:m], n_drift[:m], d[:m], d_dot[:m]
+    return n_jac[:m], n_drift[:m], d[:m], d_dot[:m], resting[:m]
