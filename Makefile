@@ -1,6 +1,9 @@
 # Targets people and CI both call. Without an active virtual environment, a local .venv is
 # created and the project installed into it (editable, with the rl, bench, dev and ray extras).
+# CONSTRAINTS pins the CPU build of torch (constraints/cpu-torch.txt); `make install CONSTRAINTS=`
+# installs without it.
 PYTHON ?= python3
+CONSTRAINTS ?= constraints/cpu-torch.txt
 ifdef VIRTUAL_ENV
   VENV := $(VIRTUAL_ENV)
 else
@@ -11,10 +14,10 @@ STAMP := $(VENV)/.rsis-installed
 
 .PHONY: install demo test test-slow lint bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install -e '.[rl,bench,dev,ray]'
+	$(PY) -m pip install $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[rl,bench,dev,ray]'
 	@touch $(STAMP)
 
 install: $(STAMP)
