@@ -209,9 +209,7 @@ class World:
         mujoco.mj_setConst(mj, d)
         # Per-joint gain scaled by the joint's inertia at qpos0, so every joint tracks alike.
         mujoco.mj_forward(mj, d)
-        full = np.zeros((mj.nv, mj.nv))
-        mujoco.mj_fullM(mj, d, full)
-        diag = np.diag(full)
+        diag = _mass_diagonal(mj, d)
         self._servo_gain = SERVO_GAIN * diag
         for name, inertia in zip(self.robot.joint_names, diag):
             spec.add_actuator(
@@ -401,3 +399,18 @@ class World:
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return mujoco.mj_name2id(m, kind, name)
+
+
+def _mass_diagonal(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """Diagonal of the joint-space inertia M(θ) of the last ``mj_forward``, one ``mj_mulM`` per dof.
+
+    ``eᵢᵀ M eᵢ`` through ``mj_mulM``, whose signature is the same in every MuJoCo ≥ 3.2, unlike
+    ``mj_fullM`` (``(m, dst, qM)`` up to 3.9, ``(m, d, dst)`` since).
+    """
+    diag, unit, res = np.zeros(m.nv), np.zeros(m.nv), np.zeros(m.nv)
+    for i in range(m.nv):
+        unit[i] = 1.0
+        mujoco.mj_mulM(m, d, res, unit)
+        diag[i] = res[i]
+        unit[i] = 0.0
+    return diag

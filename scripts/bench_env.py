@@ -10,6 +10,7 @@ states), and their ratio (Python overhead factor; target ≤ 1.5). Medians over 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import statistics
 import time
@@ -41,7 +42,6 @@ def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
     """Seconds per control period of bare ``mj_step`` × n_substeps, from states of a random rollout."""
     u = env.unwrapped
     model = u.model
-    data = mujoco.MjData(model)
     n_sub = u.core.world.n_substeps
     env.action_space.seed(seed)
     env.reset(seed=seed)
@@ -50,12 +50,10 @@ def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
         _, _, term, trunc, _ = env.step(env.action_space.sample())
         if term or trunc:
             env.reset()
-        snap = mujoco.MjData(model)
-        mujoco.mj_copyData(snap, model, u.data)
-        snapshots.append(snap)
+        snapshots.append(copy.copy(u.data))  # a full copy (MuJoCo 3.2 has no mj_copyData)
     per = []
     for snap in snapshots:
-        mujoco.mj_copyData(data, model, snap)
+        data = copy.copy(snap)
         t0 = time.perf_counter()
         for _ in range(max(1, steps // 20)):
             mujoco.mj_step(model, data, n_sub)

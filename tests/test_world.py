@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -49,8 +51,7 @@ def _robot_human_contacts(env, any_hand=False, data=None):
 def _final_state(env) -> mujoco.MjData:
     """A copy of the env's MuJoCo data with everything recomputed from its qpos/qvel/mocap (mj_forward)."""
     u = env.unwrapped
-    fresh = mujoco.MjData(u.model)
-    mujoco.mj_copyData(fresh, u.model, u.data)
+    fresh = copy.copy(u.data)  # a full copy (MuJoCo 3.2 has no mj_copyData)
     mujoco.mj_forward(u.model, fresh)
     return fresh
 
@@ -297,3 +298,16 @@ def test_final_state_matches_mj_forward_and_leaves_physics_alone(monkeypatch):
     monkeypatch.setattr(mujoco, "mj_collision", lambda m, d: None)
     without_pass, _ = run(False)
     np.testing.assert_array_equal(with_pass, without_pass)
+
+
+def test_mass_diagonal_of_a_pendulum_is_its_analytic_inertia():
+    # One hinge about y carrying a sphere of mass m, radius r at distance l: M = m l² + 2/5 m r².
+    from rsis_gym.world import _mass_diagonal
+
+    mass, r, arm = 2.0, 0.05, 0.4
+    model = mujoco.MjModel.from_xml_string(
+        f'<mujoco><worldbody><body><joint type="hinge" axis="0 1 0"/>'
+        f'<geom type="sphere" size="{r}" pos="{arm} 0 0" mass="{mass}"/></body></worldbody></mujoco>')
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(_mass_diagonal(model, data), [mass * arm * arm + 0.4 * mass * r * r], rtol=1e-9)
