@@ -16,6 +16,8 @@ from agents.recording import (
     RecordingError,
     RecordingFormatError,
     RecordingMismatchError,
+    RecordingTooLargeError,
+    data_path,
     load_recording,
 )
 from agents.replay import ReplayHuman
@@ -62,5 +64,5 @@ __all__ = ["ADVERSARIES", "ADVERSARY_MODES", "ADVERSARY_NAMES", "AdversarialHuma
            "HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "UnknownHumanError",
            "WaypointHuman", "make_human", "register_human",
            "KeyboardTeleop", "LearnedHuman", "LearnedHumanError", "LearnedHumanSpaceError", "RecordHuman", "Recording",
-           "RecordingError", "RecordingFormatError", "RecordingMismatchError", "ReplayHuman", "TeleopHuman",
-           "load_recording"]
+           "RecordingError", "RecordingFormatError", "RecordingMismatchError", "RecordingTooLargeError",
+           "ReplayHuman", "TeleopHuman", "data_path", "load_recording"]

@@ -26,6 +26,12 @@ key                  content
                      ``min_distance``)
 ===================  =========================================================================
 
+Reading is bounded: a file above :data:`MAX_FILE_BYTES`, or whose members add up to more than
+:data:`MAX_UNCOMPRESSED_BYTES` by the archive's own directory (read before anything is
+decompressed), is refused with :class:`RecordingTooLargeError`; whatever else is wrong with a
+file is a :class:`RecordingFormatError` that says what was expected. The recordings shipped with
+rsis-gym (``agents/data/``) are found by bare name from any directory (:func:`data_path`).
+
 Recording: :class:`RecordHuman` wraps any rsis Gymnasium env (robot's or human's view) and
 records every episode; :class:`HumanRecorder` does the same for the PettingZoo core.
 """
@@ -33,9 +39,13 @@ records every episode; :class:`HumanRecorder` does the same for the PettingZoo c
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import json
+import math
 import zipfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from importlib import resources
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +61,12 @@ FORMAT_NAME = "rsis-human-recording"
 FORMAT_VERSION = 1
 #: Relative tolerance on ``control_dt`` when a recording is checked against an env.
 DT_RTOL = 1e-6
+#: Largest recording file :func:`load_recording` reads by default [bytes] (a 200-step one is ~30 kB).
+MAX_FILE_BYTES = 64 * 2**20
+#: Largest sum of the members' uncompressed sizes :func:`load_recording` accepts by default [bytes].
+MAX_UNCOMPRESSED_BYTES = 256 * 2**20
+#: Most archive members :func:`load_recording` accepts (a recording has about ten).
+MAX_MEMBERS = 256
 
 
 class RecordingError(ValueError):
@@ -59,6 +75,10 @@ class RecordingError(ValueError):
 
 class RecordingFormatError(RecordingError):
     """A file that is not a valid recording: corrupt, wrong format or version, bad arrays."""
+
+
+class RecordingTooLargeError(RecordingFormatError):
+    """A file above the loader's size limits (on disk, or uncompressed by the archive's directory)."""
 
 
 class RecordingMismatchError(RecordingError):
@@ -80,6 +100,11 @@ class RecordingMetadata:
         generated: the data are synthetic (scripted or learned), not a person's motion.
         created: ISO-8601 creation time.
         notes: free text.
+
+    Raises:
+        RecordingFormatError: a field of the wrong type (a string ``control_dt``, a bool
+            ``n_hands``), ``control_dt`` not a positive finite period, ``n_hands`` < 1, or
+            ``bounds`` that are not valid :class:`HumanBounds` (NaN, non-positive, unknown keys).
     """
 
     task: str
@@ -93,15 +118,47 @@ class RecordingMetadata:
     created: str = ""
     notes: str = ""
 
+    def __post_init__(self):
+        for name in ("task", "source", "created", "notes"):
+            if not isinstance(getattr(self, name), str):
+                raise RecordingFormatError(f"recording metadata {name} must be a string, got {getattr(self, name)!r}")
+        dt = self.control_dt
+        if isinstance(dt, bool) or not isinstance(dt, Real) or not (math.isfinite(dt) and dt > 0):
+            raise RecordingFormatError(f"recording metadata control_dt must be a positive number [s], got {dt!r}")
+        object.__setattr__(self, "control_dt", float(dt))
+        if isinstance(self.n_hands, bool) or not isinstance(self.n_hands, int) or self.n_hands < 1:
+            raise RecordingFormatError(f"recording metadata n_hands must be an integer ≥ 1, got {self.n_hands!r}")
+        names = self.hand_names
+        if not isinstance(names, (tuple, list)) or not all(isinstance(n, str) for n in names):
+            raise RecordingFormatError(f"recording metadata hand_names must be a list of strings, got {names!r}")
+        object.__setattr__(self, "hand_names", tuple(names))
+        if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int)):
+            raise RecordingFormatError(f"recording metadata seed must be an integer or null, got {self.seed!r}")
+        if not isinstance(self.generated, bool):
+            raise RecordingFormatError(f"recording metadata generated must be true or false, got {self.generated!r}")
+        if not isinstance(self.bounds, dict):
+            raise RecordingFormatError(f"recording metadata bounds must be an object of HumanBounds fields, "
+                                       f"got {self.bounds!r}")
+        self.human_bounds()  # the recorded bounds must be bounds
+
     def human_bounds(self) -> HumanBounds | None:
-        """The recorded bounds as :class:`HumanBounds` (``None`` if not recorded)."""
+        """The recorded bounds as :class:`HumanBounds` (``None`` if not recorded).
+
+        Raises:
+            RecordingFormatError: the recorded values do not make a :class:`HumanBounds`.
+        """
         if not self.bounds:
             return None
-        b: dict[str, Any] = {k: (float(v) if isinstance(v, str) else v) for k, v in self.bounds.items()}
-        for key in ("workspace_low", "workspace_high"):
-            if key in b:
-                b[key] = tuple(float(x) for x in b[key])
-        return HumanBounds(**b)
+        known = {f.name for f in fields(HumanBounds)}
+        if not set(self.bounds) <= known:
+            unknown = sorted(set(self.bounds) - known)
+            raise RecordingFormatError(f"recording metadata bounds has unknown keys {unknown}; "
+                                       f"expected HumanBounds fields {sorted(known)}")
+        try:  # non-finite numbers are stored as strings ("inf"): standard JSON has none
+            values: dict[str, Any] = {k: (float(v) if isinstance(v, str) else v) for k, v in self.bounds.items()}
+            return HumanBounds(**values)
+        except (TypeError, ValueError) as err:
+            raise RecordingFormatError(f"recording metadata bounds are not valid HumanBounds: {err}") from err
 
 
 @dataclass(frozen=True)
@@ -127,7 +184,10 @@ class Recording:
     def __post_init__(self):
         n = self.metadata.n_hands
         for name in ("position", "velocity"):
-            arr = np.asarray(getattr(self, name), dtype=float)
+            arr = np.asarray(getattr(self, name))
+            if arr.dtype.kind not in "fiu":
+                raise RecordingFormatError(f"recording {name} must be a real-number array, got dtype {arr.dtype}")
+            arr = arr.astype(float)
             if arr.ndim != 3 or arr.shape[1:] != (n, 3) or arr.shape[0] < 2:
                 raise RecordingFormatError(
                     f"recording {name} must have shape (T + 1 ≥ 2, n_hands={n}, 3), got {arr.shape}"
@@ -139,11 +199,11 @@ class Recording:
             raise RecordingFormatError(
                 f"recording position {self.position.shape} and velocity {self.velocity.shape} differ in shape"
             )
-        if not (np.isfinite(self.metadata.control_dt) and self.metadata.control_dt > 0):
-            raise RecordingFormatError(f"recording control_dt must be > 0 s, got {self.metadata.control_dt!r}")
         extras = {}
         for key, value in self.extras.items():
             arr = np.asarray(value)
+            if arr.dtype.kind not in "fiub":
+                raise RecordingFormatError(f"recording extra {key!r} must be a numeric array, got dtype {arr.dtype}")
             if arr.shape[:1] != (len(self.position),):
                 raise RecordingFormatError(
                     f"recording extra {key!r} must have first dimension {len(self.position)}, got shape {arr.shape}"
@@ -227,44 +287,135 @@ class Recording:
             )
 
 
-def load_recording(path: str | Path) -> Recording:
-    """Read a recording written by :meth:`Recording.save`.
+def data_path(name: str) -> Path:
+    """The file of a recording shipped with rsis-gym, ``agents/data/<name>``, from any directory.
 
     Raises:
-        FileNotFoundError: no file at ``path``.
+        FileNotFoundError: no shipped recording of that name (the message lists them).
+    """
+    shipped = resources.files("agents").joinpath("data")
+    resource = shipped.joinpath(name)
+    if Path(name).name != name or not resource.is_file():
+        names = sorted(r.name for r in shipped.iterdir() if r.name.endswith(".npz"))
+        raise FileNotFoundError(f"no shipped recording {name!r}; rsis-gym ships {names}")
+    return Path(str(resource))  # the package is installed on a file system (its MJCF assets are, too)
+
+
+def resolve_recording(path: str | Path) -> Path:
+    """``path`` if it is a file; else, for a bare file name or ``agents/data/<name>``, the shipped one.
+
+    Raises:
+        FileNotFoundError: neither exists.
+    """
+    path = Path(path)
+    if path.is_file():
+        return path
+    if path.parent == Path(".") or path.parent == Path("agents", "data"):
+        try:
+            return data_path(path.name)
+        except FileNotFoundError as err:
+            raise FileNotFoundError(f"no recording at {path}, nor among the shipped ones ({err})") from None
+    raise FileNotFoundError(f"no recording at {path}")
+
+
+def load_recording(path: str | Path, *, max_bytes: int = MAX_FILE_BYTES,
+                   max_uncompressed_bytes: int = MAX_UNCOMPRESSED_BYTES) -> Recording:
+    """Read a recording written by :meth:`Recording.save`.
+
+    ``path`` is resolved by :func:`resolve_recording` (a shipped recording by bare name). The
+    file is an untrusted input: it is read whole only below ``max_bytes``, its members are
+    decompressed only if the archive's directory says they add up to at most
+    ``max_uncompressed_bytes``, and NumPy reads them without pickle.
+
+    Raises:
+        FileNotFoundError: no file at ``path`` (nor a shipped recording of that name).
+        RecordingTooLargeError: the file or its uncompressed members exceed the limits.
         RecordingFormatError: the file is not a readable ``.npz``, lacks keys, has another
             ``format`` or ``version``, malformed metadata or arrays.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no recording at {path}")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            files = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
-        raise RecordingFormatError(f"{path} is not a readable .npz recording: {err}") from err
+    path = resolve_recording(path)
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise RecordingTooLargeError(f"{path} has {size} bytes; recordings are read up to {max_bytes} bytes "
+                                     "(load_recording(..., max_bytes=...))")
+    with open(path, "rb") as f:
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise RecordingTooLargeError(f"{path} grew beyond {max_bytes} bytes while being read")
+    files = _read_npz(path, data, max_uncompressed_bytes)
     missing = [k for k in ("format", "version", "metadata", "position", "velocity") if k not in files]
     if missing:
         raise RecordingFormatError(f"{path} lacks the recording keys {missing}; it has {sorted(files)}")
-    fmt = str(files["format"])
-    if fmt != FORMAT_NAME:
-        raise RecordingFormatError(f"{path} has format {fmt!r}, expected {FORMAT_NAME!r}")
-    try:
-        version = int(files["version"])
-    except (TypeError, ValueError) as err:
-        raise RecordingFormatError(f"{path} has a non-integer version {files['version']!r}") from err
-    if version != FORMAT_VERSION:
+    fmt = files["format"]
+    if fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT_NAME:
+        raise RecordingFormatError(f"{path} has format {str(fmt)!r}, expected {FORMAT_NAME!r}")
+    version = files["version"]
+    if version.shape != () or version.dtype.kind not in "iu":
+        raise RecordingFormatError(f"{path} has version {version!r}, expected an integer scalar")
+    if int(version) != FORMAT_VERSION:
         raise RecordingFormatError(
-            f"{path} is recording format version {version}; this rsis-gym reads version {FORMAT_VERSION}"
+            f"{path} is recording format version {int(version)}; this rsis-gym reads version {FORMAT_VERSION}"
         )
-    try:
-        meta = json.loads(str(files["metadata"]))
-        meta["hand_names"] = tuple(meta.get("hand_names", ()))
-        metadata = RecordingMetadata(**meta)
-    except (json.JSONDecodeError, TypeError) as err:
-        raise RecordingFormatError(f"{path} has malformed metadata: {err}") from err
+    metadata = _metadata_from_json(path, files["metadata"])
     extras = {k[len("extra/"):]: v for k, v in files.items() if k.startswith("extra/")}
-    return Recording(files["position"], files["velocity"], metadata, extras)
+    try:
+        return Recording(files["position"], files["velocity"], metadata, extras)
+    except RecordingFormatError as err:
+        raise RecordingFormatError(f"{path}: {err}") from None
+
+
+def _read_npz(path: Path, data: bytes, max_uncompressed_bytes: int) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` archive ``data``, its directory checked against the limits first."""
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+    except zipfile.BadZipFile as err:
+        raise RecordingFormatError(f"{path} is not a readable .npz recording (expected a zip archive of "
+                                   f".npy arrays, as Recording.save writes): {err}") from err
+    with archive:
+        members = archive.infolist()
+        if len(members) > MAX_MEMBERS:
+            raise RecordingTooLargeError(f"{path} has {len(members)} archive members; a recording has at most "
+                                         f"{MAX_MEMBERS}")
+        total = sum(m.file_size for m in members)
+        if total > max_uncompressed_bytes:
+            raise RecordingTooLargeError(
+                f"{path} would decompress to {total} bytes (by its zip directory); recordings are read up to "
+                f"{max_uncompressed_bytes} bytes (load_recording(..., max_uncompressed_bytes=...))")
+        not_npy = [m.filename for m in members if not m.filename.endswith(".npy")]
+        if not_npy:
+            raise RecordingFormatError(f"{path} is not a readable .npz recording: members {not_npy} are not .npy")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+        raise RecordingFormatError(f"{path} is not a readable .npz recording: {err}") from err
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not standard JSON")
+
+
+def _metadata_from_json(path: Path, value: np.ndarray) -> RecordingMetadata:
+    """The ``metadata`` member: a JSON object of :class:`RecordingMetadata` fields."""
+    if value.shape != () or value.dtype.kind != "U":
+        raise RecordingFormatError(f"{path} has metadata of dtype {value.dtype} and shape {value.shape}; "
+                                   "expected one JSON string")
+    try:
+        meta = json.loads(str(value), parse_constant=_reject_constant)
+    except ValueError as err:  # json.JSONDecodeError is one
+        raise RecordingFormatError(f"{path} has malformed metadata (expected a JSON object): {err}") from err
+    if not isinstance(meta, dict):
+        raise RecordingFormatError(f"{path} has malformed metadata: expected a JSON object of "
+                                   f"{[f.name for f in fields(RecordingMetadata)]}, got {type(meta).__name__}")
+    unknown = set(meta) - {f.name for f in fields(RecordingMetadata)}
+    if unknown:
+        raise RecordingFormatError(f"{path} has malformed metadata: unknown keys {sorted(unknown)}")
+    try:
+        return RecordingMetadata(**meta)
+    except TypeError as err:  # a required field is missing
+        raise RecordingFormatError(f"{path} has malformed metadata: {err}") from err
+    except RecordingFormatError as err:
+        raise RecordingFormatError(f"{path} has malformed metadata: {err}") from None
 
 
 # --- recording episodes -------------------------------------------------------------------------

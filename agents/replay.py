@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.base import HumanAgent, normalise
-from agents.recording import Recording, RecordingMismatchError, load_recording
+from agents.recording import Recording, RecordingMismatchError, load_recording, resolve_recording
 from rsis_gym.human import HandDynamics
 
 
@@ -40,7 +40,9 @@ class ReplayHuman(HumanAgent):
     """Replays a :class:`~agents.recording.Recording` (``make_human("replay", path=...)``).
 
     Args:
-        path: recording file (``.npz``, see :mod:`agents.recording`).
+        path: recording file (``.npz``, see :mod:`agents.recording`); a bare file name such as
+            ``"neutral_hold_approach.npz"`` (or ``"agents/data/<name>"``) that is not a file here
+            names a recording shipped with rsis-gym (:func:`agents.recording.data_path`).
         recording: a :class:`Recording` object instead of ``path``.
         loop: start over at the end; otherwise hold the last recorded position.
         time_scale: playback speed factor (> 0).
@@ -50,7 +52,8 @@ class ReplayHuman(HumanAgent):
 
     Raises:
         ValueError: neither or both of ``path`` and ``recording``; bad ``time_scale``/``omega``.
-        FileNotFoundError, agents.recording.RecordingFormatError: ``path`` is not a recording.
+        FileNotFoundError, agents.recording.RecordingFormatError: ``path`` is not a recording
+            (:class:`~agents.recording.RecordingTooLargeError`: above the loader's size limits).
         agents.recording.RecordingMismatchError: (at ``bind``) the recording does not fit the env.
     """
 
@@ -66,6 +69,8 @@ class ReplayHuman(HumanAgent):
             raise ValueError(f"time_scale must be a positive number, got {time_scale!r}")
         if not (np.isfinite(omega) and omega > 0):
             raise ValueError(f"omega must be a positive bandwidth in rad/s, got {omega!r}")
+        if path is not None:
+            path = resolve_recording(path)
         loaded = recording if path is None else load_recording(path)
         if not isinstance(loaded, Recording):
             raise TypeError(f"recording must be an agents.recording.Recording, got {type(loaded).__name__}")

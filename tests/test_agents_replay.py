@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import replace
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,10 +15,12 @@ from test_agents_common import SHIPPED
 import agents
 from agents.recording import (
     FORMAT_VERSION,
+    MAX_FILE_BYTES,
     RecordHuman,
     Recording,
     RecordingFormatError,
     RecordingMismatchError,
+    RecordingTooLargeError,
     load_recording,
 )
 from agents.replay import ReplayHuman
@@ -246,3 +250,145 @@ def test_bad_replay_options(waypoints):
         ReplayHuman(recording={"position": []})
     with pytest.raises(RuntimeError, match="not bound to an env"):
         ReplayHuman(recording=waypoints).act(np.zeros(75, np.float32))
+
+
+# --- shipped recordings by name -----------------------------------------------------------------
+SHIPPED_APPROACH = "neutral_hold_approach.npz"
+
+
+def test_shipped_recording_by_bare_name_or_package_path_from_another_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for path in (SHIPPED_APPROACH, f"agents/data/{SHIPPED_APPROACH}"):
+        human = agents.make_human("replay", path=path)
+        assert human.path == agents.data_path(SHIPPED_APPROACH) and human.path.is_file()
+        assert human.recording.metadata.source == "scripted:approach"
+    env = gym.make("rsis/NeutralHold-v0", human=agents.make_human("replay", path=SHIPPED_APPROACH))
+    env.reset(seed=agents.load_recording(SHIPPED_APPROACH).metadata.seed)
+    env.step(np.zeros(env.action_space.shape, np.float32))
+
+
+def test_the_repository_relative_path_still_works_from_the_root(monkeypatch):
+    monkeypatch.chdir(SHIPPED["neutral_hold"].parents[2])
+    human = agents.make_human("replay", path=f"agents/data/{SHIPPED_APPROACH}")
+    assert human.path == Path("agents", "data", SHIPPED_APPROACH)  # read as given: it is a file here
+
+
+def test_a_file_of_that_name_here_wins_over_the_shipped_one(waypoints, tmp_path, monkeypatch):
+    waypoints.save(tmp_path / SHIPPED_APPROACH)
+    monkeypatch.chdir(tmp_path)
+    assert agents.load_recording(SHIPPED_APPROACH).metadata.source == "scripted:waypoints"
+
+
+def test_unknown_shipped_names(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"no shipped recording 'nope.npz'; rsis-gym ships \[.*neutral_hold"):
+        agents.data_path("nope.npz")
+    with pytest.raises(FileNotFoundError, match="no shipped recording"):
+        agents.data_path("../recording.py")  # a name, not a path out of the data directory
+    with pytest.raises(FileNotFoundError, match="no recording at nope.npz, nor among the shipped ones"):
+        load_recording("nope.npz")
+    with pytest.raises(FileNotFoundError, match="no recording at elsewhere/x.npz$"):
+        load_recording("elsewhere/x.npz")
+
+
+# --- untrusted files: size limits and malformed content ------------------------------------------
+def test_a_file_above_the_size_limit_is_refused_unread(monkeypatch):
+    monkeypatch.setattr(np, "load", _never)
+    size = agents.data_path(SHIPPED_APPROACH).stat().st_size
+    with pytest.raises(RecordingTooLargeError, match=f"has {size} bytes; recordings are read up to 1000 bytes"):
+        load_recording(SHIPPED_APPROACH, max_bytes=1000)
+
+
+def test_a_zip_bomb_is_refused_from_its_directory_before_decompression(tmp_path, monkeypatch):
+    # 257 MiB of zeros compress to about 1 MB: small on disk, above the default uncompressed limit.
+    bomb = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as z, \
+            z.open("position.npy", "w", force_zip64=True) as f:
+        chunk = bytes(1 << 20)
+        for _ in range(257):
+            f.write(chunk)
+    assert bomb.stat().st_size < MAX_FILE_BYTES < 257 * 2**20
+    monkeypatch.setattr(np, "load", _never)
+    with pytest.raises(RecordingTooLargeError, match=f"would decompress to {257 * 2**20} bytes .by its zip directory."):
+        load_recording(bomb)
+
+
+def test_the_uncompressed_limit_counts_every_member(waypoints, tmp_path):
+    path = waypoints.save(tmp_path / "rec.npz")
+    with zipfile.ZipFile(path) as z:
+        total = sum(m.file_size for m in z.infolist())
+    assert load_recording(path, max_uncompressed_bytes=total).n_steps == waypoints.n_steps
+    with pytest.raises(RecordingTooLargeError, match=f"would decompress to {total} bytes"):
+        load_recording(path, max_uncompressed_bytes=total - 1)
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("the loader decompressed a file it should have refused from its size")
+
+
+def _rewrite_metadata(path, **changes):
+    meta = json.loads(str(np.load(path)["metadata"]))
+    meta.update(changes)
+    return _rewrite(path, metadata=np.array(json.dumps(meta)))
+
+
+def test_a_renamed_npy_is_not_a_recording(waypoints, tmp_path):
+    np.save(tmp_path / "positions.npy", waypoints.position)
+    renamed = (tmp_path / "positions.npy").rename(tmp_path / "positions.npz")
+    with pytest.raises(RecordingFormatError, match="not a readable .npz recording .expected a zip archive of .npy"):
+        load_recording(renamed)
+
+
+def test_archive_members_must_be_plain_npy_arrays(waypoints, tmp_path):
+    path = waypoints.save(tmp_path / "rec.npz")
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr("run.sh", "echo hello")
+    with pytest.raises(RecordingFormatError, match=r"members \['run.sh'\] are not .npy"):
+        load_recording(path)
+    objects = np.array([{"a": 1}, None], dtype=object)  # would need pickle to read
+    with pytest.raises(RecordingFormatError, match="not a readable .npz recording: Object arrays cannot be loaded"):
+        load_recording(_rewrite(waypoints.save(tmp_path / "rec2.npz"), **{"extra/objects": objects}))
+
+
+def test_metadata_must_be_a_json_object(waypoints, tmp_path):
+    path = waypoints.save(tmp_path / "rec.npz")
+    with pytest.raises(RecordingFormatError, match="malformed metadata: expected a JSON object of .*got list"):
+        load_recording(_rewrite(path, metadata=np.array(json.dumps([1, 2, 3]))))
+    with pytest.raises(RecordingFormatError, match="metadata of dtype int64 and shape .3,.; expected one JSON string"):
+        load_recording(_rewrite(path, metadata=np.array([1, 2, 3])))
+    with pytest.raises(RecordingFormatError, match="malformed metadata .expected a JSON object.: NaN is not standard"):
+        load_recording(_rewrite(path, metadata=np.array(str(np.load(path)["metadata"]).replace('"seed": 3',
+                                                                                                   '"seed": NaN'))))
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"control_dt": "0.05"}, "control_dt must be a positive number .s., got '0.05'"),
+    ({"control_dt": -0.05}, "control_dt must be a positive number .s., got -0.05"),
+    ({"n_hands": True}, "n_hands must be an integer ≥ 1, got True"),
+    ({"task": 3}, "task must be a string, got 3"),
+    ({"seed": 1.5}, "seed must be an integer or null, got 1.5"),
+    ({"generated": "yes"}, "generated must be true or false, got 'yes'"),
+    ({"hand_names": "left"}, "hand_names must be a list of strings, got 'left'"),
+    ({"bounds": [1.6]}, r"bounds must be an object of HumanBounds fields, got \[1.6\]"),
+    ({"bounds": {"max_speed": -1.0}}, "bounds are not valid HumanBounds: HumanBounds.max_speed must be a positive"),
+    ({"bounds": {"max_speed": "nan"}}, "bounds are not valid HumanBounds: HumanBounds.max_speed must be a positive"),
+    ({"bounds": {"workspace_low": [0, 0, 2], "workspace_high": [1, 1, 1]}}, "bounds are not valid HumanBounds: .* must be below"),
+    ({"bounds": {"max_sped": 1.0}}, r"bounds has unknown keys \['max_sped'\]; expected HumanBounds fields"),
+    ({"bounds": {"max_speed": "fast"}}, "bounds are not valid HumanBounds: could not convert string to float"),
+])
+def test_malformed_metadata_fields_name_what_was_expected(waypoints, tmp_path, changes, message):
+    path = waypoints.save(tmp_path / "rec.npz")
+    with pytest.raises(RecordingFormatError, match="has malformed metadata: recording metadata " + message):
+        load_recording(_rewrite_metadata(path, **changes))
+
+
+def test_malformed_header_and_array_types(waypoints, tmp_path):
+    path = waypoints.save(tmp_path / "rec.npz")
+    with pytest.raises(RecordingFormatError, match="has version array.1.5.*expected an integer scalar"):
+        load_recording(_rewrite(path, version=np.array(1.5)))
+    with pytest.raises(RecordingFormatError, match="has format '7', expected 'rsis-human-recording'"):
+        load_recording(_rewrite(path, format=np.array(7)))
+    with pytest.raises(RecordingFormatError, match="recording position must be a real-number array, got dtype <U"):
+        load_recording(_rewrite(path, position=waypoints.position.astype(str)))
+    with pytest.raises(RecordingFormatError, match="recording extra 'note' must be a numeric array"):
+        load_recording(_rewrite(path, **{"extra/note": np.array(["x"] * len(waypoints.position))}))
