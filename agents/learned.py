@@ -24,6 +24,7 @@ adversary, then PPO through a curriculum) and evaluates.
 from __future__ import annotations
 
 import json
+import warnings
 from collections import deque
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -43,6 +44,27 @@ class LearnedHumanError(ValueError):
 
 class LearnedHumanSpaceError(LearnedHumanError):
     """The policy's observation or action space does not match the env's human spaces."""
+
+
+class UntrustedModelWarning(UserWarning):
+    """A model file is being loaded: SB3 zips are unpickled, so loading one can run code from it."""
+
+
+_warned_model_trust = False
+
+
+def warn_model_trust(path: str | Path) -> None:
+    """Warn, once per process, that loading the model file ``path`` can execute code from it.
+
+    Every loader of SB3 models in rsis-gym calls this (``make_human("learned", path=...)``,
+    ``scripts/evaluate.py --policies sb3:...``, ``scripts/red_team.py --ppo``): SB3 restores a
+    model with cloudpickle, which runs whatever the file says.
+    """
+    global _warned_model_trust
+    if not _warned_model_trust:
+        _warned_model_trust = True
+        warnings.warn(f"loading the SB3 model {path}: only load model files you trust: SB3 zips can execute "
+                      "code when loaded (they are unpickled)", UntrustedModelWarning, stacklevel=3)
 
 
 def sidecar_path(path: str | Path) -> Path:
@@ -288,6 +310,9 @@ def feature_map(name: str, spec, hand_radius: Any = None):
 class LearnedHuman(HumanAgent):
     """A human agent that acts with a saved SB3 policy.
 
+    Only load model files you trust: SB3 zips are unpickled, so a file can execute code when it is
+    loaded (the first load warns with :class:`UntrustedModelWarning`).
+
     Args:
         path: the model file (``.zip``, the suffix may be omitted).
         model: an SB3 model object instead of ``path`` (anything with ``predict`` and
@@ -388,6 +413,7 @@ def _load(file: Path, algorithm: str, device: str):
         import stable_baselines3 as sb3
     except ImportError as err:  # pragma: no cover - optional dependency
         raise ImportError("learned humans need stable-baselines3: pip install 'rsis-gym[rl]'") from err
+    warn_model_trust(file)
     try:
         return getattr(sb3, algorithm).load(str(file), device=device)
     except Exception as err:  # SB3 raises zipfile/pickle/key errors for foreign files

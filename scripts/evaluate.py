@@ -63,6 +63,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
+from agents.learned import warn_model_trust
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
 from planners.shielding import SHIELDS, shield_env
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
@@ -94,7 +95,10 @@ class PolicySpecError(ValueError):
 
 
 def load_sb3(path: str | Path):
-    """Load an SB3 model from ``path``, trying the algorithms of :data:`SB3_ALGOS` in turn."""
+    """Load an SB3 model from ``path``, trying the algorithms of :data:`SB3_ALGOS` in turn.
+
+    Only load model files you trust: SB3 zips are unpickled and can execute code (warned once).
+    """
     import stable_baselines3
 
     path = Path(path)
@@ -102,6 +106,7 @@ def load_sb3(path: str | Path):
         path = path.with_suffix(".zip")
     if not path.is_file():
         raise FileNotFoundError(f"no saved SB3 model at {path}")
+    warn_model_trust(path)
     errors = []
     for name in SB3_ALGOS:
         try:

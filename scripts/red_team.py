@@ -88,6 +88,7 @@ from tqdm import tqdm
 
 import agents
 import rsis_gym
+from agents.learned import warn_model_trust
 
 ENVS = tuple(rsis_gym.ENV_IDS)
 MODES = agents.ADVERSARY_MODES
@@ -255,9 +256,11 @@ _PPO: dict[str, Any] = {}
 
 
 def _load_ppo(path: str):
+    """The SB3 PPO model at ``path`` (cached per process); only load files you trust (warned once)."""
     if path not in _PPO:
         from stable_baselines3 import PPO
 
+        warn_model_trust(path)
         _PPO[path] = PPO.load(path, device="cpu")
     return _PPO[path]
 

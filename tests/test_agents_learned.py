@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -19,6 +20,7 @@ from agents.learned import (  # noqa: E402
     LearnedHuman,
     LearnedHumanError,
     LearnedHumanSpaceError,
+    UntrustedModelWarning,
     make_human_env,
     robot_policy,
     sidecar_path,
@@ -174,3 +176,23 @@ def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_m
     assert free["evaluation"]["learned_vs_none"]["onsets_moving"] > 0
     row = guarded["evaluation"]["learned_vs_ssa"]
     assert row["contact_episodes"] > 0 and row["onsets_moving"] == 0, row["moving_onsets"]
+
+
+def test_loading_a_model_file_warns_once_that_it_can_run_code(planar_model, monkeypatch):
+    monkeypatch.setattr(agents.learned, "_warned_model_trust", False)
+    with pytest.warns(UntrustedModelWarning, match="only load model files you trust: SB3 zips can execute code"):
+        agents.make_human("learned", path=planar_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UntrustedModelWarning)
+        agents.make_human("learned", path=planar_model)  # once per process
+        LearnedHuman(model=PPO.load(str(planar_model), device="cpu"))  # an object: no file loaded here
+
+
+def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch):
+    for name, load in (("evaluate", "load_sb3"), ("red_team", "_load_ppo")):
+        spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        monkeypatch.setattr(agents.learned, "_warned_model_trust", False)
+        with pytest.warns(UntrustedModelWarning, match=str(planar_model)):
+            getattr(module, load)(str(planar_model))
