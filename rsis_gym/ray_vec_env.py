@@ -31,6 +31,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rsis_gym.local_ray import init_local_ray
+
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 except ImportError as err:  # pragma: no cover - the rl extra is missing
@@ -103,7 +105,8 @@ class RayVecEnv(VecEnv):
     Raises:
         ImportError: Ray is not installed (``pip install 'rsis-gym[ray]'``).
 
-    Ray is initialised locally (``ray.init()``) if the caller has not connected it yet.
+    A local Ray is started (:func:`rsis_gym.local_ray.init_local_ray`: no dashboard, loopback address only)
+    if the caller has not connected one yet.
     """
 
     def __init__(self, env_fns: list[Callable[[], gym.Env]], num_cpus: float = 1.0):
@@ -112,7 +115,7 @@ class RayVecEnv(VecEnv):
         except ImportError as err:
             raise ImportError("RayVecEnv needs Ray, an optional extra: pip install 'rsis-gym[ray]'") from err
         if not ray.is_initialized():
-            ray.init(log_to_driver=False)
+            init_local_ray(log_to_driver=False)
         self._ray = ray
         actor: Any = ray.remote(num_cpus=num_cpus)(_EnvWorker)
         self.workers: list[Any] = [actor.remote(fn) for fn in env_fns]

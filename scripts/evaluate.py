@@ -67,6 +67,7 @@ from agents.learned import warn_model_trust
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
 from planners.shielding import SHIELDS, shield_env
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
+from rsis_gym.local_ray import init_local_ray
 
 POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH", "residual:BASE:PATH")
 SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
@@ -324,13 +325,13 @@ def import_ray():
 def ray_session(address: str = "local", workers: int | None = None) -> Iterator[Any]:
     """Connect to the Ray cluster at ``address``, or start a local Ray of ``workers`` CPUs (``"local"``); quiet.
 
-    Shut down on exit. A local Ray does not send usage statistics unless ``RAY_USAGE_STATS_ENABLED`` says so.
+    Shut down on exit. A local Ray (:func:`rsis_gym.local_ray.init_local_ray`) has no dashboard, listens on
+    the loopback address only and sends no usage statistics unless ``RAY_USAGE_STATS_ENABLED`` says so.
     """
     ray = import_ray()
     quiet: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
     if address == "local":
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False, **quiet)
+        init_local_ray(num_cpus=workers or os.cpu_count() or 1, **quiet)
     else:
         ray.init(address=address, **quiet)
     try:

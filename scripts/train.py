@@ -60,6 +60,7 @@ from tqdm import tqdm
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
 from planners.shielding import SHIELDS, shield_env
+from rsis_gym.local_ray import init_local_ray
 
 ALGOS = ("ppo", "sac")
 RESIDUALS = ("none", *BASES)
@@ -298,7 +299,10 @@ def main(argv=None) -> dict:
             raise SystemExit("--ray needs Ray, an optional extra: pip install 'rsis-gym[ray]'") from None
         if __name__ != "__main__":  # loaded by path (tests): ship this module's env factory by value
             ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-        ray.init(address=None if args.ray == "local" else args.ray, log_to_driver=False)
+        if args.ray == "local":
+            init_local_ray(log_to_driver=False)  # no dashboard, loopback address only
+        else:
+            ray.init(address=args.ray, log_to_driver=False)
     env = make_training_env(args.env, args.shield, args.human, args.n_envs, args.seed, out / "monitor", args.residual,
                             args.residual_scale, args.reward_offset, args.ray is not None,
                             **({} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}))

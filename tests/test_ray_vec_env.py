@@ -1,5 +1,9 @@
 """RayVecEnv: SB3 rollouts on Ray actors give the same transitions and the same learned weights."""
 
+import ipaddress
+import os
+import shutil
+import subprocess
 import sys
 
 import gymnasium as gym
@@ -12,6 +16,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import rsis_gym  # noqa: F401 - registers the envs
+from rsis_gym.local_ray import init_local_ray
 from rsis_gym.ray_vec_env import RayVecEnv
 from shields import SafeSetShield
 
@@ -24,9 +29,22 @@ def make_env():
 def local_ray():
     # The workers cannot import this test module: ship its functions (make_env) by value.
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield
+    address = init_local_ray(num_cpus=2, log_to_driver=False)
+    yield address
     ray.shutdown()
+
+
+def test_the_local_ray_listens_on_the_loopback_address_only(local_ray):
+    assert ipaddress.ip_address(local_ray).is_loopback
+    if shutil.which("ss") is None:
+        pytest.skip("no ss to list the listening sockets")
+    ray.get(ray.remote(lambda: 0).remote())  # a worker process is up too
+    listeners = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout.splitlines()
+    mine = [line.split() for line in listeners
+            if any(name in line for name in ("gcs_server", "raylet", "ray::", f"pid={os.getpid()},"))]
+    assert mine, "found none of Ray's listening sockets"
+    hosts = {fields[3].rsplit(":", 1)[0].strip("[]").removeprefix("::ffff:") for fields in mine}
+    assert all(host != "*" and ipaddress.ip_address(host).is_loopback for host in hosts), sorted(hosts)
 
 
 def _rollout(vec, steps=100):
