@@ -35,6 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int  # noqa: E402
 from rsis_gym.geometry import capsule_sphere_distance, segment_segment  # noqa: E402
 from rsis_gym.robot import ROBOTS, RobotModel  # noqa: E402
 
@@ -243,10 +244,10 @@ def bench_kinematics(seed: int, number: int, repeats: int) -> dict[str, dict[str
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random robot pose and human parts")
-    parser.add_argument("--number", type=int, default=2000, help="calls per timing repeat")
-    parser.add_argument("--repeats", type=int, default=15, help="timing repeats; the median is reported")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter)
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random robot pose and human parts")
+    parser.add_argument("--number", type=positive_int, default=2000, help="calls per timing repeat")
+    parser.add_argument("--repeats", type=positive_int, default=15, help="timing repeats; the median is reported")
     parser.add_argument("--json", type=Path, help="write the headline numbers to this JSON file")
     args = parser.parse_args(argv)
 

@@ -19,7 +19,9 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+import agents
 import rsis_gym
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
 
 
 def time_env(env: gym.Env, steps: int, seed: int) -> tuple[float, list]:
@@ -61,14 +63,15 @@ def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
     return float(np.mean(per))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000, help="steps per timing run")
-    parser.add_argument("--repeats", type=int, default=5, help="timing runs; medians are reported")
-    parser.add_argument("--human", default="waypoints", help="human agent of the rsis envs")
-    parser.add_argument("--seed", type=int, default=0)
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--steps", type=positive_int, default=2000, help="steps per timing run")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="timing runs; medians are reported")
+    parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
+                        help="human agent of the rsis envs (a name of agents.HUMANS)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first timing run (then +1, …)")
     parser.add_argument("--json", default=None, help="write the headline numbers to this file")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     rows = {}
     reacher = gym.make("Reacher-v5")

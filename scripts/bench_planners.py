@@ -54,6 +54,7 @@ from tqdm import tqdm  # noqa: E402
 
 from planners import CFS, IPOPT, SLSQP, HumanPrediction, TrajectoryProblem  # noqa: E402
 from planners.ik import solve_ik  # noqa: E402
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int  # noqa: E402
 from rsis_gym.robot import RobotModel  # noqa: E402
 
 DURATION = 2.0  # T [s]
@@ -141,13 +142,14 @@ def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--trials", type=int, default=5, help="random scenarios per horizon")
-    ap.add_argument("--horizons", type=int, nargs="+", default=[6, 20, 50])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random scenarios")
+    ap.add_argument("--trials", type=positive_int, default=5, help="random scenarios per horizon")
+    ap.add_argument("--horizons", type=positive_int, nargs="+", default=[6, 20, 50],
+                    help="horizons h (time steps over T = 2 s)")
     ap.add_argument("--solvers", nargs="+", default=["cfs", "slsqp", "ipopt", "ipopt-h"],
-                    choices=["cfs", "slsqp", "ipopt", "ipopt-h"])
-    ap.add_argument("--slow-trials", type=int, default=2,
+                    choices=["cfs", "slsqp", "ipopt", "ipopt-h"], help="solvers to compare (cfs always runs)")
+    ap.add_argument("--slow-trials", type=nonnegative_int, default=2,
                     help="for h > 20, scenarios on which slsqp and ipopt (L-BFGS) run (they take 5-30 s per solve)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
     args = ap.parse_args(argv)

@@ -30,6 +30,7 @@ from scipy.optimize import minimize
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401 - registers the envs
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
 from shields import SafeSetShield
 from shields.joint_limits import joint_limit_interval
 from shields.projection import SafeProjection
@@ -144,11 +145,12 @@ def _violation(G, h, u) -> float:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--env-steps", type=int, default=300, help="steps for the env steps/s comparison (0: skip)")
-    ap.add_argument("--json", type=Path, default=None)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first rollout (then +1, …)")
+    ap.add_argument("--steps", type=positive_int, default=2000, help="shield-active states to time")
+    ap.add_argument("--env-steps", type=nonnegative_int, default=300,
+                    help="steps for the env steps/s comparison (0: skip)")
+    ap.add_argument("--json", type=Path, default=None, help="write the headline numbers to this JSON file")
     args = ap.parse_args(argv)
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
@@ -189,6 +191,8 @@ def main(argv=None):
 
     def stat(x):
         x = np.asarray(x) * 1e6
+        if x.size == 0:  # e.g. no state with a human row among a few --steps
+            return dict(median_us=float("nan"), p99_us=float("nan"))
         return dict(median_us=float(np.median(x)), p99_us=float(np.percentile(x, 99)))
 
     out = dict(

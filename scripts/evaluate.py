@@ -66,6 +66,7 @@ import rsis_gym  # noqa: F401  (registers the envs)
 from agents.learned import warn_model_trust
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
 from planners.shielding import SHIELDS, shield_env
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
 from rsis_gym.local_ray import init_local_ray
 
@@ -423,25 +424,27 @@ def _list(text: str) -> list[str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--env", default="rsis/PickPlace-v0", help="a registered rsis robot env id")
-    ap.add_argument("--policies", default="expert", help=f"comma-separated, from {POLICIES}")
+    ap.add_argument("--policies", default="expert",
+                    help=f"comma-separated, from {POLICIES} (load only SB3 model files you trust: they can run code)")
     ap.add_argument("--shields", default="none,ssa", help=f"comma-separated, from {SHIELDS}")
     ap.add_argument("--humans", default="waypoints", help="comma-separated human agent names")
-    ap.add_argument("--episodes", type=int, default=20, help="episodes per configuration")
-    ap.add_argument("--seed", type=int, default=0, help="first reset seed (episodes use seed, seed+1, …)")
+    ap.add_argument("--episodes", type=positive_int, default=20, help="episodes per configuration")
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="first reset seed (episodes use seed, seed+1, …)")
     ap.add_argument("--out", type=Path, default=Path("results") / "evaluate", help="output directory")
     ap.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    ap.add_argument("--no-plot", action="store_true")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (SB3 policies, local runs)")
-    ap.add_argument("--residual-scale", type=float, default=None,
+    ap.add_argument("--no-plot", action="store_true", help="write no PNG")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--max-episode-steps", type=positive_int, default=None,
+                    help="episode step limit (default: the env's)")
+    ap.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (SB3 policies, local runs)")
+    ap.add_argument("--residual-scale", type=positive_float, default=None,
                     help="scale of residual:BASE:PATH policies (default: as recorded by train.py, else "
                          f"{DEFAULT_SCALE})")
     ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                     help="run the episodes as Ray tasks: on a local Ray without ADDRESS, else on that cluster")
-    ap.add_argument("--ray-workers", type=int, default=None,
+    ap.add_argument("--ray-workers", type=positive_int, default=None,
                     help="CPUs of the local Ray (default: os.cpu_count())")
     return ap
 
@@ -451,8 +454,6 @@ def main(argv=None) -> dict:
     ap = build_parser()
     args = ap.parse_args(argv)
     policies, shields, humans = _list(args.policies), _list(args.shields), _list(args.humans)
-    if args.episodes <= 0:
-        ap.error(f"--episodes must be positive, got {args.episodes}")
     if args.env not in gym.registry:
         ap.error(f"unknown env id {args.env!r}; rsis envs: {sorted(k for k in gym.registry if k.startswith('rsis/'))}")
     for s in shields:
@@ -466,12 +467,8 @@ def main(argv=None) -> dict:
                 parse_residual(p)
             except PolicySpecError as exc:
                 ap.error(str(exc))
-    if args.residual_scale is not None and not (np.isfinite(args.residual_scale) and args.residual_scale > 0):
-        ap.error(f"--residual-scale must be positive, got {args.residual_scale}")
-    if args.max_episode_steps is not None and args.max_episode_steps <= 0:
-        ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
-    if args.ray_workers is not None and (args.ray != "local" or args.ray_workers <= 0):
-        ap.error("--ray-workers sizes a local Ray: a positive count, with --ray and no address")
+    if args.ray_workers is not None and args.ray != "local":
+        ap.error("--ray-workers sizes a local Ray: it needs --ray without an address")
     if args.ray is not None:
         try:
             import_ray()

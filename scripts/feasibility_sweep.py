@@ -44,7 +44,8 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from rsis_gym.robot import RobotModel
+from rsis_gym.cli import HelpFormatter, nonnegative_float, nonnegative_int, positive_float, positive_int
+from rsis_gym.robot import ROBOTS, RobotModel
 from rsis_gym.tasks.neutral_hold import NeutralHold
 from rsis_gym.tasks.pick_place import PickPlace
 from rsis_gym.tasks.planar_reach import PlanarReach
@@ -55,13 +56,28 @@ from shields.feasibility import SLACK_TOLERANCE, sample_moving_states
 TASKS = {"neutral_hold": NeutralHold, "pick_place": PickPlace, "planar_reach": PlanarReach}
 
 
+#: Most values a ``START:STOP:STEP`` range may expand to.
+MAX_RANGE = 1000
+
+
 def floats(text: str) -> list[float]:
-    """``"0.1,0.2"`` → ``[0.1, 0.2]``; ``"0.3:1.2:0.1"`` → ``0.3, 0.4, …, 1.2``."""
-    if ":" in text:
-        start, stop, step = (float(x) for x in text.split(":"))
-        n = int(math.floor((stop - start) / step + 1e-9)) + 1
-        return [round(start + i * step, 10) for i in range(n)]
-    return [float(x) for x in text.split(",")]
+    """``"0.1,0.2"`` → ``[0.1, 0.2]``; ``"0.3:1.2:0.1"`` → ``0.3, 0.4, …, 1.2`` (finite numbers ≥ 0)."""
+    try:
+        parts = [float(x) for x in text.split(":" if ":" in text else ",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers 'A,B,…' or a range 'START:STOP:STEP', got {text!r}") \
+            from None
+    if not all(math.isfinite(x) and x >= 0 for x in parts):
+        raise argparse.ArgumentTypeError(f"expected finite numbers ≥ 0, got {text!r}")
+    if ":" not in text:
+        return parts
+    if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
+        raise argparse.ArgumentTypeError(f"expected a range START:STOP:STEP, STEP > 0, STOP ≥ START; got {text!r}")
+    start, stop, step = parts
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > MAX_RANGE:
+        raise argparse.ArgumentTypeError(f"range {text!r} has {n} values; at most {MAX_RANGE}")
+    return [round(start + i * step, 10) for i in range(n)]
 
 
 def standoff(D_offset: float, k_phi: float, eta: float, d_min: float, a_max: float, dt: float) -> float:
@@ -156,31 +172,33 @@ HEADER = (f"{'D_offset':>8} {'k_phi':>5} {'eta':>5} {'speed':>5} {'standoff':>8}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--task", choices=sorted(TASKS), default="neutral_hold")
-    ap.add_argument("--robot", default=None, help="robot model (default: the task's)")
-    ap.add_argument("--draws", type=int, default=6000, help="random moving-state draws per setting")
-    ap.add_argument("--samples", dest="draws", type=int, help="alias of --draws")
-    ap.add_argument("--rest-samples", type=int, default=1000, help="rest states per setting")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--control-dt", type=float, default=0.05)
-    ap.add_argument("--d-min", type=float, default=None, help="default: the task's")
-    ap.add_argument("--hands", type=int, default=1, help="hands per moving state")
-    ap.add_argument("--d-offsets", type=floats, default=floats("0.05,0.1,0.15,0.2"))
-    ap.add_argument("--k-phis", type=floats, default=floats("0.3:1.2:0.1"))
-    ap.add_argument("--etas", type=floats, default=floats("0.05,0.1"))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter)
+    ap.add_argument("--task", choices=sorted(TASKS), default="neutral_hold", help="task whose robot and bounds to use")
+    ap.add_argument("--robot", default=None, choices=sorted(ROBOTS), help="robot model (default: the task's)")
+    ap.add_argument("--draws", type=positive_int, default=6000, help="random moving-state draws per setting")
+    ap.add_argument("--samples", dest="draws", type=positive_int, help="alias of --draws")
+    ap.add_argument("--rest-samples", type=positive_int, default=1000, help="rest states per setting")
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the sampled states")
+    ap.add_argument("--control-dt", type=positive_float, default=0.05, help="control period t_s [s]")
+    ap.add_argument("--d-min", type=positive_float, default=None, help="safety distance [m] (default: the task's)")
+    ap.add_argument("--hands", type=positive_int, default=1, help="hands per moving state")
+    ap.add_argument("--d-offsets", type=floats, default=floats("0.05,0.1,0.15,0.2"), help="D_offset values [m]")
+    ap.add_argument("--k-phis", type=floats, default=floats("0.3:1.2:0.1"), help="k_φ values (or START:STOP:STEP)")
+    ap.add_argument("--etas", type=floats, default=floats("0.05,0.1"), help="η values")
     ap.add_argument("--speeds", type=floats, default=floats("0,0.25,0.5,1"),
                     help="speed fractions for the speed table")
-    ap.add_argument("--speed", type=float, default=1.0, help="speed fraction of the grid")
-    ap.add_argument("--tolerance", type=float, default=0.01, help="'near-minimal' fraction margin")
+    ap.add_argument("--speed", type=nonnegative_float, default=1.0, help="speed fraction of the grid")
+    ap.add_argument("--tolerance", type=nonnegative_float, default=0.01, help="'near-minimal' fraction margin")
     ap.add_argument("--criterion", choices=("infeasible", "paired"), default="infeasible",
                     help="fraction the recommendation minimises (module doc)")
     ap.add_argument("--baseline", type=floats, default=None, metavar="D_OFFSET,K_PHI,ETA",
                     help="setting of the first row and the speed table (default: shields.config.DEFAULTS)")
     ap.add_argument("--quick", action="store_true", help="1000 draws, coarse grid")
     ap.add_argument("--json", default=None, help="write all rows to this file")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
+    if args.baseline is not None and len(args.baseline) != 3:
+        ap.error(f"argument --baseline: expected three numbers D_OFFSET,K_PHI,ETA, got {args.baseline}")
     if args.quick:
         args.draws, args.rest_samples = min(args.draws, 1000), min(args.rest_samples, 300)
         args.k_phis = [0.3, 0.6, 0.9, 1.2]

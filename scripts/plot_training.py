@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rsis_gym.cli import HelpFormatter, positive_int
+
 
 def load_run(run: Path) -> dict:
     """The episodes of one run as arrays: ``step``, ``return``, ``success``, ``contact_steps`` (or ``None``)."""
@@ -124,10 +126,10 @@ def plot(runs: list[Path], labels: list[str], out: Path, window: int) -> list[di
 
 def main(argv=None) -> list[dict]:
     """Parse the command line, plot, print one line per run."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path, help="run directories written by scripts/train.py")
     ap.add_argument("--labels", default=None, help="comma-separated legend labels (default: from summary.json)")
-    ap.add_argument("--window", type=int, default=100, help="sliding window in episodes")
+    ap.add_argument("--window", type=positive_int, default=100, help="sliding window in episodes")
     ap.add_argument("--out", type=Path, default=Path("runs") / "learning_curves.png", help="PNG to write")
     args = ap.parse_args(argv)
     labels = [s.strip() for s in args.labels.split(",")] if args.labels else [label_of(r) for r in args.runs]

@@ -23,6 +23,7 @@ import numpy as np
 import agents
 import rsis_gym
 from agents.recording import RecordHuman
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
 
 DATA = Path(__file__).resolve().parents[1] / "agents" / "data"
 
@@ -53,11 +54,12 @@ def record(task: str, human: str, seed: int, steps: int, options: dict | None = 
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="neutral_hold", choices=sorted(rsis_gym.ENV_IDS.values()))
-    parser.add_argument("--human", default="waypoints", help="scripted human name (waypoints, random, approach, ...)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=200)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--task", default="neutral_hold", choices=sorted(rsis_gym.ENV_IDS.values()), help="task")
+    parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
+                        help="scripted human name (waypoints, random, approach, ...; agents.HUMANS)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed of the episode")
+    parser.add_argument("--steps", type=positive_int, default=200, help="control steps to record")
     parser.add_argument("--out", type=Path, default=None, help="output .npz (default recordings/<task>_<human>.npz)")
     parser.add_argument("--shipped", action="store_true", help="regenerate the recordings in agents/data/")
     parser.add_argument("--json", type=Path, default=None, help="write a summary of the recordings as JSON")

@@ -89,6 +89,7 @@ from tqdm import tqdm
 import agents
 import rsis_gym
 from agents.learned import warn_model_trust
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
 
 ENVS = tuple(rsis_gym.ENV_IDS)
 MODES = agents.ADVERSARY_MODES
@@ -530,41 +531,22 @@ def _json_safe(value):
     return value
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer (≥ 1), got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a seed (integer ≥ 0), got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a seed ≥ 0, got {value}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=_positive, default=20, help="episodes per (env, adversary, policy, shield)")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--episodes", type=positive_int, default=20, help="episodes per (env, adversary, policy, shield)")
     ap.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS, metavar="ENV", help=f"from {ENVS}")
     ap.add_argument("--adversaries", nargs="+", default=list(MODES), metavar="ADV",
                     help=f"modes {MODES} (or registered human names)")
     ap.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), choices=POLICIES, metavar="POLICY",
                     help=f"from {POLICIES} (ppo needs --ppo; added automatically when --ppo is given)")
-    ap.add_argument("--ppo", default=None, metavar="PATH", help="a trained SB3 PPO model (.zip)")
+    ap.add_argument("--ppo", default=None, metavar="PATH",
+                    help="a trained SB3 PPO model (.zip; load only files you trust: they can run code)")
     ap.add_argument("--shield", nargs="+", default=["ssa"], choices=SHIELD_CHOICES,
                     help="ssa (SafeSetShield, defaults) and/or none (unshielded reference)")
-    ap.add_argument("--seed", type=_seed, default=0, help="first reset seed (episodes use seed, seed+1, …)")
-    ap.add_argument("--max-steps", type=_positive, default=None, help="episode length cap (default: the env's)")
-    ap.add_argument("--workers", type=_positive, default=1, help="worker processes (multiprocessing, spawn)")
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="first reset seed (episodes use seed, seed+1, …)")
+    ap.add_argument("--max-steps", type=positive_int, default=None, help="episode length cap (default: the env's)")
+    ap.add_argument("--workers", type=positive_int, default=1, help="worker processes (multiprocessing, spawn)")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results here")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--report", type=Path, default=None, metavar="PATH",

@@ -16,7 +16,9 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+import agents
 import rsis_gym
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 from shields import SafeSetShield
 
 
@@ -49,15 +51,17 @@ def rollout(env_id: str, shielded: bool, seeds, human: str, **env_kwargs) -> dic
     return {**stats, "min_distance": float(min_d), "limit_excess": excess}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--human", default="approach")
-    parser.add_argument("--envs", nargs="*", default=list(rsis_gym.ENV_IDS))
-    parser.add_argument("--control-dt", type=float, default=0.05, help="control period t_s [s]")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args()
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--episodes", type=positive_int, default=10, help="episodes per env and mode")
+    parser.add_argument("--human", default="approach", choices=sorted(agents.HUMANS), metavar="HUMAN",
+                        help="human agent (a name of agents.HUMANS)")
+    parser.add_argument("--envs", nargs="+", default=list(rsis_gym.ENV_IDS), choices=list(rsis_gym.ENV_IDS),
+                        metavar="ENV", help=f"env ids, from {list(rsis_gym.ENV_IDS)}")
+    parser.add_argument("--control-dt", type=positive_float, default=0.05, help="control period t_s [s]")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="first reset seed (then seed+1, …)")
+    parser.add_argument("--json", default=None, help="write the results to this JSON file")
+    args = parser.parse_args(argv)
     seeds = range(args.seed, args.seed + args.episodes)
     results = {}
     for env_id in tqdm(args.envs, desc="envs"):
@@ -72,6 +76,7 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)
+    return results
 
 
 if __name__ == "__main__":

@@ -32,17 +32,39 @@ import numpy as np
 import rsis_gym
 from agents.learned import ROBOT_POLICIES, robot_policy
 from agents.recording import RecordHuman
-from agents.teleop import TeleopHuman, key_code
+from agents.teleop import TeleopHuman, TeleopKeyError, key_code
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
+
+#: Most control steps ``--keys`` may script (an hour and a half at t_s = 0.05 s).
+MAX_SCRIPTED_STEPS = 100_000
 
 
 def parse_keys(text: str) -> list[int | None]:
-    """``"UP*3,HOME,_*5"`` → key codes per control step (``_`` = no key this step)."""
-    out: list[int | None] = []
+    """``"UP*3,HOME,_*5"`` → key codes per control step (``_`` = no key this step).
+
+    Raises:
+        argparse.ArgumentTypeError: an unknown key, a repeat count that is not an integer ≥ 1, or
+            more than :data:`MAX_SCRIPTED_STEPS` steps in all (checked before any list is built).
+    """
+    items = []
     for item in filter(None, (s.strip() for s in text.split(","))):
-        name, _, count = item.partition("*")
-        n = int(count) if count else 1
-        out.extend([None if name == "_" else key_code(name)] * n)
-    return out
+        name, star, count = item.partition("*")
+        try:
+            n = int(count) if star else 1
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise argparse.ArgumentTypeError(f"repeat count of {item!r} must be an integer ≥ 1, as in 'UP*3'")
+        try:
+            code = None if name == "_" else key_code(name)
+        except TeleopKeyError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+        items.append((code, n))
+    total = sum(n for _, n in items)
+    if total > MAX_SCRIPTED_STEPS:
+        raise argparse.ArgumentTypeError(f"the repeat counts add up to {total} steps; at most {MAX_SCRIPTED_STEPS} "
+                                         "can be scripted")
+    return [code for code, n in items for _ in range(n)]
 
 
 def build(args):
@@ -77,19 +99,21 @@ def _draw_targets(viewer, human: TeleopHuman) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--task", default="neutral_hold", choices=sorted(rsis_gym.ENV_IDS.values()))
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--task", default="neutral_hold", choices=sorted(rsis_gym.ENV_IDS.values()), help="task")
     ap.add_argument("--policy", default="expert", choices=ROBOT_POLICIES,
                     help="robot policy (expert: NeutralPD / PickPlaceExpert; zero for planar_reach)")
     ap.add_argument("--no-shield", action="store_true", help="run the robot without the SSA shield")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--duration", type=float, default=120.0, help="session length [s of simulated time]")
-    ap.add_argument("--steps", type=int, default=None, help="session length in control steps (overrides --duration)")
-    ap.add_argument("--step", type=float, default=0.05, help="target displacement per key press [m]")
-    ap.add_argument("--level", type=int, default=1, help="initial speed level (0-3)")
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed of the session")
+    ap.add_argument("--duration", type=positive_float, default=120.0, help="session length [s of simulated time]")
+    ap.add_argument("--steps", type=positive_int, default=None,
+                    help="session length in control steps (overrides --duration)")
+    ap.add_argument("--step", type=positive_float, default=0.05, help="target displacement per key press [m]")
+    ap.add_argument("--level", type=int, default=1, choices=range(4), metavar="{0,1,2,3}", help="initial speed level")
     ap.add_argument("--record", type=Path, default=None, help="recording file (default recordings/teleop_<time>.npz)")
     ap.add_argument("--no-viewer", action="store_true", help="headless: no window, keys from --keys")
-    ap.add_argument("--keys", default="", help="scripted key presses per step, e.g. 'UP*10,HOME,_*5,LEFT*4'")
+    ap.add_argument("--keys", type=parse_keys, default=None, metavar="KEYS",
+                    help=f"scripted key presses per step, e.g. 'UP*10,HOME,_*5,LEFT*4' (≤ {MAX_SCRIPTED_STEPS} steps)")
     ap.add_argument("--no-realtime", action="store_true", help="do not pace the loop to real time")
     ap.add_argument("--json", type=Path, default=None, help="write the session summary as JSON")
     args = ap.parse_args(argv)
@@ -98,7 +122,7 @@ def main(argv=None):
     control_dt = 0.05
     if args.steps is None:
         args.steps = max(1, int(round(args.duration / control_dt)))
-    scripted = parse_keys(args.keys)
+    scripted = args.keys or []
 
     if not args.no_viewer and sys.platform.startswith("linux") and not (
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

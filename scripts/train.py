@@ -57,9 +57,18 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+import agents
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
 from planners.shielding import SHIELDS, shield_env
+from rsis_gym.cli import (
+    HelpFormatter,
+    finite_float,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+)
 from rsis_gym.local_ray import init_local_ray
 
 ALGOS = ("ppo", "sac")
@@ -216,46 +225,49 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", choices=ALGOS, default="ppo")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
     ap.add_argument("--env", default="rsis/PlanarReach-v0", help="a registered rsis robot env id")
-    ap.add_argument("--human", default="waypoints", help="human agent name (agents.HUMANS)")
+    ap.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
+                    help="human agent name (agents.HUMANS)")
     ap.add_argument("--shield", choices=SHIELDS, default="ssa",
                     help="ssa: SafeSetShield over the human bounds; ssa-predicted: over a constant-velocity "
                          "predictor's uncertainty set; none")
-    ap.add_argument("--timesteps", type=int, default=200_000, help="total environment steps")
-    ap.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
+    ap.add_argument("--timesteps", type=positive_int, default=200_000, help="total environment steps")
+    ap.add_argument("--n-envs", type=positive_int, default=1, help="parallel envs (SubprocVecEnv when > 1)")
     ap.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                     help="collect rollouts on Ray actors (rsis_gym.ray_vec_env.RayVecEnv): a local Ray, or the "
                          "cluster at ADDRESS ('auto', 'HEAD:6379'); needs pip install 'rsis-gym[ray]'")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's)")
-    ap.add_argument("--learning-rate", type=float, default=3e-4)
-    ap.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length per env")
-    ap.add_argument("--batch-size", type=int, default=None, help="minibatch size (default: PPO 64, SAC 256)")
-    ap.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per rollout")
-    ap.add_argument("--gamma", type=float, default=0.99, help="discount factor")
-    ap.add_argument("--ent-coef", type=float, default=None,
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the envs and the learner")
+    ap.add_argument("--max-episode-steps", type=positive_int, default=None,
+                    help="episode step limit (default: the env's)")
+    ap.add_argument("--learning-rate", type=positive_float, default=3e-4, help="optimiser step size")
+    ap.add_argument("--n-steps", type=positive_int, default=1024, help="PPO rollout length per env")
+    ap.add_argument("--batch-size", type=positive_int, default=None, help="minibatch size (default: PPO 64, SAC 256)")
+    ap.add_argument("--n-epochs", type=positive_int, default=10, help="PPO epochs per rollout")
+    ap.add_argument("--gamma", type=positive_float, default=0.99, help="discount factor, in (0, 1]")
+    ap.add_argument("--ent-coef", type=nonnegative_float, default=None,
                     help="entropy coefficient (default: PPO 0.0, SAC learned ('auto'))")
     ap.add_argument("--net-arch", default="64,64",
                     help="hidden layer sizes of the policy and value (critic) networks, comma-separated")
-    ap.add_argument("--log-std-init", type=float, default=None,
+    ap.add_argument("--log-std-init", type=finite_float, default=None,
                     help="PPO: initial log standard deviation of the Gaussian policy (default: SB3's 0.0)")
-    ap.add_argument("--reward-offset", type=float, default=0.0,
+    ap.add_argument("--reward-offset", type=finite_float, default=0.0,
                     help="add this to every training reward, e.g. negative so that lingering never pays")
     ap.add_argument("--normalize-reward", action="store_true",
                     help="scale training rewards by a running estimate of the return's std (SB3 VecNormalize, "
                          "rewards only: the saved model acts on raw observations)")
     ap.add_argument("--residual", choices=RESIDUALS, default="none",
                     help="learn a residual on top of this base policy (planners.residual.ResidualAction)")
-    ap.add_argument("--residual-scale", type=float, default=DEFAULT_SCALE,
+    ap.add_argument("--residual-scale", type=positive_float, default=DEFAULT_SCALE,
                     help="residual magnitude: action = base + scale · residual")
-    ap.add_argument("--checkpoint-freq", type=int, default=50_000, help="save a checkpoint every N steps (0: never)")
+    ap.add_argument("--checkpoint-freq", type=nonnegative_int, default=50_000,
+                    help="save a checkpoint every N steps (0: never)")
     ap.add_argument("--out", type=Path, default=None, help="run directory (default runs/<name>)")
     ap.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    ap.add_argument("--no-tensorboard", action="store_true")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
     return ap
 
 
@@ -263,8 +275,6 @@ def main(argv=None) -> dict:
     """Train, save ``model.zip`` and ``summary.json``; returns the summary."""
     ap = build_parser()
     args = ap.parse_args(argv)
-    if args.timesteps <= 0 or args.n_envs <= 0:
-        ap.error(f"--timesteps and --n-envs must be positive, got {args.timesteps} and {args.n_envs}")
     if args.env not in gym.registry:
         ap.error(f"unknown env id {args.env!r}; rsis envs: {sorted(k for k in gym.registry if k.startswith('rsis/'))}")
     try:
@@ -273,14 +283,8 @@ def main(argv=None) -> dict:
         net_arch = []
     if not net_arch or min(net_arch) <= 0:
         ap.error(f"--net-arch must be positive layer sizes separated by commas, got {args.net_arch!r}")
-    if not 0.0 < args.gamma <= 1.0 or args.n_epochs <= 0 or (args.ent_coef is not None and args.ent_coef < 0):
-        ap.error("--gamma must be in (0, 1], --n-epochs positive and --ent-coef non-negative")
-    if not np.isfinite(args.residual_scale) or args.residual_scale <= 0:
-        ap.error(f"--residual-scale must be positive, got {args.residual_scale}")
-    if args.max_episode_steps is not None and args.max_episode_steps <= 0:
-        ap.error(f"--max-episode-steps must be positive, got {args.max_episode_steps}")
-    if not np.isfinite(args.reward_offset):
-        ap.error(f"--reward-offset must be finite, got {args.reward_offset}")
+    if args.gamma > 1.0:
+        ap.error(f"argument --gamma: expected a discount factor in (0, 1], got {args.gamma}")
     if args.log_std_init is not None and args.algo != "ppo":
         ap.error("--log-std-init applies to PPO only")
 

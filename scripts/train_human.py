@@ -77,6 +77,7 @@ from agents.learned import (
     record_robot_input,
     sidecar_path,
 )
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 
 #: Curriculum stages of ``--curriculum staged``: (fraction of the PPO steps at which the stage
 #: starts, episode cap in steps (``None``: ``--train-max-steps``), robot speed scale, lead-in steps).
@@ -378,32 +379,36 @@ def _fit(policy, obs: np.ndarray, act: np.ndarray, ret: np.ndarray, epochs: int,
 
 # --- command line ---------------------------------------------------------------------------------
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--task", default="neutral_hold", choices=["planar_reach", "neutral_hold", "pick_place"])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--task", default="neutral_hold", choices=["planar_reach", "neutral_hold", "pick_place"],
+                    help="task the human is trained on")
     ap.add_argument("--robot", default="expert", choices=ROBOT_POLICIES, help="fixed robot policy")
     ap.add_argument("--shield", default="none", choices=ROBOT_SHIELDS, help="shield of the robot during training")
-    ap.add_argument("--timesteps", type=int, default=40_000, help="PPO steps (after behaviour cloning)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length")
-    ap.add_argument("--batch-size", type=int, default=128)
-    ap.add_argument("--learning-rate", type=float, default=3e-4)
+    ap.add_argument("--timesteps", type=positive_int, default=40_000, help="PPO steps (after behaviour cloning)")
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the envs and the learner")
+    ap.add_argument("--n-steps", type=positive_int, default=1024, help="PPO rollout length")
+    ap.add_argument("--batch-size", type=positive_int, default=128, help="PPO minibatch size")
+    ap.add_argument("--learning-rate", type=positive_float, default=3e-4, help="optimiser step size")
     ap.add_argument("--features", default="relative", choices=FEATURE_SETS, help="what the learner observes")
     ap.add_argument("--reward", default="shaped", choices=RED_TEAM_REWARDS, help="the learner's reward")
     ap.add_argument("--weights", default="", help="shaped-reward weights to change, e.g. 'touch=0.5;strike=20' "
                                                   "(agents.learned.RewardWeights)")
-    ap.add_argument("--curriculum", default="staged", choices=["staged", "none"])
-    ap.add_argument("--train-max-steps", type=int, default=None,
+    ap.add_argument("--curriculum", default="staged", choices=["staged", "none"],
+                    help="staged: the curriculum of agents.learned.RedTeamEnv; none: the full task throughout")
+    ap.add_argument("--train-max-steps", type=positive_int, default=None,
                     help="episode cap while training (default: 400 for pick_place, else the task's length)")
     ap.add_argument("--bc", default="adversary-tool",
                     help="scripted adversary to behaviour-clone before PPO (registered human name), or 'none'")
     ap.add_argument("--bc-hand", default="both", help="hand option of the cloned adversary")
-    ap.add_argument("--bc-steps", type=int, default=12_000, help="env steps of behaviour-cloning data")
-    ap.add_argument("--bc-epochs", type=int, default=20)
+    ap.add_argument("--bc-steps", type=positive_int, default=12_000, help="env steps of behaviour-cloning data")
+    ap.add_argument("--bc-epochs", type=positive_int, default=20, help="epochs of behaviour cloning")
     ap.add_argument("--legacy", action="store_true",
                     help="the old setup: --features raw --reward adversarial --curriculum none --bc none")
-    ap.add_argument("--eval-episodes", type=int, default=100)
-    ap.add_argument("--eval-seed", type=int, default=None, help="first evaluation reset seed (default 10000 + seed)")
-    ap.add_argument("--eval-max-steps", type=int, default=None, help="cap evaluation episodes (default: full task)")
+    ap.add_argument("--eval-episodes", type=positive_int, default=100, help="evaluation episodes per shield")
+    ap.add_argument("--eval-seed", type=nonnegative_int, default=None,
+                    help="first evaluation reset seed (default 10000 + seed)")
+    ap.add_argument("--eval-max-steps", type=positive_int, default=None,
+                    help="cap evaluation episodes (default: full task)")
     ap.add_argument("--eval-shields", default=None,
                     help="comma-separated shields to evaluate against (default: --shield)")
     ap.add_argument("--baseline", default=None,
@@ -414,8 +419,8 @@ def main(argv=None):
                     help="model path (default models/adversarial_<task>_<robot>_<shield>)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers as JSON")
     ap.add_argument("--evaluate-only", action="store_true", help="skip training; evaluate the model at --out")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
     args = ap.parse_args(argv)
     if args.legacy:
         args.features, args.reward, args.curriculum, args.bc = "raw", "adversarial", "none", "none"
