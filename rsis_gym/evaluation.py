@@ -109,7 +109,7 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
     dt = base.control_dt
     shield = _shield_in(env)
     travel = shield.algorithm if travel is None and shield is not None else travel
-    world = getattr(getattr(base, "core", None), "world", None)
+    world: Any = getattr(getattr(base, "core", None), "world", None)
     onsets = ContactOnsets() if travel is not None and world is not None else None
     start, compute = True, 0.0
     state = None
@@ -117,7 +117,7 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
         t0 = time.perf_counter()
         action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
         t1 = time.perf_counter()
-        dq = world.dq.copy() if onsets is not None else None
+        dq = world.dq.copy() if onsets is not None else np.zeros(0)
         obs, _, term, trunc, info = env.step(action)
         if onsets is not None:
             n = dq.size
@@ -160,8 +160,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "mean_time_to_success": float(np.mean(times)) if times else float("nan"),
         "shield_activity": sum(r.shield_active_steps for r in results) / max(steps, 1),
         "compute_ms_per_step": 1e3 * float(np.mean([r.compute_time for r in results])),
-        **{f"contact_onsets_{kind}": (sum(r.onsets[kind] for r in results) if all(r.onsets for r in results)
-                                      else None) for kind in ContactOnsets.KINDS},
+        **{f"contact_onsets_{kind}": (sum(r.onsets[kind] for r in results if r.onsets is not None)
+                                      if all(r.onsets for r in results) else None) for kind in ContactOnsets.KINDS},
     }
 
 

@@ -146,7 +146,8 @@ def main(argv=None) -> None:
           f"{args.seed}–{args.seed + args.episodes - 1})")
     print(f"{'':14s}" + "".join(f"{c:>22s}" for c in COLUMNS))
     for mode, s in summary.items():
-        print(f"{mode:14s}" + "".join(f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]!s:>22s}" for c in COLUMNS))
+        cells = (f"{s[c]:22.3f}" if isinstance(s[c], float) else f"{s[c]!s:>22s}" for c in COLUMNS)
+        print(f"{mode:14s}" + "".join(cells))
     with open(args.out / "table.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["mode", *COLUMNS])

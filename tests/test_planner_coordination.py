@@ -12,7 +12,6 @@ from planners.problem import CapsuleSphereCollision
 from rsis_gym.geometry import segment_point
 from rsis_gym.state import ControllerView, HumanEstimate
 
-
 #: A conservative index (the 6-DOF arm's defaults before the certified stop): its 0.5 m standoff
 #: from a hand at rest is what the geometry of these tests is laid out for, and where the
 #: planner's model of the shield matters most. ``test_defaults_*`` check the default index.
