@@ -44,8 +44,8 @@ For every moving state, the sampled row of *every* guarded pair is built
 (:func:`shields.safe_set.sampled_set_of_safe_control`), each linearised at its own threshold —
 the row is the tangent of the concave next-sample φ₁, so it is exact there and conservative
 elsewhere; Newton steps from ``u = 0`` find it (to 1e-12, at most :data:`NEWTON_STEPS`) — and
-intersected with the joint-limit interval Γ ∩ Ω of :func:`shields.joint_limits.joint_limit_interval`. The state is infeasible
-when no ``u`` satisfies all rows inside the interval: the LP ``t* = min_{u ∈ [lo, hi]} max_i
+intersected with the joint-limit interval Γ ∩ Ω of :func:`shields.joint_limits.joint_limit_interval`.
+The state is infeasible when no ``u`` satisfies all rows inside the interval: the LP ``t* = min_{u ∈ [lo, hi]} max_i
 (G_i u − h_i)`` (solved with DAQP, a dependency of the shield) has ``t* > 0``. ``t*`` is in
 m²: the least predicted next-sample overshoot of φ over ``−η_R t_s`` that any admissible input
 achieves. Per pair, the same test on one row alone has the closed form
