@@ -26,7 +26,17 @@ from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.workcell import Workcell
 from rsis_gym.wrappers import SafetyGymStep, SafetyStatistics
 
-__version__ = "0.1.0"
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml is the one source)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rsis-gym")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
+__version__ = _version()
 
 #: Gymnasium id → task name.
 ENV_IDS = {

@@ -1,7 +1,7 @@
 """Run seeded episodes of any policy and count what happened, from the raw step data.
 
 A policy is anything with SB3's ``predict(obs, state=None, episode_start=None,
-deterministic=True) -> (action, state)`` (DESIGN.md); :class:`RandomPolicy` and
+deterministic=True) -> (action, state)`` (docs/design.md); :class:`RandomPolicy` and
 :class:`ZeroPolicy` are the trivial ones. The metrics use only the env's info keys
 (``min_distance``, ``collision``, ``violation``, ``is_success`` and, under a shield,
 ``shield_active`` / ``shield_time``), so they work for every rsis env and wrapper.

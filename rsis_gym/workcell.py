@@ -1,4 +1,4 @@
-"""The static workcell: the table, fixtures and pedestal a controller knows are there (DESIGN.md).
+"""The static workcell: the table, fixtures and pedestal a controller knows are there (docs/design.md).
 
 Static workcell geoms are named under one prefix of their own, ``cell/`` (``cell/table``, …), so a
 controller can read its cell from the scene's MJCF once, the way a real controller is configured

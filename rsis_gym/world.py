@@ -115,7 +115,7 @@ class World:
         self._qs = slice(int(self._qadr[0]), int(self._qadr[0]) + nq)
         self._ds = slice(int(self._dadr[0]), int(self._dadr[0]) + nq)
         self._act = slice(0, nq)  # the servos are the scene's first actuators
-        # Geoms by prefix (DESIGN.md naming).
+        # Geoms by prefix (docs/design.md naming).
         names = [m.geom(i).name for i in range(m.ngeom)]
         self.robot_geoms = np.array([i for i, n in enumerate(names) if n.startswith("robot/")])
         self.human_geoms = np.array([i for i, n in enumerate(names) if n.startswith("human/")])

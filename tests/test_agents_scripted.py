@@ -23,7 +23,7 @@ def model_dir(tmp_path_factory):
 
 
 def test_every_design_name_is_registered():
-    # DESIGN.md's stable names for make_human.
+    # docs/design.md's stable names for make_human.
     assert {"waypoints", "random", "approach", "handover", "replay", "learned"} <= set(agents.HUMANS)
 
 
