@@ -26,6 +26,7 @@ from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.workcell import Workcell
 from rsis_gym.wrappers import SafetyGymStep, SafetyStatistics
 
+
 def _version() -> str:
     """The installed distribution's version (pyproject.toml is the one source)."""
     from importlib.metadata import PackageNotFoundError, version
