@@ -124,9 +124,10 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     it; one that starts closer (the tool at a grasp) is not checked against that box;
     ``cell_guarded`` ``(k,)`` bool: the capsules checked against the cell at all (the links, not
     a carried workpiece, which comes from the table). ``creep`` (``ρ ≥ 0``): the realised braking
-    may end with a residual ``|θ̇_i| ≤ ρ |θ̇_i|`` of the joint speed at the start of the last braking
-    period (the tracking error of assumption A3, larger with a carried workpiece); the trajectory is
-    then checked for one more period from that residual, braked to rest (``0``: no such period).
+    may end with a residual joint speed of up to ``ρ`` times each joint's speed at the start of the
+    last braking period (the tracking error of assumption A3, larger with a carried workpiece); the
+    trajectory is then checked for one more period from that residual, braked to rest (``0``: no
+    such period).
 
     Returns:
         ``(verified, clearance, time, capsule, other)``: the smallest clearance margin found [m]
