@@ -60,6 +60,8 @@ HAND_NAMES = ("human/left_hand", "human/right_hand")
 
 #: Where the left hand holds the target box, relative to the hand centre [m].
 TARGET_OFFSET = np.array([-0.17, 0.0, -0.07])
+#: Fastest tool-tip speed [m/s] at which the suction cup can seal on the workpiece (``set_suction``).
+GRASP_SPEED = 0.1
 
 #: Gain [N·m·s/rad per unit joint inertia] of the velocity servo that tracks ∫u dt.
 SERVO_GAIN = 200.0
@@ -330,7 +332,12 @@ class World:
         return int(np.bitwise_or.reduce(self._contact_code[geom[:, 0] * self.model.ngeom + geom[:, 1]]))
 
     def set_suction(self, on: bool, grasp_distance: float = 0.03) -> None:
-        """Suction command: on grasps the workpiece if the tool tip touches its top; off releases."""
+        """Suction command: on grasps the workpiece if the tool tip is at its top and nearly still; off releases.
+
+        A suction cup seals only on a workpiece it rests on: the tip must be within
+        ``grasp_distance`` of the top and move slower than :data:`GRASP_SPEED`. (A grasp in
+        passing welded a workpiece to a tool sweeping over the table, which then dragged it.)
+        """
         if self.suction < 0:
             return
         d, m = self.data, self.model
@@ -340,7 +347,9 @@ class World:
         if d.eq_active[self.suction]:
             return
         top = self.workpiece_top()
-        if np.linalg.norm(self.tcp - top) <= grasp_distance:
+        velocity = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._tcp, velocity, 0)
+        if np.linalg.norm(self.tcp - top) <= grasp_distance and np.linalg.norm(velocity[3:]) <= GRASP_SPEED:
             # Weld at the current relative pose: pose of the workpiece in body1's frame.
             b1 = m.eq_obj1id[self.suction]
             b2 = m.eq_obj2id[self.suction]
