@@ -154,6 +154,38 @@ def test_suction_grasps_only_at_the_workpiece():
     assert not world.grasped
 
 
+def test_suction_seals_only_on_a_nearly_still_tool():
+    """At the workpiece's top, a tool tip sweeping past does not grasp; a still one does."""
+    from planners.expert import PickPlaceExpert
+    from rsis_gym.world import GRASP_SPEED
+
+    env = gym.make("rsis/PickPlace-v0", human="handover")
+    obs, _ = env.reset(seed=0)
+    world = env.unwrapped.core.world
+    expert = PickPlaceExpert(env)
+    for _ in range(400):  # the expert descends to the workpiece and grasps
+        obs, *_ = env.step(expert.predict(obs)[0])
+        if world.grasped:
+            break
+    assert world.grasped
+    data = world.data
+    world.set_suction(False)
+    qvel = data.qvel.copy()
+    data.qvel[:] = 0.0
+    data.qvel[0] = 2.0  # the base joint sweeps the tip sideways at ~1 m/s
+    mujoco.mj_forward(world.model, data)
+    speed = np.zeros(6)
+    mujoco.mj_objectVelocity(world.model, data, mujoco.mjtObj.mjOBJ_SITE, world._tcp, speed, 0)
+    assert np.linalg.norm(speed[3:]) > GRASP_SPEED
+    world.set_suction(True)
+    assert not world.grasped
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(world.model, data)
+    world.set_suction(True)
+    assert world.grasped
+    data.qvel[:] = qvel
+
+
 def test_scripted_expert_completes_pick_and_place():
     from planners.expert import PickPlaceExpert
 
