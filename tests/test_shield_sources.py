@@ -166,7 +166,7 @@ def test_check_bounds_accepts_the_shipped_tasks():
 
 
 def test_a_carried_workpiece_resting_on_the_table_may_not_be_pressed_into_it():
-    """The workcell's "no approach" row for a payload still on the table: pressing down is refused, lifting is not."""
+    """A payload still on the table may only be lifted off: pressing it down or sliding it is refused."""
     import gymnasium as gym
 
     from planners.expert import PickPlaceExpert
@@ -194,3 +194,5 @@ def test_a_carried_workpiece_resting_on_the_table_may_not_be_pressed_into_it():
     _, diag_up = alg.filter(view, -down)
     G, h = diag_up.constraint
     assert np.all(G @ (-down) <= h + 1e-9)  # lifting it satisfies every row
+    side = np.linalg.lstsq(J, np.array([3.0, 0.0, 0.0]), rcond=None)[0]  # sliding it over the table
+    assert np.any(G @ side > h + 1e-9)
