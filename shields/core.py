@@ -152,6 +152,20 @@ class SafeSetAlgorithm:
         """
         self._projection = SafeProjection(self.robot.nq, self._max_rows, self.params.Q)
 
+    def __getstate__(self) -> dict:
+        """Everything but the OSQP workspaces (compiled solvers cannot be pickled)."""
+        state = dict(self.__dict__)
+        del state["_projection"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Restore a pickle or deep copy with fresh workspaces, as after :meth:`reset`.
+
+        The rest of the state carries over, e.g. the braking trajectory the last step verified.
+        """
+        self.__dict__.update(state)
+        self.reset()
+
     # --- per-step arguments of the compiled kernels ---------------------------------------------
     def _robot_args(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
         """Capsules, radii, support, Jacobians (with J̇) and ``θ̇`` at ``(q, dq)`` (Pinocchio)."""

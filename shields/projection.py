@@ -150,12 +150,24 @@ class _Workspace:
     this size; a shield calls them every control step, so after the public ``setup`` the
     extension's ``update_data_vec``/``update_data_mat``/``solve`` are called directly (the same
     calls ``osqp.OSQP`` makes). Bounds are kept within ``±OSQP_INFTY`` by the caller.
+
+    The compiled solver cannot be pickled: a pickle or deep copy holds the setup data and sets
+    the problem up afresh (what a new workspace would be; OSQP's adapted ρ does not carry over).
     """
 
     def __init__(self, P, q, A, lower, upper, eps: float, well_scaled: bool):
+        # Copies: the caller reuses its q/lower/upper buffers as the per-solve data.
+        self._setup = (P.copy(), np.array(q, dtype=float), A.copy(), np.array(lower, dtype=float),
+                       np.array(upper, dtype=float), float(eps), bool(well_scaled))
         self._qp = osqp.OSQP()
         self._qp.setup(P, q, A, lower, upper, **_settings(eps, well_scaled))
         self._solver = self._qp._solver
+
+    def __getstate__(self) -> dict:
+        return {"setup": self._setup}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(*state["setup"])  # type: ignore[misc]  # rebuild the solver from the setup data
 
     def solve(
         self, q: np.ndarray, Ax: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray,
