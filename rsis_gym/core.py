@@ -37,7 +37,8 @@ tool tip, true hand positions and velocities, and the task part as the env knows
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
@@ -45,24 +46,24 @@ import numpy as np
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from rsis_gym.perception import Perception, PerceptionConfig
+from rsis_gym.checks import finite_array
+from rsis_gym.options import (  # noqa: F401 - re-exported
+    HUMAN_REWARDS,
+    OPTIONS,
+    RENDER_MODES,
+    RSISOptionError,
+    check_options,
+    read_options,
+)
+from rsis_gym.perception import Perception
 from rsis_gym.spaces import Interval, observation_bounds
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.tasks import TASKS, Task
 from rsis_gym.world import HAND_NAMES, World
 
-HUMAN_REWARDS = ("cooperative", "indifferent", "adversarial")
-RENDER_MODES = ("rgb_array", "human")
-OPTIONS = ("control_dt", "d_min", "human_bounds", "perception", "human_reward", "max_episode_steps",
-           "render_mode", "terminate_on_collision", "render_width", "render_height", "human_substeps")
-
-
-class RSISOptionError(ValueError):
-    """An unknown or invalid option of an rsis environment."""
-
 
 class RSISActionError(ValueError):
-    """An action of the wrong shape or with NaN/inf entries."""
+    """An action that is not a numeric array of the action space's shape, or has NaN/inf entries."""
 
 
 @dataclass(frozen=True)
@@ -88,13 +89,6 @@ class HumanSpec:
     n_hands: int = len(HAND_NAMES)
 
 
-def check_options(options: dict[str, Any]) -> None:
-    """Raise :class:`RSISOptionError` for an option name rsis envs do not accept."""
-    unknown = sorted(set(options) - set(OPTIONS))
-    if unknown:
-        raise RSISOptionError(f"unknown option(s) {unknown}; expected any of {list(OPTIONS)}")
-
-
 class RSISParallelEnv(ParallelEnv):
     """Robot and human as a PettingZoo parallel env.
 
@@ -102,14 +96,20 @@ class RSISParallelEnv(ParallelEnv):
         task: ``"planar_reach"``, ``"neutral_hold"`` or ``"pick_place"``.
         control_dt: control period t_s [s] over which actions are held (default 0.05 s).
         d_min: minimum distance [m] for the ``violation`` info key (default per task).
-        human_bounds: :class:`HumanBounds` (or a dict of overrides of the task's defaults).
-        perception: :class:`PerceptionConfig` (or a dict) for the robot's human estimate.
+        human_bounds: ``None`` (the task's), a :class:`HumanBounds` or a dict of overrides of
+            the task's.
+        perception: ``None`` (exact), a :class:`PerceptionConfig` or a dict of its fields, for
+            the robot's human estimate.
         human_reward: ``"cooperative"`` (the robot's reward), ``"indifferent"`` (0) or
             ``"adversarial"`` (−min_distance, +10 on contact).
         max_episode_steps: truncation length (default per task).
         terminate_on_collision: end the episode on a robot–human contact.
         human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        render_width, render_height: ``"rgb_array"`` frame size in pixels (default 640 × 480).
+
+    Every option is checked once (:func:`rsis_gym.options.read_options`): a value of the wrong
+    type or out of range raises :class:`RSISOptionError` naming the option; nothing is coerced.
 
     Infos (one dict, shared by the agents): ``min_distance``, ``collision``, ``human_contact``,
     ``unsafe_contact``, ``violation``, ``is_success``, the task's keys (``phase``), and the
@@ -119,42 +119,23 @@ class RSISParallelEnv(ParallelEnv):
     metadata = {"name": "rsis_v0", "render_modes": list(RENDER_MODES), "render_fps": 20, "is_parallelizable": True}
 
     def __init__(self, task: str = "planar_reach", **options: Any):
-        check_options(options)
-        if task not in TASKS:
+        if not isinstance(task, str) or task not in TASKS:
             raise RSISOptionError(f"unknown task {task!r}; expected one of {sorted(TASKS)}")
         self.task: Task = TASKS[task]()
         cfg = self.task.config
         self.task_name = task
-        control_dt = float(options.get("control_dt", 0.05))
-        if not np.isfinite(control_dt) or control_dt <= 0:
-            raise RSISOptionError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
-        bounds = options.get("human_bounds") or cfg.bounds
-        if isinstance(bounds, dict):
-            bounds = replace(cfg.bounds, **bounds)
-        if not isinstance(bounds, HumanBounds):
-            raise RSISOptionError(f"human_bounds must be a HumanBounds or dict, got {type(bounds).__name__}")
-        self.d_min = float(options.get("d_min", cfg.d_min))
-        if not np.isfinite(self.d_min) or self.d_min < 0:
-            raise RSISOptionError(f"d_min must be a distance ≥ 0 in metres, got {self.d_min!r}")
-        perception = options.get("perception") or PerceptionConfig()
-        if isinstance(perception, dict):
-            perception = PerceptionConfig(**perception)
-        if not isinstance(perception, PerceptionConfig):
-            raise RSISOptionError(f"perception must be a PerceptionConfig or dict, got {type(perception).__name__}")
-        self.human_reward = options.get("human_reward", "indifferent")
-        if self.human_reward not in HUMAN_REWARDS:
-            raise RSISOptionError(f"unknown human_reward {self.human_reward!r}; expected one of {HUMAN_REWARDS}")
-        self.max_episode_steps = int(options.get("max_episode_steps", cfg.max_episode_steps))
-        self.terminate_on_collision = bool(options.get("terminate_on_collision", False))
-        self.render_mode = options.get("render_mode")
-        if self.render_mode not in (None, *RENDER_MODES):
-            raise RSISOptionError(
-                f"unknown render_mode {self.render_mode!r}; expected None or one of {list(RENDER_MODES)}"
-            )
-        self._render_size = (int(options.get("render_height", 480)), int(options.get("render_width", 640)))
+        #: The checked options (:mod:`rsis_gym.options`).
+        self.options = opts = read_options(options, cfg)
+        bounds, perception, control_dt = opts.human_bounds, opts.perception, opts.control_dt
+        self.d_min = opts.d_min
+        self.human_reward = opts.human_reward
+        self.max_episode_steps = opts.max_episode_steps
+        self.terminate_on_collision = opts.terminate_on_collision
+        self.render_mode = opts.render_mode
+        self._render_size = (opts.render_height, opts.render_width)
 
         self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
-                           human_substeps=int(options.get("human_substeps", 5)), obstacles=cfg.obstacles)
+                           human_substeps=opts.human_substeps, obstacles=cfg.obstacles)
         self.robot = self.world.robot
         self.bounds = bounds
         self.control_dt = self.world.control_dt
@@ -245,6 +226,10 @@ class RSISParallelEnv(ParallelEnv):
         """Apply both agents' actions for one control period."""
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call reset()")
+        if not isinstance(actions, Mapping):
+            raise RSISActionError(
+                f"actions must be a dict with keys {self.agents}, got {type(actions).__name__}"
+            )
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise RSISActionError(f"actions for {missing} missing; expected a dict with keys {self.agents}")
@@ -360,11 +345,7 @@ class RSISParallelEnv(ParallelEnv):
 
     def _check_action(self, agent: str, action) -> np.ndarray:
         space = self._act_spaces[agent]
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != space.shape:
-            raise RSISActionError(f"{agent} action must have shape {space.shape}, got {a.shape}")
-        if not np.isfinite(a).all():
-            raise RSISActionError(f"{agent} action contains NaN or inf: {a}")
+        a = finite_array(action, space.shape, f"{agent} action", RSISActionError)  # space.dtype: any numeric
         return a.clip(-1.0, 1.0)  # out-of-range entries saturate (documented)
 
     def _info(self) -> dict:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rsis_gym.checks import integer, real_number
 from rsis_gym.state import HumanBounds, HumanEstimate
 
 
@@ -40,14 +41,14 @@ class PerceptionConfig:
     noise_bound_sigmas: float = 4.0
 
     def __post_init__(self):
+        # Fail closed, as HumanBounds: real numbers only (True is not 1 m, "0.1" is not 0.1 m).
         for name in ("noise_std", "velocity_noise_std", "noise_bound_sigmas"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"perception {name} must be a finite number ≥ 0, got {value!r}")
-        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
-            raise ValueError(f"perception delay_steps must be an integer ≥ 0, got {self.delay_steps!r}")
-        if not 0.0 <= self.dropout < 1.0:
+            object.__setattr__(self, name, real_number(getattr(self, name), f"perception {name}", minimum=0.0))
+        object.__setattr__(self, "delay_steps", integer(self.delay_steps, "perception delay_steps", minimum=0))
+        dropout = real_number(self.dropout, "perception dropout", minimum=0.0)
+        if dropout >= 1.0:
             raise ValueError(f"perception dropout must be in [0, 1), got {self.dropout!r}")
+        object.__setattr__(self, "dropout", dropout)
 
     @property
     def exact(self) -> bool:

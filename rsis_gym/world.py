@@ -52,6 +52,7 @@ import mujoco
 import numpy as np
 
 from rsis_gym.human import HandDynamics
+from rsis_gym.options import RSISOptionError
 from rsis_gym.robot import ASSETS, RobotModel
 from rsis_gym.state import HumanBounds
 from rsis_gym.workcell import Workcell
@@ -94,7 +95,7 @@ class World:
         timestep = m.opt.timestep
         n_sub = round(control_dt / timestep)
         if n_sub < 1 or abs(n_sub * timestep - control_dt) > 1e-9:
-            raise ValueError(
+            raise RSISOptionError(
                 f"control_dt must be a positive multiple of the physics timestep {timestep} s, got {control_dt}"
             )
         self.control_dt = float(control_dt)

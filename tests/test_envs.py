@@ -141,7 +141,7 @@ def test_unknown_task():
 
 @pytest.mark.parametrize("option, value, pattern", [
     ("control_dt", 0.003, "multiple of the physics timestep"),
-    ("control_dt", -1.0, "positive"),
+    ("control_dt", -1.0, "control_dt must be a finite real number > 0"),
     ("d_min", float("nan"), "d_min"),
     ("human_reward", "spiteful", "expected one of"),
     ("render_mode", "ascii", "render_mode"),
