@@ -9,7 +9,7 @@ OSQP does one update of ``q``, the values of ``A`` and the bounds, and a warm-st
 
 Warm start. ADMM's iteration count depends on its starting point: from the previous step's
 solution OSQP needs ~45 iterations on the primary QP and 100–400 on the fallback's (whose
-weights 1 and ``w`` differ by 10⁷). Every solve therefore starts from the minimiser of the
+weights 1 and ``w`` differ by 10⁹). Every solve therefore starts from the minimiser of the
 *penalty form* ``½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, found by a few steps of a
 projected Newton method (:func:`_penalty_newton`; Bertsekas, "Projected Newton methods for
 optimization problems with simple constraints", 1982), with the multipliers it implies
@@ -209,7 +209,7 @@ class SafeProjection:
         Q: np.ndarray | None = None,
         eps: float = 1e-6,
         tolerance: float = 1e-6,
-        slack_weight: float = 1e7,
+        slack_weight: float = 1e9,
     ):
         Q = np.eye(nv) if Q is None else np.asarray(Q, dtype=float)
         if Q.ndim == 1:
