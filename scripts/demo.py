@@ -42,6 +42,7 @@ from tqdm import tqdm  # noqa: E402
 import rsis_gym  # noqa: E402, F401 - registers the envs
 from planners.residual import make_base_policy  # noqa: E402
 from planners.shielding import shield_env  # noqa: E402
+from rsis_gym.cli import positive_int  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
 
 COLUMNS = ["success_rate", "mean_time_to_success", "time_vs_unshielded", "min_distance", "episodes_with_contact",
@@ -109,22 +110,12 @@ def write_video(out: Path, runs: dict, fps: int) -> Path:
     return path
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def main(argv=None) -> None:
     import agents
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--episodes", type=_positive_int, default=5, help="seeded episodes per mode")
+    parser.add_argument("--episodes", type=positive_int, default=5, help="seeded episodes per mode")
     parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
                         help="registered human agent (waypoints, approach, reach, ...)")
     parser.add_argument("--policy", default="rsis", choices=["rsis", "expert"],

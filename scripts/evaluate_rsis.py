@@ -31,6 +31,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
+from rsis_gym.cli import HelpFormatter, positive_float, positive_int
 
 
 def make_policy(name: str, env, args):
@@ -152,26 +153,6 @@ def summarise(episodes: list[dict], dt: float, time_limit: float, cut_at=()) -> 
     }
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
 def _shield_param(text: str) -> tuple[str, float]:
     """``NAME=VALUE`` of a numeric ShieldParams field."""
     from shields.config import ShieldParams
@@ -254,30 +235,30 @@ def report(paths: list[Path]) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …; default 0)")
-    ap.add_argument("--episodes", type=_positive_int, default=20, help="episodes per configuration (default 20)")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …)")
+    ap.add_argument("--episodes", type=positive_int, default=20, help="episodes per configuration")
     ap.add_argument("--human", default=None,
-                    help="scripted human: waypoints, random, approach, handover, reach (default waypoints)")
+                    help="scripted human: waypoints, random, approach, handover, reach")
     ap.add_argument("--humans", nargs="+", default=None, metavar="HUMAN",
                     help="several humans, one configuration each (with --compare: default waypoints approach)")
     ap.add_argument("--compare", action="store_true",
                     help="run every human with and without the shield on the same seeds; print the efficiency table")
-    ap.add_argument("--policy", choices=["rsis", "expert"], default="rsis", help="controller (default rsis)")
+    ap.add_argument("--policy", choices=["rsis", "expert"], default="rsis", help="controller")
     ap.add_argument("--no-shield", action="store_true", help="run without SafeSetShield")
     ap.add_argument("--shield-param", type=_shield_param, action="append", default=[], metavar="NAME=VALUE",
                     help="override a shield parameter (repeatable), e.g. k_phi=0.3; the feasibility check still runs")
     ap.add_argument("--background", action="store_true", help="plan in a worker thread (computation delay modelled)")
     ap.add_argument("--margin", type=float, default=None,
                     help="long-term margin on the shield's standoff and on d_min [m] (default: RSISOptions)")
-    ap.add_argument("--replan-period", type=_positive_float, default=None,
+    ap.add_argument("--replan-period", type=positive_float, default=None,
                     help="long-term replanning period [s] (default: RSISOptions)")
-    ap.add_argument("--speed", type=_positive_float, default=None,
+    ap.add_argument("--speed", type=positive_float, default=None,
                     help="reference end-point speed [m/s] (default: RSISOptions)")
-    ap.add_argument("--max-episode-steps", type=_positive_int, default=None,
+    ap.add_argument("--max-episode-steps", type=positive_int, default=None,
                     help="time limit in control steps (default: the task's); task times up to --time-limits are "
                          "also reported from the same episodes")
-    ap.add_argument("--time-limits", type=_positive_float, nargs="*", default=[],
+    ap.add_argument("--time-limits", type=positive_float, nargs="*", default=[],
                     help="also report the success rate had the episodes been cut at these times [s]")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
     ap.add_argument("--report", type=Path, nargs="+", default=None, metavar="JSON",

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rsis_gym.cli import HelpFormatter, positive_float, positive_int
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 #: The paper's Section VII-A setting.
@@ -119,18 +121,6 @@ def fig10_checks(run: dict, args) -> dict:
     )
 
 
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {text!r}")
-        return value
-    return parse
-
-
 def plot(runs: dict, args, png: Path) -> None:
     """The paper's panels for the default shield, the unshielded distance dashed."""
     import matplotlib.pyplot as plt
@@ -163,18 +153,18 @@ def plot(runs: dict, args, png: Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    ap.add_argument("--steps", type=_positive(int), default=150, help="control steps of 0.1 s (default 150)")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--seed", type=int, default=0, help="episode seed")
+    ap.add_argument("--steps", type=positive_int, default=150, help="control steps of 0.1 s")
     ap.add_argument("--human", choices=["reach", "approach"], default="reach",
                     help="reach: minimum-jerk reach (the paper's subject); approach: a lunge at the bounds "
                          "(default reach)")
-    ap.add_argument("--delay", type=_positive(float), default=2.0, help="seconds before the reach (default 2)")
-    ap.add_argument("--duration", type=_positive(float), default=1.0,
-                    help="seconds of the reach and of the return (default 1)")
-    ap.add_argument("--dwell", type=_positive(float), default=6.0, help="seconds the hand stays (default 6)")
+    ap.add_argument("--delay", type=positive_float, default=2.0, help="seconds before the reach")
+    ap.add_argument("--duration", type=positive_float, default=1.0,
+                    help="seconds of the reach and of the return")
+    ap.add_argument("--dwell", type=positive_float, default=6.0, help="seconds the hand stays")
     ap.add_argument("--no-paper", action="store_true", help="skip the paper's discretisation")
-    ap.add_argument("--out", type=Path, default=Path("results"), help="directory of the PNG (default results)")
+    ap.add_argument("--out", type=Path, default=Path("results"), help="directory of the PNG")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers here")
     args = ap.parse_args(argv)
 
