@@ -18,8 +18,9 @@ at the arm as fast as its bounds allow), over the same seeded episodes:
 Prints the comparison table and writes under ``--out`` (default ``results/demo``):
 
 * ``table.csv`` / ``summary.json`` — the numbers printed;
-* ``distance.png`` — minimum robot–hand distance over time in the first episode, every mode;
-* ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above).
+* ``distance.png`` — minimum robot–hand distance over time in the episode with the closest approach, every mode;
+* ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above), each panel
+  labelled with its mode and clock.
 
     python scripts/demo.py [--episodes 5] [--human waypoints|approach|...] [--policy rsis|expert] [--no-video]
 """
@@ -78,35 +79,46 @@ def run(mode: str, args, render_first: bool):
     return results
 
 
-def plot(out: Path, runs: dict, d_min: float) -> None:
-    """Distance over time of the first episode of each run."""
+def plot(out: Path, runs: dict, d_min: float, dt: float) -> None:
+    """Distance over time of the episode with the closest approach (over every mode), every mode."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    index = min(range(len(next(iter(runs.values())))),
+                key=lambda i: min(r[i].min_distance for r in runs.values()))
+    fig, ax = plt.subplots(figsize=(9, 3.5))
     for mode, style in zip(runs, ("--", "-", "-")):
-        dist = runs[mode][0].distances
-        ax.plot(np.arange(len(dist)) * 0.05, dist, style, label=mode)
+        dist = runs[mode][index].distances
+        ax.plot(np.arange(1, len(dist) + 1) * dt, dist, style, label=mode)
     ax.axhline(d_min, color="r", lw=0.8, label="d_min")
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("min distance robot–right hand [m]")
-    ax.set_title("rsis/PickPlace-v0, episode 1")
-    ax.legend(loc="upper right")
+    ax.set_title(f"rsis/PickPlace-v0, the episode with the closest approach (seed {runs['unshielded'][index].seed})")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out / "distance.png", dpi=120)
     plt.close(fig)
 
 
-def write_video(out: Path, runs: dict, fps: int) -> Path:
-    """Side-by-side video of the first episode of every mode (each holds its last frame)."""
+def write_video(out: Path, runs: dict, fps: int, dt: float) -> Path:
+    """Side-by-side video of the first episode of every mode, each panel labelled with its mode and clock."""
     import imageio.v2 as imageio
+    from PIL import Image, ImageDraw
 
-    clips = [r[0].frames for r in runs.values()]
-    n = max(len(c) for c in clips)
+    clips = {mode: r[0].frames for mode, r in runs.items()}
+    n = max(len(c) for c in clips.values())
     path = out / "demo.mp4"
     with imageio.get_writer(path, fps=fps, macro_block_size=8) as writer:
         for k in range(n):
-            writer.append_data(np.concatenate([c[min(k, len(c) - 1)] for c in clips], axis=1))
+            panels = []
+            for mode, clip in clips.items():
+                image = Image.fromarray(clip[min(k, len(clip) - 1)])
+                draw = ImageDraw.Draw(image)
+                shown = min(k, len(clip) - 1) + 1
+                draw.text((8, 6), f"{mode}  t = {shown * dt:4.1f} s" + ("  (done)" if k >= len(clip) else ""),
+                          fill=(255, 255, 255))
+                panels.append(np.asarray(image))
+            writer.append_data(np.concatenate(panels, axis=1))
     return path
 
 
@@ -149,10 +161,11 @@ def main(argv=None) -> None:
     if args.json:
         args.json.write_text(json.dumps(payload, indent=2))
     d_min = gym.make("rsis/PickPlace-v0").unwrapped.d_min
-    plot(args.out, runs, d_min)
+    dt = gym.make("rsis/PickPlace-v0").unwrapped.control_dt
+    plot(args.out, runs, d_min, dt)
     written = [args.out / "table.csv", args.out / "summary.json", args.out / "distance.png"]
     if not args.no_video:
-        written.append(write_video(args.out, runs, fps=20))
+        written.append(write_video(args.out, runs, fps=20, dt=dt))
     print("\nwrote " + ", ".join(str(p) for p in written))
 
 
