@@ -30,5 +30,6 @@ def test_slsqp_fallback_baseline_minimises_the_violation_inside_the_box():
     lo, hi = -np.ones(2), np.ones(2)
     res = bench_shield._slsqp_fallback(np.zeros(2), G, h, lo, hi)
     assert res.success, res.message
-    np.testing.assert_allclose(res.x[:2], [-1.0, -1.0], atol=1e-6)
-    assert abs(bench_shield._violation(G, h, res.x[:2]) - 49.0) < 1e-4  # (G u − h)² = (−3 + 10)²
+    # SLSQP on the scaled slacks (t = √w s, w = 1e9) stops within ~1e-4 of the box corner.
+    np.testing.assert_allclose(res.x[:2], [-1.0, -1.0], atol=2e-4)
+    assert abs(bench_shield._violation(G, h, res.x[:2]) - 49.0) < 5e-3  # (G u − h)² = (−3 + 10)²
