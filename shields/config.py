@@ -89,12 +89,13 @@ def _positive(name: str, value) -> None:
 #: Per-robot defaults; ``d_min`` is normally taken from the env (``env.unwrapped.d_min``).
 #: The certified stop (``stop=True``) alone keeps contact to a robot at standstill, so the index
 #: is chosen for what it adds, the distance d_min and efficiency, not for a contact guarantee:
-#: the least conservative setting that passes the sampled feasibility condition of
-#: :func:`shields.check_feasibility` and keeps d_min in the paper's Fig. 10 scenario and on the
-#: RSIS benchmark (``docs/permissive_shield.md`` has the sweep and its commands). The standoff
-#: from a hand at rest is ``√(D + k_φ a_max t_s + η t_s)``: 0.24 m on PickPlace (it was 0.49 m
-#: with the earlier ``k_φ = 0.8``, ``D_offset = η = 0.1``, chosen when SSA was the only layer).
-#: planar2link keeps ``k_φ = 0.35`` and the look-ahead rows (PPO on PlanarReach, ``README``).
+#: it passes the sampled feasibility condition of :func:`shields.check_feasibility`, kept d_min
+#: in the paper's Fig. 10 scenario, and was as fast on the RSIS benchmark as the smaller
+#: ``k_φ = 0.1`` while keeping the arm farther from the hand (``docs/permissive_shield.md`` has the
+#: sweep and its commands). The standoff from a hand at rest is
+#: ``a_max t_s²/2 + √(D + k_φ a_max t_s + η t_s)``: 0.24 m on PickPlace (0.52 m with the earlier
+#: ``k_φ = 0.8``, ``D_offset = η = 0.1``, chosen when SSA was the only layer).
+#: planar2link keeps ``k_φ = 0.35`` and the look-ahead rows (PPO on PlanarReach, ``docs/rl.md``).
 DEFAULTS: dict[str, dict] = {
     "planar2link": dict(D_offset=0.1, k_phi=0.35, eta=0.1, lookahead=True),
     "lrmate200id7l": dict(D_offset=0.05, k_phi=0.15, eta=0.02),
