@@ -2,8 +2,6 @@
 
 import ipaddress
 import os
-import shutil
-import subprocess
 import sys
 
 import gymnasium as gym
@@ -34,17 +32,57 @@ def local_ray():
     ray.shutdown()
 
 
+def _ray_pids() -> set[int]:
+    """This process and Ray's server and worker processes (by their command lines in /proc)."""
+    pids = {os.getpid()}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    cmdline = f.read().decode(errors="replace")
+            except OSError:
+                continue
+            if any(name in cmdline for name in ("gcs_server", "raylet", "ray::", "default_worker.py")):
+                pids.add(int(entry))
+    return pids
+
+
+def _listening_hosts(pids: set[int]) -> set[str]:
+    """Local addresses of the TCP sockets in LISTEN state that ``pids`` hold (/proc/net/tcp, tcp6)."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
+        except OSError:
+            continue
+    hosts = set()
+    for table, size in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 16)):
+        with open(table) as f:
+            next(f)
+            for line in f:
+                fields = line.split()
+                local, state, inode = fields[1], fields[3], fields[9]
+                if state != "0A" or inode not in inodes:  # 0A: TCP_LISTEN
+                    continue
+                raw = bytes.fromhex(local.split(":")[0])
+                # The kernel prints the address as 32-bit words in host (little-endian) order.
+                packed = b"".join(raw[i:i + 4][::-1] for i in range(0, size, 4))
+                address = ipaddress.ip_address(packed)
+                if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
+                    address = address.ipv4_mapped
+                hosts.add(str(address))
+    return hosts
+
+
 def test_the_local_ray_listens_on_the_loopback_address_only(local_ray):
     assert ipaddress.ip_address(local_ray).is_loopback
-    if shutil.which("ss") is None:
-        pytest.skip("no ss to list the listening sockets")
     ray.get(ray.remote(lambda: 0).remote())  # a worker process is up too
-    listeners = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout.splitlines()
-    mine = [line.split() for line in listeners
-            if any(name in line for name in ("gcs_server", "raylet", "ray::", f"pid={os.getpid()},"))]
-    assert mine, "found none of Ray's listening sockets"
-    hosts = {fields[3].rsplit(":", 1)[0].strip("[]").removeprefix("::ffff:") for fields in mine}
-    assert all(host != "*" and ipaddress.ip_address(host).is_loopback for host in hosts), sorted(hosts)
+    hosts = _listening_hosts(_ray_pids())
+    assert hosts, "found none of Ray's listening sockets"
+    assert all(ipaddress.ip_address(host).is_loopback for host in hosts), sorted(hosts)
 
 
 def _rollout(vec, steps=100):
