@@ -51,6 +51,13 @@ def test_evaluate_rsis_refuses_bad_arguments():
         assert proc.returncode == 2 and args[0] in proc.stderr + proc.stdout, (args, proc.stderr)
 
 
+def test_demo_refuses_bad_arguments():
+    for args in (["--episodes", "0"], ["--human", "nobody"], ["--policy", "ppo"]):
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "demo.py"), *args], capture_output=True,
+                              text=True, cwd=ROOT, timeout=120)
+        assert proc.returncode == 2 and args[0] in proc.stderr, (args, proc.stderr)
+
+
 def test_scripts_have_help():
     for script in ("bench_planners.py", "evaluate_rsis.py"):
         assert "--json" in run(script, "--help").stdout
