@@ -83,7 +83,7 @@ class EpisodeResult:
         return out
 
 
-def _shield_in(env) -> Any:
+def shield_in(env) -> Any:
     """The first wrapper in ``env``'s chain with a shield's ``algorithm`` and ``last_diagnostics``, or ``None``."""
     while env is not None:
         if hasattr(env, "algorithm") and hasattr(env, "last_diagnostics"):
@@ -107,24 +107,16 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
     result = EpisodeResult(seed=seed)
     base: Any = env.unwrapped
     dt = base.control_dt
-    shield = _shield_in(env)
-    travel = shield.algorithm if travel is None and shield is not None else travel
-    world: Any = getattr(getattr(base, "core", None), "world", None)
-    onsets = ContactOnsets() if travel is not None and world is not None else None
+    onsets = EpisodeOnsets(env, travel)
     start, compute = True, 0.0
     state = None
     while True:
         t0 = time.perf_counter()
         action, state = policy.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
         t1 = time.perf_counter()
-        dq = world.dq.copy() if onsets is not None else np.zeros(0)
+        onsets.before_step()
         obs, _, term, trunc, info = env.step(action)
-        if onsets is not None:
-            n = dq.size
-            u = shield.last_diagnostics.u if shield is not None else (
-                np.clip(np.asarray(action, dtype=float)[:n], -1.0, 1.0) * np.asarray(base.action_scale)[:n])
-            moved = travel.max_travel(dq, u, dt, base.controller_view().payload)
-            onsets.update(bool(info.get("unsafe_contact", info["collision"])), moved, bool(world.touched))
+        onsets.after_step(action, info)
         compute += (t1 - t0) + info.get("shield_time", 0.0)
         start = False
         result.steps += 1
@@ -141,7 +133,7 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
             break
     result.success = bool(info["is_success"])
     result.compute_time = compute / result.steps
-    result.onsets = None if onsets is None else dict(onsets.counts)
+    result.onsets = onsets.counts
     return result
 
 
@@ -202,3 +194,42 @@ class ContactOnsets:
         self._was_unsafe = bool(unsafe)
         self._pushed = bool(touched) or (self._pushed and not still)
         return kind
+
+
+class EpisodeOnsets:
+    """:class:`ContactOnsets` of one episode of ``env``, fed around each ``env.step``.
+
+    ``travel``: an object with ``max_travel(dq, u, dt, payload)`` (``shields.SafeSetAlgorithm``);
+    default: the shield's in ``env``'s wrapper chain. The applied input is the shield's output,
+    or the (clipped, scaled) action without a shield. :attr:`counts` is ``None`` when there is
+    no travel bound or no world to read.
+    """
+
+    def __init__(self, env: gym.Env, travel: Any = None):
+        self.base: Any = env.unwrapped
+        self.shield = shield_in(env)
+        self.travel = self.shield.algorithm if travel is None and self.shield is not None else travel
+        self.world: Any = getattr(getattr(self.base, "core", None), "world", None)
+        self.onsets = ContactOnsets() if self.travel is not None and self.world is not None else None
+        self._dq = np.zeros(0)
+
+    def before_step(self) -> None:
+        """Remember the joint velocity at the start of the step."""
+        if self.onsets is not None:
+            self._dq = self.world.dq.copy()
+
+    def after_step(self, action, info: dict) -> str | None:
+        """Classify the step just taken; the kind of the onset it starts, or ``None``."""
+        if self.onsets is None:
+            return None
+        n = self._dq.size
+        u = self.shield.last_diagnostics.u if self.shield is not None else (
+            np.clip(np.asarray(action, dtype=float)[:n], -1.0, 1.0) * np.asarray(self.base.action_scale)[:n])
+        moved = self.travel.max_travel(self._dq, u, self.base.control_dt, self.base.controller_view().payload)
+        return self.onsets.update(bool(info.get("unsafe_contact", info["collision"])), moved,
+                                  bool(self.world.touched))
+
+    @property
+    def counts(self) -> dict | None:
+        """Onsets by kind so far, or ``None`` (class doc)."""
+        return None if self.onsets is None else dict(self.onsets.counts)

@@ -347,10 +347,11 @@ class World:
             return
         if d.eq_active[self.suction]:
             return
-        top = self.workpiece_top()
+        if np.linalg.norm(self.tcp - self.workpiece_top()) > grasp_distance:
+            return
         velocity = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._tcp, velocity, 0)
-        if np.linalg.norm(self.tcp - top) <= grasp_distance and np.linalg.norm(velocity[3:]) <= GRASP_SPEED:
+        if np.linalg.norm(velocity[3:]) <= GRASP_SPEED:
             # Weld at the current relative pose: pose of the workpiece in body1's frame.
             b1 = m.eq_obj1id[self.suction]
             b2 = m.eq_obj2id[self.suction]

@@ -160,8 +160,8 @@ def main(argv=None) -> None:
     (args.out / "summary.json").write_text(json.dumps(payload, indent=2))
     if args.json:
         args.json.write_text(json.dumps(payload, indent=2))
-    d_min = gym.make("rsis/PickPlace-v0").unwrapped.d_min
-    dt = gym.make("rsis/PickPlace-v0").unwrapped.control_dt
+    probe = gym.make("rsis/PickPlace-v0").unwrapped
+    d_min, dt = probe.d_min, probe.control_dt
     plot(args.out, runs, d_min, dt)
     written = [args.out / "table.csv", args.out / "summary.json", args.out / "distance.png"]
     if not args.no_video:

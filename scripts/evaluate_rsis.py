@@ -45,30 +45,17 @@ def make_policy(name: str, env, args):
     return RSISPolicy(env, background=args.background, **options)
 
 
-def _shield(env):
-    """The SafeSetShield in ``env``'s wrapper chain, or ``None``."""
-    while env is not None:
-        if hasattr(env, "algorithm") and hasattr(env, "last_diagnostics"):
-            return env
-        env = getattr(env, "env", None)
-    return None
-
-
 def run_episode(env, policy, seed: int, travel=None) -> dict:
     """One seeded episode; per-phase times, the shield's corrections and contact onsets are recorded too.
 
     ``travel``: a ``shields.SafeSetAlgorithm`` whose ``max_travel`` classifies the onsets (default:
     the shield's; unshielded, onsets are counted only if one is given).
     """
-    from rsis_gym.evaluation import ContactOnsets
+    from rsis_gym.evaluation import EpisodeOnsets
 
     obs, info = env.reset(seed=seed)
     policy.reset()
-    shield = _shield(env)
-    base = env.unwrapped
-    world = base.core.world
-    travel = shield.algorithm if travel is None and shield is not None else travel
-    onsets = ContactOnsets()
+    onsets = EpisodeOnsets(env, travel)
     steps = contacts = violations = active = fallback = 0
     min_d = np.inf
     corrections: list[float] = []
@@ -78,13 +65,9 @@ def run_episode(env, policy, seed: int, travel=None) -> dict:
     while True:
         phase = int(info["phase"])  # the phase the action is chosen in
         action, _ = policy.predict(obs)
-        dq = world.dq.copy()
+        onsets.before_step()
         obs, _, terminated, truncated, info = env.step(action)
-        if travel is not None:
-            u = shield.last_diagnostics.u if shield is not None else (
-                np.clip(np.asarray(action, dtype=float)[: dq.size], -1, 1) * base.action_scale[: dq.size])
-            moved = travel.max_travel(dq, u, base.control_dt, base.controller_view().payload)
-            onsets.update(bool(info["unsafe_contact"]), moved, bool(world.touched))
+        onsets.after_step(action, info)
         steps += 1
         contacts += bool(info["collision"])
         violations += bool(info["violation"])
@@ -103,7 +86,7 @@ def run_episode(env, policy, seed: int, travel=None) -> dict:
                shield_correction_median=float(np.median(corrections)) if corrections else 0.0,
                min_distance=min_d, final_phase=int(info["phase"]), phase_steps=phase_steps,
                phase_active_steps=phase_active, wall_time=time.perf_counter() - t0,
-               onsets=dict(onsets.counts) if travel is not None else None)
+               onsets=onsets.counts)
     if hasattr(policy, "summary"):
         out["planner"] = policy.summary()
     return out
@@ -199,7 +182,7 @@ def efficiency_table(results: dict) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for (human, shield), res in results.items():
         h = res["summary"]
-        base = res.get("baseline_time") or results.get((human, "none"), {}).get("summary", {}).get("task_time_mean_s")
+        base = results.get((human, "none"), {}).get("summary", {}).get("task_time_mean_s")
         mean = h["task_time_mean_s"]
         ratio = f"{mean / base:.2f}" if mean and base else "–"
         onsets = " / ".join(str(h[f"contact_onsets_{k}"]) for k in ("moving", "pushed", "standstill"))
@@ -215,7 +198,6 @@ def efficiency_table(results: dict) -> str:
 def report(paths: list[Path]) -> str:
     """The efficiency table of saved ``--json`` files; a run's shield label names its overrides."""
     results: dict = {}
-    baseline: dict = {}
     for path in paths:
         data = json.loads(Path(path).read_text())
         params = data["config"].get("shield_param") or {}
@@ -226,11 +208,7 @@ def report(paths: list[Path]) -> str:
             label = run["shield"]
             if label == "ssa" and params:
                 label = "ssa " + ", ".join(f"{k}={v:g}" for k, v in params.items())
-            if label == "none":
-                baseline[run["human"]] = run["summary"]["task_time_mean_s"]
             results[(run["human"], label)] = {"summary": run["summary"]}
-    for (human, _), res in results.items():
-        res["baseline_time"] = baseline.get(human)
     return efficiency_table(results)
 
 

@@ -18,10 +18,8 @@ import pytest
 
 import agents
 import rsis_gym  # noqa: F401
+from rsis_gym.evaluation import ContactOnsets, EpisodeOnsets
 from shields import SafeSetShield
-
-#: Largest travel of any robot point in a step [m] that still counts as standstill (module doc).
-STANDSTILL = 2e-3
 
 CASES = [
     ("rsis/PlanarReach-v0", dict(name="approach"), 2, 200),
@@ -35,34 +33,26 @@ CASES = [
 
 def contact_onsets(env_id, human, episodes, steps, seed=0, **shield):
     """``(onsets with the robot moving, at standstill, while pushed; contact steps)`` of a random policy."""
-    moving = still = pushed = contact_steps = 0
+    counts = dict.fromkeys(ContactOnsets.KINDS, 0)
+    contact_steps = 0
     options = dict(human)
     name = options.pop("name")
     for episode in range(episodes):
         env = SafeSetShield(gym.make(env_id, human=agents.make_human(name, **options)), timing=False, **shield)
         env.reset(seed=seed + episode)
         env.action_space.seed(seed + episode)
-        world, was_touching, pushed_since_rest = env.unwrapped.core.world, False, False
-        dt = env.unwrapped.control_dt
+        onsets = EpisodeOnsets(env)  # standstill: no robot point moves more than 2 mm in the step
         for _ in range(steps):
-            dq = world.dq
-            *_, terminated, truncated, info = env.step(env.action_space.sample())
-            touching = info["unsafe_contact"]
-            contact_steps += touching
-            at_rest = env.algorithm.max_travel(dq, env.last_diagnostics.u, dt, env.unwrapped.controller_view().payload) \
-                <= STANDSTILL
-            if touching and not was_touching:
-                if at_rest:
-                    still += 1
-                elif pushed_since_rest:
-                    pushed += 1
-                else:
-                    moving += 1
-            was_touching = touching
-            pushed_since_rest = world.touched or (pushed_since_rest and not at_rest)
+            action = env.action_space.sample()
+            onsets.before_step()
+            *_, terminated, truncated, info = env.step(action)
+            onsets.after_step(action, info)
+            contact_steps += info["unsafe_contact"]
             if terminated or truncated:
                 break
-    return moving, still, pushed, contact_steps
+        for kind, n in onsets.counts.items():
+            counts[kind] += n
+    return counts["moving"], counts["standstill"], counts["pushed"], contact_steps
 
 
 @pytest.mark.parametrize("env_id, human, episodes, steps", CASES, ids=[f"{c[0]}-{c[1]['name']}" for c in CASES])
