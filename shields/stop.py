@@ -170,7 +170,6 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             if crept:
                 break  # at rest from here on
             crept = True  # the residual of an imperfect stop (A3), braked in one more period
-            moving_period = False
             for i in range(nv):
                 vel[i] = creep * last_speed[i]
                 moving_period = moving_period or vel[i] != 0.0
