@@ -141,6 +141,32 @@ def summarise(rows: list[dict], cfs_rows: list[dict]) -> dict:
     return out
 
 
+def report(out: dict) -> str:
+    """The Markdown table of a saved ``--json`` result (docs/benchmarks.md)."""
+
+    def ms(r: dict | None) -> str:
+        if r is None:
+            return "–"
+        t = r["time_median_s"]
+        return f"{t:.1f} s" if t >= 1 else f"{1e3 * t:.1f} ms"
+
+    rows = ["| h | CFS (QP solver) | SLSQP | IPOPT | IPOPT exact Hessian | CFS iterations "
+            "| CFS speed-up vs SLSQP | vs IPOPT-h |", "|---|---|---|---|---|---|---|---|"]
+    for h, res in out["results"].items():
+        cfs, speed = res["cfs"], out["speedup"][h]
+
+        def ratio(name: str) -> str:
+            return f"{speed[name]['median_ratio']:.1f}×" if name in speed else "–"
+
+        rows.append(f"| {h} | {ms(cfs)} ({', '.join(q.upper() for q in cfs['qp_solvers'])}) | {ms(res.get('slsqp'))} "
+                    f"| {ms(res.get('ipopt'))} | {ms(res.get('ipopt-h'))} | {cfs['iterations_median']:.0f} "
+                    f"| {ratio('slsqp')} | {ratio('ipopt-h')} |")
+    cfg = out["config"]
+    rows += ["", f"{cfg['trials']} scenarios per h (seed {cfg['seed']}), `{cfg['robot']}`; median solve times; "
+             f"targets per h: `{json.dumps(out['targets'])}`."]
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random scenarios")
@@ -152,7 +178,12 @@ def main(argv=None) -> int:
     ap.add_argument("--slow-trials", type=nonnegative_int, default=2,
                     help="for h > 20, scenarios on which slsqp and ipopt (L-BFGS) run (they take 5-30 s per solve)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
+    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
+                    help="print the table of a saved --json result instead of running")
     args = ap.parse_args(argv)
+    if args.report is not None:
+        print(report(json.loads(args.report.read_text())))
+        return 0
     if "cfs" not in args.solvers:
         args.solvers = ["cfs", *args.solvers]
     robot = RobotModel.load("lrmate200id7l")

@@ -144,6 +144,36 @@ def _violation(G, h, u) -> float:
     return float(np.sum(np.maximum(G @ u - h, 0.0) ** 2))
 
 
+def report(out: dict) -> str:
+    """The Markdown table of a saved ``--json`` result (docs/benchmarks.md)."""
+
+    def us(key: str) -> str:
+        return f"{out[key]['median_us']:.0f}"
+
+    build_plus_solve = out["build_plus_solve"]["median_us"]
+    target = "met" if build_plus_solve <= 100 else "not met"
+    rows = [
+        "| per active control step | median [µs] |",
+        "|---|---|",
+        f"| build U_S (of which Pinocchio kinematics {us('kinematics')}) | {us('build_U_S')} |",
+        f"| solve (projection, eq. 14) | {us('solve_shield')} |",
+        f"| certified stop (with the fractions it tries) | {us('stop')} |",
+        f"| **build + solve** | **{build_plus_solve:.0f}** (target ≤ 100: {target}) |",
+        f"| everything (`filter_total`) | {us('filter_total')} |",
+        "",
+        "| ratio, same process | measured | target |",
+        "|---|---|---|",
+        f"| SLSQP / shield solve, median | {out['slsqp_over_shield_median']:.1f}× | ≥ 10× |",
+    ]
+    if "env_shielded_over_unshielded" in out:
+        rates = out["env_steps_per_s"]
+        rows.append(f"| shielded / unshielded env steps/s | {out['env_shielded_over_unshielded']:.2f} "
+                    f"({rates['shielded']:.0f} / {rates['unshielded']:.0f}) | ≥ 0.6 |")
+    paths = ", ".join(f"{p} {100 * f:.0f} %" for p, f in sorted(out["path_fractions"].items(), key=lambda kv: -kv[1]))
+    rows += ["", f"{out['steps']} shield-active states of `{out['robot']}` (seed {out['seed']}); paths: {paths}."]
+    return "\n".join(rows)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first rollout (then +1, …)")
@@ -151,7 +181,12 @@ def main(argv=None):
     ap.add_argument("--env-steps", type=nonnegative_int, default=300,
                     help="steps for the env steps/s comparison (0: skip)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers to this JSON file")
+    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
+                    help="print the table of a saved --json result instead of running")
     args = ap.parse_args(argv)
+    if args.report is not None:
+        print(report(json.loads(args.report.read_text())))
+        return
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, paths, diffs = [], [], [], [], [], [], [], []

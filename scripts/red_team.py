@@ -551,6 +551,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--report", type=Path, default=None, metavar="PATH",
                     help="print the tables of a saved --json result instead of running")
+    ap.add_argument("--tables", nargs="+", default=None, choices=sorted(SECTIONS), metavar="TABLE",
+                    help=f"with --report: print only these tables, from {sorted(SECTIONS)}")
     return ap
 
 
@@ -577,6 +579,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.shield = list(dict.fromkeys(args.shield))
     if args.report is not None and not args.report.is_file():
         ap.error(f"--report: no such file {str(args.report)!r}")
+    if args.tables and args.report is None:
+        ap.error("--tables needs --report")
     return args
 
 
@@ -650,24 +654,51 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
-def report(doc: dict) -> str:
-    """The printed report of a red-team document (what :func:`main` prints, also from a saved JSON)."""
+def format_summary(rows: list[dict]) -> str:
+    """Per env, the onsets by kind and the shield's rates (the table of docs/red_team.md)."""
+    keys = ("episodes", "contact_onsets_moving", "contact_onsets_pushed", "contact_onsets_standstill",
+            "unsafe_contact_steps_moving", "violation_steps")
+    lines = ["| env | shield | episodes | onsets moving | onsets pushed | onsets standstill "
+             "| unsafe contact steps, robot not at standstill | steps < d_min | fallback rate | stop rate |",
+             "|" + "---|" * 10]
+    for r in rows:
+        cells = ["–" if r.get(k) is None else str(r[k]) for k in keys]
+        cells[1] = f"**{cells[1]}**"
+        lines.append(f"| {r['env']} | {r['shield']} | " + " | ".join(cells)
+                     + f" | {r['fallback_rate']:.2f} | {r['stop_rate']:.2f} |")
+    return "\n".join(lines)
+
+
+#: The sections of :func:`report`, by the names ``--tables`` takes.
+SECTIONS = {
+    "cells": ("Per cell:", lambda doc: format_table(doc["cells"], ("env", "adversary", "policy", "shield"))),
+    "envs": ("Per env:", lambda doc: format_table(doc["envs"], ("env", "shield"))),
+    "summary": ("Onsets by kind and the shield's rates, per env:", lambda doc: format_summary(doc["envs"])),
+    "causes": ("Contact steps and onsets by kind, per env (a step may be of several kinds):",
+               lambda doc: format_causes(doc["envs"])),
+    "pivot": ("Summed over the policies: contact steps while moving / obstacle-hand contact steps / contact onsets "
+              "while moving (episodes with contact / episodes):", lambda doc: format_pivot(doc["cells"])),
+    "traces": ("First contact episodes (seed, step, shield status, φ):", lambda doc: format_traces(doc["cells"])),
+}
+REPORT_SECTIONS = ("cells", "envs", "causes", "pivot", "traces")
+
+
+def report(doc: dict, sections: tuple[str, ...] | None = None) -> str:
+    """The printed report of a red-team document (what :func:`main` prints, also from a saved JSON).
+
+    ``sections`` (names of :data:`SECTIONS`) prints only those tables, without headings or totals.
+    """
+    if sections:
+        return "\n\n".join(SECTIONS[name][1](doc) for name in sections)
     cfg = doc["config"]
     seeds = f"seeds {cfg['seed']}…{cfg['seed'] + cfg['episodes'] - 1}"
     parts = [
         f"Red team: {cfg['episodes']} episodes per cell ({seeds}), max steps {cfg['max_steps'] or 'env default'}, "
         f"contact source {', '.join(doc['contact_source']) or '-'}",
-        format_table(doc["cells"], ("env", "adversary", "policy", "shield")),
-        "Per env:",
-        format_table(doc["envs"], ("env", "shield")),
-        "Contact steps and onsets by kind, per env (a step may be of several kinds):",
-        format_causes(doc["envs"]),
-        "Summed over the policies: contact steps while moving / obstacle-hand contact steps / contact onsets "
-        "while moving (episodes with contact / episodes):",
-        format_pivot(doc["cells"]),
-        "First contact episodes (seed, step, shield status, φ):",
-        format_traces(doc["cells"]),
     ]
+    for name in REPORT_SECTIONS:
+        title, table = SECTIONS[name]
+        parts += [title, table(doc)]
     if doc["skipped"]:
         parts.append("Skipped (policy not supported on the env): "
                      + ", ".join(f"{s['policy']} on {s['env']}" for s in doc["skipped"]))
@@ -680,7 +711,7 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     if args.report is not None:
         doc = json.loads(args.report.read_text())
-        print(report(doc))
+        print(report(doc, tuple(args.tables or ())))
         return doc
     doc = run(args)
     print(report(doc))

@@ -152,6 +152,40 @@ def plot(runs: dict, args, png: Path) -> None:
     plt.close(fig)
 
 
+RUN_LABELS = {
+    "unshielded": "no shield",
+    "ssa": "default shield",
+    "paper": 'SSA as in the paper (`discretization="paper"`, `k_φ` 0.8)',
+}
+
+
+def fig10_table(summaries: list[dict]) -> str:
+    """The Markdown table of saved ``--json`` summaries, one row per run (docs/permissive_shield.md)."""
+
+    def yes(flag) -> str:
+        return "–" if flag is None else ("yes" if flag else "no")
+
+    rows = ["| run | steps inside d_min | min distance [m] | contact steps | shield active steps "
+            "| off while the hand rests | on only while it is near "
+            "| back within 0.05 rad of neutral after the hand leaves |",
+            "|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        for mode, label in RUN_LABELS.items():
+            if mode not in s:
+                continue
+            r, f = s[mode], s[mode].get("fig10")
+            if f is None:
+                active, off, near, back = "–", None, None, "–"
+            else:
+                span = f" (t = {f['first_active_s']:.1f}–{f['last_active_s']:.1f} s)" if f["first_active_s"] else ""
+                active = f"{r['shield_active_steps']}{span}"
+                off, near = f["off_while_far"], f["on_only_near"]
+                back = "never" if f["return_time_s"] is None else f"{f['return_time_s']:.1f} s"
+            rows.append(f"| {label}, `{s['human']}` | {r['steps_inside_d_min']} | {r['min_distance']:+.3f} "
+                        f"| {r['contact_steps']} | {active} | {yes(off)} | {yes(near)} | {back} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--seed", type=int, default=0, help="episode seed")
@@ -166,7 +200,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-paper", action="store_true", help="skip the paper's discretisation")
     ap.add_argument("--out", type=Path, default=Path("results"), help="directory of the PNG")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    ap.add_argument("--report", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="print the table of saved --json summaries instead of running")
     args = ap.parse_args(argv)
+    if args.report:
+        print(fig10_table([json.loads(p.read_text()) for p in args.report]))
+        return 0
 
     modes = ["unshielded", "ssa"] + ([] if args.no_paper else ["paper"])
     runs = {mode: rollout(mode, args) for mode in modes}
