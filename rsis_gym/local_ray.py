@@ -16,6 +16,8 @@ import os
 import warnings
 from typing import Any
 
+from rsis_gym.optional import require
+
 #: Ray's environment switch for clusters; "0" is its local-only mode (node address 127.0.0.1).
 CLUSTER_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
@@ -36,14 +38,11 @@ def init_local_ray(num_cpus: int | None = None, **options: Any) -> str:
     """
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     local_only = os.environ.setdefault(CLUSTER_ENV, "0") == "0"
-    try:
-        import ray
-        from ray._private import ray_constants
-    except ImportError as err:
-        raise ImportError("a local Ray needs Ray, an optional extra: pip install 'rsis-gym[ray]'") from err
+    ray = require("ray", "a local Ray")
+    ray_constants = require("ray._private.ray_constants", "a local Ray")
     if local_only and getattr(ray_constants, "ENABLE_RAY_CLUSTER", False):
         # Ray reads the switch once, when it is first imported; this process imported it earlier.
-        ray_constants.ENABLE_RAY_CLUSTER = False
+        setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)  # noqa: B010 - a module attribute mypy cannot see
     ray.init(num_cpus=num_cpus, include_dashboard=False, **options)
     address = ray.util.get_node_ip_address()
     if not ipaddress.ip_address(address).is_loopback:

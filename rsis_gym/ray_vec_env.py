@@ -32,11 +32,10 @@ import gymnasium as gym
 import numpy as np
 
 from rsis_gym.local_ray import init_local_ray
+from rsis_gym.optional import require
 
-try:
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-except ImportError as err:  # pragma: no cover - the rl extra is missing
-    raise ImportError("RayVecEnv needs stable-baselines3: pip install 'rsis-gym[rl,ray]'") from err
+require("stable_baselines3", "RayVecEnv")  # the message names the extra; the import below then succeeds
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv  # noqa: E402
 
 
 class _EnvWorker:
@@ -110,10 +109,7 @@ class RayVecEnv(VecEnv):
     """
 
     def __init__(self, env_fns: list[Callable[[], gym.Env]], num_cpus: float = 1.0):
-        try:
-            import ray
-        except ImportError as err:
-            raise ImportError("RayVecEnv needs Ray, an optional extra: pip install 'rsis-gym[ray]'") from err
+        ray = require("ray", "RayVecEnv")
         if not ray.is_initialized():
             init_local_ray(log_to_driver=False)
         self._ray = ray

@@ -11,7 +11,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402
 from test_agents_common import untrained_policy  # noqa: E402
 

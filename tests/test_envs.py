@@ -32,7 +32,8 @@ def test_gymnasium_check_env(env_id):
 
 @pytest.mark.parametrize("env_id", ROBOT_IDS + HUMAN_IDS)
 def test_sb3_check_env(env_id):
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    from stable_baselines3.common import env_checker as sb3_checker
+
     env = gym.make(env_id)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -163,7 +163,8 @@ def test_uncertainty_starts_at_the_worst_case_and_is_capped_by_the_bounds():
 
 def test_estimate_feeds_the_shield_as_its_uncertainty_set():
     """The predictor's Γ_H radius goes through HumanEstimate.uncertainty into the SSA's distances."""
-    shields = pytest.importorskip("shields")
+    import shields
+
     env = gym.make("rsis/NeutralHold-v0", human="approach")
     base = env.unwrapped
     env.reset(seed=0)

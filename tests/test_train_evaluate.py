@@ -11,7 +11,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO, SAC  # noqa: E402
 
 import rsis_gym  # noqa: E402,F401

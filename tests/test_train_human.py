@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+import stable_baselines3  # noqa: F401 - the rl extra: fail, do not skip, without it (rsis_gym.optional)
 
 import agents  # noqa: E402
 from agents.learned import (  # noqa: E402
