@@ -10,7 +10,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from stable_baselines3 import PPO  # noqa: E402
 from test_agents_common import untrained_policy  # noqa: E402
 

@@ -204,3 +204,16 @@ def test_step_after_end_raises():
     assert env.agents == []
     with pytest.raises(RuntimeError, match="reset"):
         env.step({"robot": np.zeros(2), "human": np.zeros(6)})
+
+
+@pytest.mark.parametrize("env_id", ROBOT_IDS)
+def test_each_env_documents_its_version_history(env_id):
+    """As Gymnasium's v5 envs do: the task's docstring lists what each version changed."""
+    import sys
+
+    from rsis_gym import ENV_IDS
+    from rsis_gym.tasks import TASKS
+
+    doc = sys.modules[TASKS[ENV_IDS[env_id]].__module__].__doc__ or ""
+    version = env_id.rsplit("-", 1)[1]
+    assert "Version history" in doc and f"* {version}, rsis-gym " in doc, env_id

@@ -10,7 +10,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from stable_baselines3 import PPO, SAC  # noqa: E402
 
 import rsis_gym  # noqa: E402,F401

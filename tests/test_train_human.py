@@ -9,7 +9,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import stable_baselines3  # noqa: F401 - the rl extra: fail, do not skip, without it (rsis_gym.optional)
 
 import agents  # noqa: E402

@@ -3,6 +3,14 @@
 The paper's human-in-the-loop experiment (Fig. 9–10): "the robot arm is required to stay in the
 neutral position while maintaining a minimum distance d_min = 0.2 m to the human"; sampling time
 t_s = 0.1 s. The reward penalises the deviation from the neutral pose.
+
+Version history (the id's version is bumped when a change alters episodes; up to 0.2.0 v0
+changed in place, so results of 0.1.0 and 0.2.0 are not comparable one to one):
+
+* v0, rsis-gym 0.1.0: first release.
+* v0, rsis-gym 0.2.0: observations clipped to finite bounds (the spaces are no longer
+  unbounded); ``info["cost"]`` and ``info["cost_d_min"]``; options checked strictly (a wrong
+  type is an error instead of a coerced value); non-numeric actions refused.
 """
 
 from __future__ import annotations

@@ -19,6 +19,16 @@ tracked by the eight-phase task machine of the paper's Fig. 12 (exposed as ``inf
 
 A workpiece dropped outside the box sends the machine back to APPROACH. Each phase has a
 tool-tip goal (:meth:`PickPlace.phase_goal`) used by the dense reward and by planners.
+
+Version history (the id's version is bumped when a change alters episodes; up to 0.2.0 v0
+changed in place, so results of 0.1.0 and 0.2.0 are not comparable one to one):
+
+* v0, rsis-gym 0.1.0: first release.
+* v0, rsis-gym 0.2.0: observations clipped to finite bounds (the spaces are no longer
+  unbounded); ``info["cost"]`` and ``info["cost_d_min"]``; options checked strictly (a wrong
+  type is an error instead of a coerced value); non-numeric actions refused.
+* v0, rsis-gym 0.2.0: the suction cup seals only on a tool tip slower than 0.1 m/s
+  (``rsis_gym.world.GRASP_SPEED``); before, it also sealed on a tool sweeping past.
 """
 
 from __future__ import annotations

@@ -3,6 +3,14 @@
 The planar 2-link arm brings its end point to the human's left hand (who receives a workpiece)
 while avoiding the right hand: cost ‖θ − D(p_l)‖² + ‖u‖² (eq. 7), safe set
 min_{p ∈ C(θ)} ‖p_r − p‖ ≥ d_min (eq. 8).
+
+Version history (the id's version is bumped when a change alters episodes; up to 0.2.0 v0
+changed in place, so results of 0.1.0 and 0.2.0 are not comparable one to one):
+
+* v0, rsis-gym 0.1.0: first release (elbow range ±3π/4 instead of the paper's ±π/2).
+* v0, rsis-gym 0.2.0: observations clipped to finite bounds (the spaces are no longer
+  unbounded); ``info["cost"]`` and ``info["cost_d_min"]``; options checked strictly (a wrong
+  type is an error instead of a coerced value); non-numeric actions refused.
 """
 
 from __future__ import annotations
