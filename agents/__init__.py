@@ -23,43 +23,20 @@ from agents.recording import (
 from agents.replay import ReplayHuman
 from agents.scripted import ApproachHuman, HandoverHuman, RandomHuman, ReachHuman, WaypointHuman
 from agents.teleop import KeyboardTeleop, TeleopHuman
+from rsis_gym import human_registry
 
-#: Registered human agents by name.
-HUMANS: dict[str, type[HumanAgent]] = {
-    "waypoints": WaypointHuman,
-    "random": RandomHuman,
-    "approach": ApproachHuman,
-    "reach": ReachHuman,
-    "handover": HandoverHuman,
-    "replay": ReplayHuman,
-    "learned": LearnedHuman,
-    # The red team (scripts/red_team.py): "adversary" takes mode=..., "adversary-<mode>" fixes it.
-    "adversary": AdversarialHuman,
-    **{f"adversary-{mode}": cls for mode, cls in ADVERSARIES.items()},
-}
+#: Registered human agents by name (the registry of :mod:`rsis_gym.human_registry`, where
+#: ``gym.make(..., human=name)`` looks names up): name → ``"module:Class"`` entry point or class.
+HUMANS = human_registry.HUMANS
 
 #: Names of the adversarial humans, one per mode (see :mod:`agents.adversarial`).
 ADVERSARY_NAMES = tuple(f"adversary-{mode}" for mode in ADVERSARY_MODES)
 
-
-class UnknownHumanError(KeyError):
-    """A human name that is not registered."""
-
-    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
-        return str(self.args[0])
-
-
-def make_human(name: str, **options) -> HumanAgent:
-    """The registered human agent ``name`` built with ``options``."""
-    if name not in HUMANS:
-        raise UnknownHumanError(f"unknown human {name!r}; expected one of {sorted(HUMANS)}")
-    return HUMANS[name](**options)
-
-
-def register_human(name: str, cls: type) -> None:
-    """Register a human agent class under ``name`` (for ``gym.make(..., human=name)``)."""
-    HUMANS[name] = cls
-
+UnknownHumanError = human_registry.UnknownHumanError
+#: ``make_human(name, **options)``: the registered human agent ``name`` built with ``options``.
+make_human = human_registry.make_human
+#: ``register_human(name, entry_point)``: ``"module:Class"`` or the class, for ``gym.make(..., human=name)``.
+register_human = human_registry.register_human
 
 __all__ = ["ADVERSARIES", "ADVERSARY_MODES", "ADVERSARY_NAMES", "AdversarialHuman",
            "HUMANS", "ApproachHuman", "HandoverHuman", "HumanAgent", "RandomHuman", "ReachHuman", "UnknownHumanError",

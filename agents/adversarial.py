@@ -59,9 +59,10 @@ from agents.base import HumanAgent, normalise
 from rsis_gym.core import HumanSpec
 from rsis_gym.geometry import segment_point
 from rsis_gym.human import HandDynamics
+from rsis_gym.human_registry import ADVERSARY_MODES
 
-#: The adversaries' modes (see the module docstring).
-MODES = ("nearest", "elbow", "tool", "fastest", "below", "lunge", "pin", "ram", "pincer")
+#: The adversaries' modes (see the module docstring); the registry names one human per mode.
+MODES = ADVERSARY_MODES
 
 #: Capsule whose proximal end is the elbow aim, per robot (names of the robots' MJCF capsules).
 ELBOW_CAPSULE = {"planar2link": "robot/link2", "lrmate200id7l": "robot/link4"}
@@ -510,3 +511,5 @@ def _subclass(mode: str) -> type[AdversarialHuman]:
 
 #: One class per mode, by mode (registered in :data:`agents.HUMANS` as ``"adversary-<mode>"``).
 ADVERSARIES: dict[str, type[AdversarialHuman]] = {mode: _subclass(mode) for mode in MODES}
+# Module attributes too (``LungeAdversary``, …): the entry points of :mod:`rsis_gym.human_registry` name them.
+globals().update({cls.__name__: cls for cls in ADVERSARIES.values()})

@@ -1,6 +1,7 @@
 """rsis-gym: the Robot Safe Interaction System (Liu & Tomizuka) as Gymnasium / PettingZoo envs.
 
-Importing the package registers the Gymnasium ids:
+Importing the package registers the Gymnasium ids (at once if Gymnasium is imported, else when it
+is: :mod:`rsis_gym.registration`):
 
 ========================  =====================================================================
 id                        what
@@ -16,15 +17,44 @@ rsis/*Human-v0            the same tasks seen by the human (fixed robot policy),
 
 from __future__ import annotations
 
-import gymnasium as gym
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from rsis_gym.core import HumanSpec, RSISActionError, RSISOptionError, RSISParallelEnv
-from rsis_gym.envs import HumanAgentError, HumanEnv, RobotEnv
-from rsis_gym.perception import PerceptionConfig
-from rsis_gym.robot import JointLimits, RobotModel, RobotModelError
-from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
-from rsis_gym.workcell import Workcell
-from rsis_gym.wrappers import SafetyGymStep, SafetyStatistics
+from rsis_gym.registration import ENV_IDS, register_when_imported
+
+if TYPE_CHECKING:
+    from rsis_gym.core import HumanSpec, RSISActionError, RSISOptionError, RSISParallelEnv
+    from rsis_gym.envs import HumanAgentError, HumanEnv, RobotEnv
+    from rsis_gym.perception import PerceptionConfig
+    from rsis_gym.robot import JointLimits, RobotModel, RobotModelError
+    from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
+    from rsis_gym.workcell import Workcell
+    from rsis_gym.wrappers import SafetyGymStep, SafetyStatistics
+
+#: Public name → the module that defines it. Loaded on first access (PEP 562), so that
+#: ``import rsis_gym`` (and ``import shields``, which needs only the model and state types) does
+#: not import Gymnasium, PettingZoo or the envs.
+_LAZY = {
+    **dict.fromkeys(("HumanSpec", "RSISActionError", "RSISOptionError", "RSISParallelEnv"), "rsis_gym.core"),
+    **dict.fromkeys(("HumanAgentError", "HumanEnv", "RobotEnv"), "rsis_gym.envs"),
+    "PerceptionConfig": "rsis_gym.perception",
+    **dict.fromkeys(("JointLimits", "RobotModel", "RobotModelError"), "rsis_gym.robot"),
+    **dict.fromkeys(("ControllerView", "HumanBounds", "HumanEstimate", "Payload"), "rsis_gym.state"),
+    "Workcell": "rsis_gym.workcell",
+    **dict.fromkeys(("SafetyGymStep", "SafetyStatistics"), "rsis_gym.wrappers"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'rsis_gym' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
 
 
 def _version() -> str:
@@ -39,33 +69,15 @@ def _version() -> str:
 
 __version__ = _version()
 
-#: Gymnasium id → task name.
-ENV_IDS = {
-    "rsis/PlanarReach-v0": "planar_reach",
-    "rsis/NeutralHold-v0": "neutral_hold",
-    "rsis/PickPlace-v0": "pick_place",
-}
-
 
 def parallel_env(task: str = "planar_reach", **options) -> RSISParallelEnv:
     """The PettingZoo multi-agent core (agents ``"robot"`` and ``"human"``)."""
+    from rsis_gym.core import RSISParallelEnv
+
     return RSISParallelEnv(task, **options)
 
 
-def _register() -> None:
-    from rsis_gym.tasks import TASKS
-
-    for env_id, task in ENV_IDS.items():
-        # Episodes end by Gymnasium's TimeLimit (so gym.make(..., max_episode_steps=N) works).
-        steps = TASKS[task].config.max_episode_steps
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point="rsis_gym.envs:RobotEnv", kwargs={"task": task}, max_episode_steps=steps)
-        human_id = env_id.replace("-v0", "Human-v0")
-        if human_id not in gym.registry:
-            gym.register(human_id, entry_point="rsis_gym.envs:HumanEnv", kwargs={"task": task}, max_episode_steps=steps)
-
-
-_register()
+register_when_imported()
 
 __all__ = [
     "ENV_IDS", "ControllerView", "HumanAgentError", "HumanBounds", "HumanEnv", "HumanEstimate", "HumanSpec",

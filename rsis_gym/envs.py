@@ -16,7 +16,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rsis_gym.actions import filter_joint_action
 from rsis_gym.core import RSISParallelEnv
+from rsis_gym.human_registry import make_human
 
 #: The core's own truncation is off in the Gymnasium views; the registered TimeLimit applies.
 _NO_LIMIT = 2**62
@@ -29,9 +31,7 @@ class HumanAgentError(TypeError):
 def resolve_human(human: Any, env: RSISParallelEnv):
     """A registered human name, or any object with ``reset(seed)`` and ``act(obs)``, bound to ``env``."""
     if isinstance(human, str):
-        import agents  # noqa: PLC0415 - rsis_gym must not import agents at module level
-
-        human = agents.make_human(human)
+        human = make_human(human)
     if not (callable(getattr(human, "reset", None)) and callable(getattr(human, "act", None))):
         raise HumanAgentError(
             f"human must be a registered name or an object with reset(seed) and act(obs), got {type(human).__name__}"
@@ -84,8 +84,8 @@ class RobotEnv(_CoreView, gym.Env):
     Args:
         task: task name of the core.
         human: registered human name (``"waypoints"``, ``"random"``, ``"approach"``,
-            ``"handover"``, …) or an object with ``reset(seed)`` / ``act(obs)``; default
-            ``"waypoints"``.
+            ``"handover"``, …; :mod:`rsis_gym.human_registry`) or an object with ``reset(seed)`` /
+            ``act(obs)``; default ``"waypoints"``.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         **options: options of :class:`~rsis_gym.core.RSISParallelEnv`.
     """
@@ -185,10 +185,8 @@ class HumanEnv(_CoreView, gym.Env):
             action = self.robot_policy(self._robot_obs)
         action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         if self.robot_shield is not None:
-            n = self.core.robot.nq
-            u, _ = self.robot_shield.filter(self.core.controller_view(), action[:n] * self.core.action_scale)
-            action = action.copy()
-            action[:n] = np.clip(u / self.core.action_scale, -1.0, 1.0)
+            shield, view = self.robot_shield, self.core.controller_view()
+            action, _ = filter_joint_action(action, self.core.action_scale, lambda u_ref: shield.filter(view, u_ref))
         return action
 
     def step(self, action):

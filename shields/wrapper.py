@@ -2,7 +2,8 @@
 
 Every step it reads the controller's view (``env.unwrapped.controller_view()``: joint state and
 the *perceived* humans), scales the joint part of the action to ``u = a · ū``, filters it with
-:class:`shields.SafeSetAlgorithm`, scales back and steps the env. Extra action entries (the
+:class:`shields.SafeSetAlgorithm`, scales back (:func:`rsis_gym.actions.filter_joint_action`) and
+steps the env. Extra action entries (the
 pick-and-place suction command) pass through unchanged.
 
 With a ``predictor`` (any object with ``reset()``, ``update_from_view(view, robot)`` and
@@ -27,6 +28,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rsis_gym.actions import filter_joint_action
 from rsis_gym.checks import finite_array
 from shields.config import ShieldParams
 from shields.core import SafeSetAlgorithm, ShieldDiagnostics
@@ -118,18 +120,13 @@ class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action):
         """Filter ``action`` and step the env; adds the ``shield_*`` info keys."""
-        nq = self._nq
         a = finite_array(action, self._shape, "action", ShieldInputError)
-        # np.minimum/np.maximum: np.clip's Python-level dispatch costs more than the arithmetic.
-        u_ref = np.minimum(np.maximum(a[:nq], -1.0), 1.0) * self._scale
         view = self._base.controller_view()
         velocity_set = None
         if self.predictor is not None:
             self.predictor.update_from_view(view, self.algorithm.robot)
             velocity_set = self.predictor.velocity_set()
-        u, diag = self.algorithm.filter(view, u_ref, velocity_set)
-        safe = a.copy()
-        safe[:nq] = u / self._scale
+        safe, diag = filter_joint_action(a, self._scale, lambda u_ref: self.algorithm.filter(view, u_ref, velocity_set))
         safe = np.minimum(np.maximum(safe, -1.0), 1.0).astype(self._dtype)
         obs, reward, terminated, truncated, info = self.env.step(safe)
         self.last_diagnostics = diag
