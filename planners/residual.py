@@ -25,46 +25,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from planners.policies import RESIDUAL_BASES as BASES
+from planners.policies import make_robot_policy
 from rsis_gym.checks import finite_array
 
-#: Base policies by name (see :func:`make_base_policy`).
-BASES = ("expert", "rsis", "zero")
 #: Default residual scale: the correction spans ±30 % of the action box.
 DEFAULT_SCALE = 0.3
 
 
 class ResidualActionError(ValueError):
     """A residual action of the wrong shape or with NaN/inf entries."""
-
-
-def make_base_policy(name: str, env: gym.Env) -> Any:
-    """The base policy ``name`` (one of :data:`BASES`) bound to ``env``.
-
-    ``"expert"`` is the task's scripted reference (:class:`planners.expert.PickPlaceExpert` on
-    pick-and-place, :class:`planners.expert.NeutralPD` on neutral hold), ``"rsis"`` the CFS-based
-    :class:`planners.RSISPolicy` (pick-and-place, slower), ``"zero"`` zero acceleration.
-
-    Raises:
-        ValueError: unknown name, or no such base for the env's task.
-    """
-    from planners.expert import NeutralPD, PickPlaceExpert
-    from rsis_gym.evaluation import ZeroPolicy
-
-    base: Any = env.unwrapped
-    task = getattr(getattr(base, "core", None), "task_name", None)
-    if name == "expert":
-        if task == "pick_place":
-            return PickPlaceExpert(env)
-        if task == "neutral_hold":
-            return NeutralPD(env)
-        raise ValueError(f"no expert base policy for task {task!r} (pick_place and neutral_hold have one)")
-    if name == "rsis":
-        from planners import RSISPolicy
-
-        return RSISPolicy(env)
-    if name == "zero":
-        return ZeroPolicy(env)
-    raise ValueError(f"unknown base policy {name!r}; expected one of {BASES}")
 
 
 class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -74,7 +44,9 @@ class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
         env: the env the summed action goes to; for shielded residual RL the shielded env (see the
             module docstring).
         base: a policy with SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)``
-            bound to ``env``, or a name of :data:`BASES`.
+            bound to ``env``, or a name of :data:`BASES` (built by
+            :func:`planners.policies.make_robot_policy`: ``"expert"`` the task's scripted reference,
+            ``"rsis"`` the CFS-based :class:`planners.RSISPolicy`, ``"zero"`` zero acceleration).
         scale: residual magnitude, ``0 < scale``; the correction is at most ``scale`` per entry.
         observe_base: append the base action to the observation.
 
@@ -83,7 +55,8 @@ class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
     reuses that object, which stays bound to the original env: pass a name to make it rebuildable.
 
     Raises:
-        ValueError: ``scale`` not positive and finite, or ``env`` without a bounded ``Box`` action space.
+        ValueError: ``scale`` not positive and finite, ``env`` without a bounded ``Box`` action space,
+            or ``base`` a name not in :data:`BASES` or with no policy for the env's task.
         TypeError: ``base`` has no ``predict``.
     """
 
@@ -96,7 +69,9 @@ class ResidualAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"ResidualAction needs a bounded Box action space, got {space}")
         if not np.isfinite(scale) or scale <= 0:
             raise ValueError(f"scale must be a positive finite number, got {scale!r}")
-        self.base = make_base_policy(base, env) if isinstance(base, str) else base
+        if isinstance(base, str) and base not in BASES:
+            raise ValueError(f"unknown base policy {base!r}; expected one of {BASES}")
+        self.base = make_robot_policy(base, env) if isinstance(base, str) else base
         if not callable(getattr(self.base, "predict", None)):
             raise TypeError(f"base policy must have predict(obs, ...), got {type(self.base).__name__}")
         self.base_name = base if isinstance(base, str) else type(base).__name__

@@ -1,4 +1,4 @@
-"""The shield configurations the scripts offer, by name: one place that builds each.
+"""The shield configurations, by name: the one place that builds each, as a wrapper or as a filter.
 
 ``"none"`` leaves the env as it is; ``"ssa"`` wraps it in :class:`shields.SafeSetShield` with the
 worst case over the human bounds (paper eq. 12–13); ``"ssa-predicted"`` takes the worst case
@@ -6,11 +6,15 @@ over the uncertainty set ``Γ̇_H`` of a :class:`planners.prediction.ConstantVel
 instead (eq. 13 with a predictor's set, Section IV-C), which is less conservative while the
 human moves predictably.
 
-The factory lives with the planners because the predictor does; ``shields`` does not import
-``planners``.
+:func:`shield_env` wraps a robot env (``rsis/*-v0``) in the named shield; :func:`robot_shield`
+builds the same configuration as the ``robot_shield`` of a human env (``rsis/*Human-v0``: an object
+with ``filter(view, u_ref)``). The factories live with the planners because the predictor does;
+``shields`` does not import ``planners``.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import gymnasium as gym
 
@@ -18,6 +22,15 @@ from planners.prediction import ConstantVelocityPredictor
 
 #: Shield names accepted by :func:`shield_env` (and the scripts' ``--shield``/``--shields``).
 SHIELDS = ("none", "ssa", "ssa-predicted")
+#: The names :func:`robot_shield` builds (a predictor needs the wrapper, which resets it with the env).
+ROBOT_SHIELDS = ("none", "ssa")
+
+
+def _check(shield: str, names: tuple[str, ...], params: dict) -> None:
+    if shield not in names:
+        raise ValueError(f"unknown shield {shield!r}; expected one of {names}")
+    if shield == "none" and params:
+        raise ValueError(f"shield 'none' takes no shield parameters, got {sorted(params)}")
 
 
 def shield_env(env: gym.Env, shield: str, **params) -> gym.Env:
@@ -29,11 +42,8 @@ def shield_env(env: gym.Env, shield: str, **params) -> gym.Env:
     Raises:
         ValueError: ``shield`` is not a member of :data:`SHIELDS`, or ``params`` with ``"none"``.
     """
-    if shield not in SHIELDS:
-        raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
+    _check(shield, SHIELDS, params)
     if shield == "none":
-        if params:
-            raise ValueError(f"shield 'none' takes no shield parameters, got {sorted(params)}")
         return env
     from shields import SafeSetShield
 
@@ -42,3 +52,21 @@ def shield_env(env: gym.Env, shield: str, **params) -> gym.Env:
         base = env.unwrapped
         predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds)  # type: ignore[attr-defined]
     return SafeSetShield(env, predictor=predictor, **params)
+
+
+def robot_shield(shield: str, env: gym.Env, **params) -> Any:
+    """The shield named ``shield`` (a member of :data:`ROBOT_SHIELDS`) as a human env's ``robot_shield``.
+
+    ``"none"`` is ``None``; ``"ssa"`` a :class:`shields.SafeSetAlgorithm` of the env's robot with its
+    d_min and ``params``.
+
+    Raises:
+        ValueError: ``shield`` is not a member of :data:`ROBOT_SHIELDS`, or ``params`` with ``"none"``.
+    """
+    _check(shield, ROBOT_SHIELDS, params)
+    if shield == "none":
+        return None
+    from shields import SafeSetAlgorithm
+
+    core = env.unwrapped.core  # type: ignore[attr-defined]
+    return SafeSetAlgorithm(core.robot, d_min=core.d_min, **params)

@@ -1,8 +1,8 @@
 """Run seeded episodes of any policy and count what happened, from the raw step data.
 
 A policy is anything with SB3's ``predict(obs, state=None, episode_start=None,
-deterministic=True) -> (action, state)`` (docs/design.md); :class:`RandomPolicy` and
-:class:`ZeroPolicy` are the trivial ones. The metrics use only the env's info keys
+deterministic=True) -> (action, state)`` (docs/design.md; :mod:`planners.policies` builds them by
+name). The metrics use only the env's info keys
 (``min_distance``, ``collision``, ``violation``, ``is_success`` and, under a shield,
 ``shield_active`` / ``shield_time``), so they work for every rsis env and wrapper.
 """
@@ -16,30 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-
-class RandomPolicy:
-    """Uniformly random actions from the env's action space (seeded by the episode)."""
-
-    def __init__(self, env: gym.Env):
-        self.space = env.action_space
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        """A uniform sample of the action space."""
-        return self.space.sample(), state
-
-
-class ZeroPolicy:
-    """Zero joint acceleration (the robot coasts), suction off."""
-
-    def __init__(self, env: gym.Env):
-        base: Any = env.unwrapped
-        self.action = np.zeros(env.action_space.shape or (), dtype=np.float32)
-        if base.core.has_suction:
-            self.action[-1] = -1.0
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        """The zero action."""
-        return self.action, state
+from rsis_gym.actions import joint_acceleration
 
 
 @dataclass
@@ -102,6 +79,8 @@ def run_episode(env: gym.Env, policy, seed: int, render: bool = False, max_steps
     """
     obs, info = env.reset(seed=seed)
     env.action_space.seed(seed)
+    if callable(getattr(policy, "seed", None)):  # a random policy samples its own copy of the space
+        policy.seed(seed)
     if callable(getattr(policy, "reset", None)):
         policy.reset()
     result = EpisodeResult(seed=seed)
@@ -223,8 +202,8 @@ class EpisodeOnsets:
         if self.onsets is None:
             return None
         n = self._dq.size
-        u = self.shield.last_diagnostics.u if self.shield is not None else (
-            np.clip(np.asarray(action, dtype=float)[:n], -1.0, 1.0) * np.asarray(self.base.action_scale)[:n])
+        u = self.shield.last_diagnostics.u if self.shield is not None else joint_acceleration(
+            action, np.asarray(self.base.action_scale)[:n])
         moved = self.travel.max_travel(self._dq, u, self.base.control_dt, self.base.controller_view().payload)
         return self.onsets.update(bool(info.get("unsafe_contact", info["collision"])), moved,
                                   bool(self.world.touched))

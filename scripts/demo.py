@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import rsis_gym  # noqa: E402, F401 - registers the envs
-from planners.residual import make_base_policy  # noqa: E402
+from planners.policies import make_robot_policy  # noqa: E402
 from planners.shielding import shield_env  # noqa: E402
 from rsis_gym.cli import positive_int  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
@@ -51,10 +51,10 @@ COLUMNS = ["success_rate", "mean_time_to_success", "time_vs_unshielded", "min_di
 
 
 def make_policy(name: str, env: gym.Env):
-    """The controller by name (``rsis`` or ``expert``, built by :func:`planners.residual.make_base_policy`)."""
+    """The controller by name (``rsis`` or ``expert``, built by :func:`planners.policies.make_robot_policy`)."""
     if name not in ("rsis", "expert"):
         raise SystemExit(f"unknown --policy {name!r}; expected 'rsis' or 'expert'")
-    return make_base_policy(name, env)
+    return make_robot_policy(name, env)
 
 
 #: Mode → its shield (:data:`planners.shielding.SHIELDS`).

@@ -1,6 +1,8 @@
 r"""Evaluate policies × shields × humans on an rsis env over seeded episodes; print and save a table.
 
-Policies (``--policies``, comma-separated): ``rsis`` (the CFS + SSA parallel planner,
+The command line over :mod:`planners.grid` (the grid, its runners and the table).
+
+Policies (``--policies``, comma-separated; :mod:`planners.policies`): ``rsis`` (the CFS + SSA parallel planner,
 :class:`planners.RSISPolicy`, pick-and-place only), ``expert`` (the task's scripted reference:
 :class:`planners.expert.PickPlaceExpert` on pick-and-place, :class:`planners.expert.NeutralPD` on
 neutral hold), ``neutral-pd``, ``random``, ``zero``, ``sb3:PATH`` (a stable-baselines3 model
@@ -23,15 +25,15 @@ to success, the fraction of steps the shield changed the action, and policy + sh
 per step. Writes ``table.csv``, ``summary.json`` (rows and per-episode results) and
 ``min_distance.png`` (per-episode minimum distance of each configuration) to ``--out``.
 
-Every episode is one unit of work, :func:`run_configured_episode`: it builds its own env, shield and
-policy from an :class:`EpisodeConfig` (env id, policy spec, shield name, human name, seed, env
+Every episode is one unit of work, :func:`planners.grid.run_configured_episode`: it builds its own env, shield and
+policy from an :class:`planners.grid.EpisodeConfig` (env id, policy spec, shield name, human name, seed, env
 keyword arguments) and returns the :class:`rsis_gym.evaluation.EpisodeResult`. Locally the episodes
 run one after another; with ``--ray [ADDRESS]`` each becomes a Ray task (``pip install
 'rsis-gym[ray]'``), on a local Ray of ``--ray-workers`` CPUs (default: all) when no address is
 given, else on the cluster at ``ADDRESS`` (``auto``, ``HEAD:6379``, or ``ray://HEAD:10001`` through
 Ray Client; every node needs rsis-gym installed and any ``sb3:`` / ``residual:`` model file at the same path). The
 results are aggregated the same way, so table, CSV and JSON equal the local run's for the same
-seeds but for the compute-time fields (:data:`TIMING_FIELDS`). ``--max-episode-steps`` caps the
+seeds but for the compute-time fields (:data:`planners.grid.TIMING_FIELDS`). ``--max-episode-steps`` caps the
 episodes (``gym.make``'s ``max_episode_steps``).
 
 Usage::
@@ -51,325 +53,28 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import logging
-import os
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
-from agents.learned import warn_model_trust
-from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
-from planners.shielding import SHIELDS, shield_env
-from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
-from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
-from rsis_gym.local_ray import init_local_ray
-
-POLICIES = ("rsis", "expert", "neutral-pd", "random", "zero", "sb3:PATH", "residual:BASE:PATH")
-SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
-#: Fields that measure wall time, so differ between runs (local or Ray) of the same seeds.
-TIMING_FIELDS = ("compute_time", "compute_ms_per_step")
-RAY_MISSING = "--ray needs Ray, an optional extra: pip install 'rsis-gym[ray]'"
-#: Table columns: (key in the row, header, format).
-COLUMNS = (
-    ("policy", "policy", "{}"),
-    ("shield", "shield", "{}"),
-    ("human", "human", "{}"),
-    ("episodes", "episodes", "{}"),
-    ("success_rate", "success", "{:.2f}"),
-    ("contact_steps", "contact steps", "{}"),
-    ("episodes_with_contact", "episodes w/ contact", "{}"),
-    ("violation_steps", "steps < d_min", "{}"),
-    ("min_distance", "min distance [m]", "{:+.3f}"),
-    ("mean_time_to_success", "time to success [s]", "{:.2f}"),
-    ("shield_activity", "shield active", "{:.2f}"),
-    ("compute_ms_per_step", "compute [ms/step]", "{:.2f}"),
+from planners.grid import (  # noqa: F401 - the library the CLI runs; tests reach it through the script too
+    COLUMNS,
+    TIMING_FIELDS,
+    EpisodeConfig,
+    evaluate,
+    format_table,
+    import_ray,
+    ray_session,
+    resolve_residual_scale,
+    run_ray,
 )
-
-
-class PolicySpecError(ValueError):
-    """A ``--policies`` entry that names no policy, or one that does not fit the env."""
-
-
-def load_sb3(path: str | Path):
-    """Load an SB3 model from ``path``, trying the algorithms of :data:`SB3_ALGOS` in turn.
-
-    Only load model files you trust: SB3 zips are unpickled and can execute code (warned once).
-    """
-    import stable_baselines3
-
-    path = Path(path)
-    if not path.is_file() and path.with_suffix(".zip").is_file():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise FileNotFoundError(f"no saved SB3 model at {path}")
-    warn_model_trust(path)
-    errors = []
-    for name in SB3_ALGOS:
-        try:
-            return getattr(stable_baselines3, name).load(str(path), device="cpu")
-        except Exception as exc:  # noqa: BLE001 - the next algorithm may fit
-            errors.append(f"{name}: {type(exc).__name__}: {exc}")
-    raise PolicySpecError(f"{path} loads as none of {SB3_ALGOS}:\n  " + "\n  ".join(errors))
-
-
-def parse_residual(spec: str) -> tuple[str, str]:
-    """``(base, path)`` of a ``residual:BASE:PATH`` policy spec."""
-    _, _, rest = spec.partition(":")
-    base, sep, path = rest.partition(":")
-    if not sep or not path:
-        raise PolicySpecError(f"a residual policy is residual:BASE:PATH, got {spec!r}")
-    if base not in BASES:
-        raise PolicySpecError(f"unknown residual base {base!r} in {spec!r}; expected one of {BASES}")
-    return base, path
-
-
-def trained_residual(path: str | Path) -> dict | None:
-    """The ``residual`` entry (``base``, ``scale``) of the ``summary.json`` beside the model (or one up), if any."""
-    model = Path(path)
-    for folder in (model.parent, model.parent.parent):
-        summary = folder / "summary.json"
-        if summary.is_file():
-            try:
-                recorded = json.loads(summary.read_text()).get("residual")
-            except (OSError, ValueError):
-                return None
-            return recorded if isinstance(recorded, dict) else None
-    return None
-
-
-def resolve_residual_scale(spec: str, scale: float | None = None) -> float:
-    """The scale to evaluate the residual ``spec`` with: ``scale`` if given, else as trained, else the default."""
-    if scale is not None:
-        return float(scale)
-    _, path = parse_residual(spec)
-    recorded = trained_residual(path)
-    return float(recorded["scale"]) if recorded and "scale" in recorded else DEFAULT_SCALE
-
-
-def _sb3_policy(path: str, env: gym.Env, models: dict | None, task: str):
-    models = {} if models is None else models
-    if path not in models:
-        models[path] = load_sb3(path)
-    model = models[path]
-    if model.observation_space.shape != env.observation_space.shape or \
-            model.action_space.shape != env.action_space.shape:
-        raise PolicySpecError(
-            f"{path} observes {model.observation_space.shape} and acts {model.action_space.shape}; the env "
-            f"observes {env.observation_space.shape} and acts {env.action_space.shape} (task {task!r})"
-        )
-    return model
-
-
-def make_policy(spec: str, env: gym.Env, models: dict | None = None):
-    """The policy named by ``spec`` (see :data:`POLICIES`) bound to ``env``; SB3 models cached in ``models``.
-
-    A ``residual:BASE:PATH`` spec needs ``env`` to be a :class:`planners.residual.ResidualAction`
-    over ``BASE`` (:func:`make_env` with ``residual=BASE``); the policy is the SB3 model.
-    """
-    from planners.expert import NeutralPD
-
-    base: Any = env.unwrapped
-    task = base.core.task_name
-    if spec.startswith("sb3:"):
-        return _sb3_policy(spec[4:], env, models, task)
-    if spec.startswith("residual:"):
-        residual, path = parse_residual(spec)
-        if not isinstance(env, ResidualAction) or env.base_name != residual:
-            raise PolicySpecError(f"{spec!r} needs the env wrapped in ResidualAction over {residual!r} "
-                                  f"(make_env(..., residual={residual!r}))")
-        return _sb3_policy(path, env, models, task)
-    if spec in ("rsis", "expert", "zero"):  # the residual wrapper's base policies, built alike
-        try:
-            return make_base_policy(spec, env)
-        except ValueError as err:
-            raise PolicySpecError(f"no {spec} policy for task {task!r}: {err}") from err
-    if spec == "neutral-pd":
-        return NeutralPD(env)
-    if spec == "random":
-        return RandomPolicy(env)
-    raise PolicySpecError(f"unknown policy {spec!r}; expected one of {POLICIES}")
-
-
-def make_env(env_id: str, shield: str, human: str, residual: str | None = None, residual_scale: float = DEFAULT_SCALE,
-             **env_kwargs) -> gym.Env:
-    """``gym.make(env_id, human=human, **env_kwargs)`` in the shield named ``shield``.
-
-    ``shield`` is a member of :data:`planners.shielding.SHIELDS`.
-
-    With ``residual`` (a base policy name), the result is wrapped in
-    :class:`planners.residual.ResidualAction`, outside the shield: the shield filters base + residual.
-    """
-    if shield not in SHIELDS:  # before building anything
-        raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
-    env = shield_env(gym.make(env_id, human=human, **env_kwargs), shield)
-    if residual is not None:
-        env = ResidualAction(env, residual, residual_scale)
-    return env
-
-
-class EpisodeConfig(NamedTuple):
-    """One episode of the grid, as plain picklable data (what a Ray task receives).
-
-    A named tuple, not a dataclass: the script may be loaded by path, outside ``sys.modules``.
-
-    Attributes:
-        env_id: a registered rsis robot env id.
-        policy: a policy spec (see :data:`POLICIES`).
-        shield: a member of :data:`planners.shielding.SHIELDS`.
-        human: a registered human agent name.
-        seed: the reset seed.
-        env_kwargs: further keyword arguments of ``gym.make`` (e.g. ``max_episode_steps``), or ``None``.
-        residual_scale: scale of a ``residual:`` policy; ``None`` → :func:`resolve_residual_scale` of the spec.
-    """
-
-    env_id: str
-    policy: str
-    shield: str
-    human: str
-    seed: int
-    env_kwargs: dict | None = None
-    residual_scale: float | None = None
-
-
-#: SB3 models loaded by :func:`run_configured_episode` in this process (a Ray worker) when no cache is passed.
-_PROCESS_MODELS: dict = {}
-
-
-def run_configured_episode(config: EpisodeConfig, models: dict | None = None) -> EpisodeResult:
-    """Build env, shield and policy from ``config`` and run its episode: the unit of work, local or a Ray task.
-
-    Args:
-        config: the episode.
-        models: SB3 models by path, filled as they load; ``None`` uses a cache of this process.
-
-    Returns:
-        What :func:`rsis_gym.evaluation.run_episode` returns for the episode.
-    """
-    import rsis_gym  # noqa: F401, F811  (registers the envs in a Ray worker, which may get this module by value)
-
-    residual, scale = None, DEFAULT_SCALE
-    if config.policy.startswith("residual:"):
-        residual = parse_residual(config.policy)[0]
-        scale = resolve_residual_scale(config.policy, config.residual_scale)
-    env = make_env(config.env_id, config.shield, config.human, residual, scale, **(config.env_kwargs or {}))
-    try:
-        policy = make_policy(config.policy, env, _PROCESS_MODELS if models is None else models)
-        try:
-            return run_episode(env, policy, config.seed)
-        finally:
-            if callable(getattr(policy, "close", None)):
-                policy.close()
-    finally:
-        env.close()
-
-
-def grid(env_id: str, policies, shields, humans, episodes: int, seed: int, env_kwargs: dict | None = None,
-         residual_scale: float | None = None) -> list[tuple[dict, list[EpisodeConfig]]]:
-    """The configurations in table order (humans, then policies, then shields), each with its episodes.
-
-    ``residual:`` policies get their scale resolved here (:func:`resolve_residual_scale`), so every episode carries it.
-    """
-    kwargs = dict(env_kwargs or {})
-    scales = {spec: resolve_residual_scale(spec, residual_scale) if spec.startswith("residual:") else None
-              for spec in policies}
-    return [({"policy": spec, "shield": shield, "human": human},
-             [EpisodeConfig(env_id, spec, shield, human, seed + i, dict(kwargs), scales[spec])
-              for i in range(episodes)])
-            for human in humans for spec in policies for shield in shields]
-
-
-def run_local(configs: Sequence[EpisodeConfig], progress: bool = True) -> list[EpisodeResult]:
-    """Run the episodes one after another in this process (SB3 models loaded once per call)."""
-    models: dict = {}
-    results = []
-    with tqdm(total=len(configs), desc="episodes", leave=False, disable=not progress) as bar:
-        for config in configs:
-            bar.set_postfix_str(f"{config.policy} / {config.shield} / {config.human}")
-            results.append(run_configured_episode(config, models))
-            bar.update()
-    return results
-
-
-def run_ray(configs: Sequence[EpisodeConfig], progress: bool = True) -> list[EpisodeResult]:
-    """Run every episode as a Ray task on the connected cluster; results in the order of ``configs``."""
-    ray = import_ray()
-    task = ray.remote(num_cpus=1)(run_configured_episode)
-    refs = [task.remote(config) for config in configs]
-    order = {ref: i for i, ref in enumerate(refs)}
-    results: list[Any] = [None] * len(refs)
-    pending = list(refs)
-    with tqdm(total=len(refs), desc="episodes (ray)", leave=False, disable=not progress) as bar:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                results[order[ref]] = ray.get(ref)
-                bar.update()
-    return results
-
-
-def import_ray():
-    """The ``ray`` module, or an :class:`ImportError` saying how to install it."""
-    try:
-        import ray
-    except ImportError as exc:
-        raise ImportError(RAY_MISSING) from exc
-    return ray
-
-
-@contextmanager
-def ray_session(address: str = "local", workers: int | None = None) -> Iterator[Any]:
-    """Connect to the Ray cluster at ``address``, or start a local Ray of ``workers`` CPUs (``"local"``); quiet.
-
-    Shut down on exit. A local Ray (:func:`rsis_gym.local_ray.init_local_ray`) has no dashboard, listens on
-    the loopback address only and sends no usage statistics unless ``RAY_USAGE_STATS_ENABLED`` says so.
-    """
-    ray = import_ray()
-    quiet: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
-    if address == "local":
-        init_local_ray(num_cpus=workers or os.cpu_count() or 1, **quiet)
-    else:
-        ray.init(address=address, **quiet)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
-
-
-def evaluate(env_id: str, policies, shields, humans, episodes: int, seed: int, progress: bool = True,
-             env_kwargs: dict | None = None, runner: Callable[..., list[EpisodeResult]] = run_local,
-             residual_scale: float | None = None):
-    """Run the grid; returns ``(rows, results)``: one summary row and one list of episode results per config.
-
-    ``runner`` runs a list of :class:`EpisodeConfig` (:func:`run_local`, or :func:`run_ray` inside
-    :func:`ray_session`); the aggregation is the same either way. ``residual_scale`` overrides the
-    trained scale of ``residual:`` policies.
-    """
-    cells = grid(env_id, policies, shields, humans, episodes, seed, env_kwargs, residual_scale)
-    flat = runner([config for _, configs in cells for config in configs], progress)
-    rows, results = [], []
-    for i, (labels, _) in enumerate(cells):
-        eps = flat[i * episodes:(i + 1) * episodes]
-        rows.append({**labels, **summarize(eps)})
-        results.append(eps)
-    return rows, results
-
-
-def format_table(rows) -> str:
-    """The rows as a Markdown table."""
-    lines = ["| " + " | ".join(h for _, h, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    for row in rows:
-        cells = []
-        for key, _, fmt in COLUMNS:
-            value = row[key]
-            cells.append("–" if isinstance(value, float) and np.isnan(value) else fmt.format(value))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+from planners.policies import PolicySpecError, check_spec, policy_names
+from planners.residual import DEFAULT_SCALE
+from planners.shielding import SHIELDS
+from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 
 
 def _short(spec: str) -> str:
@@ -427,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--env", default="rsis/PickPlace-v0", help="a registered rsis robot env id")
     ap.add_argument("--policies", default="expert",
-                    help=f"comma-separated, from {POLICIES} (load only SB3 model files you trust: they can run code)")
+                    help=f"comma-separated, from {policy_names()} (load only SB3 model files you trust: they can "
+                         "run code)")
     ap.add_argument("--shields", default="none,ssa", help=f"comma-separated, from {SHIELDS}")
     ap.add_argument("--humans", default="waypoints", help="comma-separated human agent names")
     ap.add_argument("--episodes", type=positive_int, default=20, help="episodes per configuration")
@@ -460,13 +166,10 @@ def main(argv=None) -> dict:
         if s not in SHIELDS:
             ap.error(f"--shields entries must be in {SHIELDS}, got {s!r}")
     for p in policies:
-        if p not in POLICIES and not p.startswith(("sb3:", "residual:")):
-            ap.error(f"--policies entries must be in {POLICIES}, got {p!r}")
-        if p.startswith("residual:"):
-            try:
-                parse_residual(p)
-            except PolicySpecError as exc:
-                ap.error(str(exc))
+        try:
+            check_spec(p)
+        except PolicySpecError as exc:
+            ap.error(f"--policies: {exc}")
     if args.ray_workers is not None and args.ray != "local":
         ap.error("--ray-workers sizes a local Ray: it needs --ray without an address")
     if args.ray is not None:

@@ -35,14 +35,13 @@ from rsis_gym.cli import HelpFormatter, positive_float, positive_int
 
 
 def make_policy(name: str, env, args):
+    """``expert`` or ``rsis`` (with the command line's planner options), by :mod:`planners.policies`."""
+    from planners.policies import make_robot_policy
+
     if name == "expert":
-        from planners.expert import PickPlaceExpert
-
-        return PickPlaceExpert(env)
-    from planners import RSISPolicy
-
+        return make_robot_policy("expert", env)
     options = {k: getattr(args, k) for k in ("margin", "replan_period", "speed") if getattr(args, k) is not None}
-    return RSISPolicy(env, background=args.background, **options)
+    return make_robot_policy("rsis", env, background=args.background, **options)
 
 
 def run_episode(env, policy, seed: int, travel=None) -> dict:

@@ -12,7 +12,7 @@ default shield on that env (:class:`planners.coordination.ShieldStandoff`, ``d_s
 
 Policies (``--policies``): ``random`` (uniform actions), ``greedy`` (accelerates the tool towards
 the nearest obstacle hand: a task-space velocity servo at 2 m/s through damped least squares),
-``expert`` (:func:`planners.residual.make_base_policy` ``"expert"``: neutral hold and pick-and-place),
+``expert`` (:mod:`planners.policies` ``"expert"``: neutral hold and pick-and-place),
 ``rsis`` (:class:`planners.RSISPolicy`, pick-and-place only; slow, leave it out to save time) and
 ``ppo`` (the SB3 model of ``--ppo PATH``, on the envs whose spaces it fits); ``zero`` (zero
 acceleration: a robot at rest, unless the shield moves it) is there for reference. Cells a policy does not
@@ -88,7 +88,7 @@ from tqdm import tqdm
 
 import agents
 import rsis_gym
-from agents.learned import warn_model_trust
+from planners.policies import load_sb3, make_robot_policy
 from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
 
 ENVS = tuple(rsis_gym.ENV_IDS)
@@ -259,34 +259,21 @@ _PPO: dict[str, Any] = {}
 def _load_ppo(path: str):
     """The SB3 PPO model at ``path`` (cached per process); only load files you trust (warned once)."""
     if path not in _PPO:
-        from stable_baselines3 import PPO
-
-        warn_model_trust(path)
-        _PPO[path] = PPO.load(path, device="cpu")
+        _PPO[path] = load_sb3(path, ("PPO",))
     return _PPO[path]
 
 
-def make_policy(name: str, env: gym.Env, ppo: str | None = None):
-    """The robot policy ``name`` bound to ``env`` (the outermost, possibly shielded env)."""
-    if name == "random":
-        from rsis_gym.evaluation import RandomPolicy
-
-        return RandomPolicy(env)
-    if name == "zero":
-        from rsis_gym.evaluation import ZeroPolicy
-
-        return ZeroPolicy(env)
+def make_policy(name: str, env: gym.Env, ppo: str | None = None, seed: int | None = None):
+    """The robot policy ``name`` bound to ``env`` (the outermost, possibly shielded env); ``seed`` seeds ``random``."""
     if name == "greedy":
         return GreedyPolicy(env)
-    if name in ("expert", "rsis"):
-        from planners.residual import make_base_policy
-
-        return make_base_policy(name, env)
     if name == "ppo":
         if ppo is None:
             raise ValueError("the ppo policy needs --ppo PATH")
         return _load_ppo(ppo)
-    raise ValueError(f"unknown policy {name!r}; expected one of {POLICIES}")
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; expected one of {POLICIES}")
+    return make_robot_policy(name, env, seed=seed)
 
 
 def shield_standoff(env: gym.Env) -> float | None:
@@ -331,7 +318,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
         if standoff is not None:
             human.standoff = standoff + STANDOFF_MARGIN
     base: Any = env.unwrapped
-    policy = make_policy(spec.policy, env, spec.ppo)
+    policy = make_policy(spec.policy, env, spec.ppo, spec.seed)
     obs, info = env.reset(seed=spec.seed)
     env.action_space.seed(spec.seed)
     if callable(getattr(policy, "reset", None)):

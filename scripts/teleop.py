@@ -30,9 +30,10 @@ import gymnasium as gym
 import numpy as np
 
 import rsis_gym
-from agents.learned import ROBOT_POLICIES, robot_policy
 from agents.recording import RecordHuman
 from agents.teleop import TeleopHuman, TeleopKeyError, key_code
+from planners.human_training import ROBOT_POLICIES
+from planners.policies import make_robot_policy
 from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 
 #: Most control steps ``--keys`` may script (an hour and a half at t_s = 0.05 s).
@@ -129,7 +130,7 @@ def main(argv=None):
         raise SystemExit("no display (DISPLAY/WAYLAND_DISPLAY unset) for the MuJoCo viewer; "
                          "use --no-viewer --keys ... for a headless session")
     env, human = build(args)
-    policy = robot_policy(args.policy, env, args.seed)
+    policy = make_robot_policy(args.policy, env, seed=args.seed)
     obs, _ = env.reset(seed=args.seed)
     base = env.unwrapped
     dt_ctrl = base.control_dt

@@ -1,10 +1,10 @@
 r"""Train an adversarial (red-team) human with PPO against a fixed robot policy, then count its contacts.
 
 The red-team experiment for the shield. The learner is the human's Gymnasium view
-(``rsis/*Human-v0``, :func:`agents.learned.make_human_env`) against a chosen robot policy
+(``rsis/*Human-v0``, :func:`planners.human_training.make_human_env`) against a chosen robot policy
 (``zero``/``hold``, ``random``, or the task's scripted ``expert``: NeutralPD, PickPlaceExpert),
 unshielded (``--shield none``) or under the SSA with its certified stop (``--shield ssa``:
-``shields.SafeSetAlgorithm(robot, d_min=env.d_min)``), wrapped in :class:`agents.learned.RedTeamEnv`:
+``shields.SafeSetAlgorithm(robot, d_min=env.d_min)``), wrapped in :class:`planners.human_training.RedTeamEnv`:
 
 * ``--features relative`` (default): the human observation plus the robot seen from each hand
   (per capsule the nearest reachable axis point, its surface distance and relative velocity,
@@ -36,7 +36,7 @@ each scripted ``--baseline`` (comma-separated registered names, options after a 
 ``scripts/red_team.py``). Counted: contact episodes (≥ 1 step with ``info["unsafe_contact"]``;
 ``contacts_per_1000_episodes`` keeps the old count of ``info["collision"]``, the obstacle hand),
 contact onsets with the robot moving / at standstill / pushed (classified as
-``tests/test_shield_guarantee.py`` does, :class:`agents.learned.ContactOnsets`; every moving
+``tests/test_shield_guarantee.py`` does, :class:`planners.human_training.RobotInputOnsets`; every moving
 onset is listed with its seed and step: those are shield failures), steps inside d_min, the
 first contact step, shield statuses, distances.
 
@@ -63,20 +63,17 @@ import numpy as np
 from tqdm import tqdm
 
 import agents
-from agents.learned import (
-    FEATURE_SETS,
+from agents.learned import FEATURE_SETS, model_path, read_sidecar, sidecar_path
+from planners.human_training import (
     RED_TEAM_REWARDS,
     ROBOT_POLICIES,
-    ROBOT_SHIELDS,
-    ContactOnsets,
     RedTeamEnv,
     RewardWeights,
+    RobotInputOnsets,
     make_human_env,
-    model_path,
-    read_sidecar,
     record_robot_input,
-    sidecar_path,
 )
+from planners.shielding import ROBOT_SHIELDS
 from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 
 #: Curriculum stages of ``--curriculum staged``: (fraction of the PPO steps at which the stage
@@ -195,8 +192,8 @@ def evaluate(agent, task: str, robot: str, shield: str, episodes: int, seed: int
     base: Any = env.unwrapped
     recorder = record_robot_input(env)
     world = base.core.world
-    onsets = ContactOnsets(base.core.robot, base.control_dt,
-                           recorder.inner if hasattr(recorder.inner, "max_travel") else None, base.core.d_min)
+    onsets = RobotInputOnsets(base.core.robot, base.control_dt,
+                             recorder.inner if hasattr(recorder.inner, "max_travel") else None, base.core.d_min)
     if callable(getattr(agent, "bind", None)):
         agent.bind(base.core.human_spec)
     standoff = shield_standoff(env)
@@ -392,9 +389,9 @@ def main(argv=None):
     ap.add_argument("--features", default="relative", choices=FEATURE_SETS, help="what the learner observes")
     ap.add_argument("--reward", default="shaped", choices=RED_TEAM_REWARDS, help="the learner's reward")
     ap.add_argument("--weights", default="", help="shaped-reward weights to change, e.g. 'touch=0.5;strike=20' "
-                                                  "(agents.learned.RewardWeights)")
+                                                  "(planners.human_training.RewardWeights)")
     ap.add_argument("--curriculum", default="staged", choices=["staged", "none"],
-                    help="staged: the curriculum of agents.learned.RedTeamEnv; none: the full task throughout")
+                    help="staged: the curriculum of planners.human_training.RedTeamEnv; none: the full task throughout")
     ap.add_argument("--train-max-steps", type=positive_int, default=None,
                     help="episode cap while training (default: 400 for pick_place, else the task's length)")
     ap.add_argument("--bc", default="adversary-tool",

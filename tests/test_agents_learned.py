@@ -21,10 +21,10 @@ from agents.learned import (  # noqa: E402
     LearnedHumanError,
     LearnedHumanSpaceError,
     UntrustedModelWarning,
-    make_human_env,
-    robot_policy,
     sidecar_path,
 )
+from planners.human_training import make_human_env  # noqa: E402
+from planners.policies import PolicySpecError, load_sb3, make_robot_policy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -128,10 +128,10 @@ def test_training_adapters_validate_their_names():
     with pytest.raises(ValueError, match="unknown task 'juggle'"):
         make_human_env("juggle")
     env = gym.make("rsis/PlanarReachHuman-v0")
-    with pytest.raises(ValueError, match="no expert robot policy for task 'planar_reach'"):
-        robot_policy("expert", env)
-    with pytest.raises(ValueError, match="unknown robot policy 'smart'"):
-        robot_policy("smart", env)
+    with pytest.raises(PolicySpecError, match="no expert policy for task 'planar_reach'"):
+        make_robot_policy("expert", env)
+    with pytest.raises(PolicySpecError, match="unknown policy 'smart'"):
+        make_robot_policy("smart", env)
     env = make_human_env("neutral_hold", robot="random", shield="ssa", seed=0)
     base = env.unwrapped
     assert base.robot_shield is not None and base.core.human_reward == "adversarial"
@@ -189,10 +189,10 @@ def test_loading_a_model_file_warns_once_that_it_can_run_code(planar_model, monk
 
 
 def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch):
-    for name, load in (("evaluate", "load_sb3"), ("red_team", "_load_ppo")):
-        spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+    spec = importlib.util.spec_from_file_location("red_team", ROOT / "scripts" / "red_team.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for load in (load_sb3, module._load_ppo):  # the policy registry's loader, and the red team's PPO cache
         monkeypatch.setattr(agents.learned, "_warned_model_trust", False)
         with pytest.warns(UntrustedModelWarning, match=str(planar_model)):
-            getattr(module, load)(str(planar_model))
+            load(str(planar_model))

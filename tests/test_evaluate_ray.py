@@ -1,4 +1,4 @@
-"""scripts/evaluate.py --ray: the grid's episodes as tasks of a local 2-worker Ray equal the local run's."""
+"""planners.grid and `scripts/evaluate.py --ray`: episodes as tasks of a local 2-worker Ray equal the local run's."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ import pytest
 
 # Not importorskip: CI installs the ray extra (Makefile), so a missing Ray is a failure of this module.
 import ray
+
+from planners import grid as grid_module
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "rsis/PlanarReach-v0"
@@ -39,19 +41,19 @@ def _untimed(mapping, timing):
     return {k: v for k, v in mapping.items() if k not in timing}
 
 
-def test_ray_tasks_give_the_local_episodes_and_rows(evaluate):
+def test_ray_tasks_give_the_local_episodes_and_rows():
     grid = (ENV, GRID["policies"], GRID["shields"], GRID["humans"], GRID["episodes"], GRID["seed"])
-    local_rows, local_results = evaluate.evaluate(*grid, progress=False, env_kwargs=ENV_KWARGS)
-    with evaluate.ray_session("local", 2):
+    local_rows, local_results = grid_module.evaluate(*grid, progress=False, env_kwargs=ENV_KWARGS)
+    with grid_module.ray_session("local", 2):
         assert ray.cluster_resources()["CPU"] == 2
-        ray_rows, ray_results = evaluate.evaluate(*grid, progress=False, env_kwargs=ENV_KWARGS,
-                                                  runner=evaluate.run_ray)
+        ray_rows, ray_results = grid_module.evaluate(*grid, progress=False, env_kwargs=ENV_KWARGS,
+                                                     runner=grid_module.run_ray)
     assert not ray.is_initialized()  # shut down on exit
 
     assert [(r["policy"], r["shield"], r["human"]) for r in ray_rows] == \
         [("random", "none", "waypoints"), ("random", "ssa", "waypoints"), ("zero", "none", "waypoints"),
          ("zero", "ssa", "waypoints")]
-    timing = evaluate.TIMING_FIELDS
+    timing = grid_module.TIMING_FIELDS
     for local_eps, ray_eps in zip(local_results, ray_results, strict=True):
         assert [e.seed for e in ray_eps] == [5, 6, 7]
         for a, b in zip(local_eps, ray_eps, strict=True):
@@ -72,7 +74,7 @@ def test_cli_ray_outputs_equal_the_local_ones_but_compute_time(evaluate, tmp_pat
     ray_out = capsys.readouterr().out
     assert not ray.is_initialized()
 
-    timing = evaluate.TIMING_FIELDS
+    timing = grid_module.TIMING_FIELDS
 
     def untimed_summary(summary):
         return {**summary, "rows": [_untimed(r, timing) for r in summary["rows"]],
@@ -104,4 +106,4 @@ def test_ray_arguments_and_a_missing_ray_are_reported(evaluate, tmp_path, monkey
         evaluate.main([*ARGS, "--out", str(tmp_path), "--ray"])
     assert "pip install 'rsis-gym[ray]'" in capsys.readouterr().err
     with pytest.raises(ImportError, match=r"pip install 'rsis-gym\[ray\]'"):
-        evaluate.import_ray()
+        grid_module.import_ray()

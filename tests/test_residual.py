@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import rsis_gym  # noqa: F401
 from planners.expert import PickPlaceExpert
-from planners.residual import ResidualAction, ResidualActionError, make_base_policy, make_residual_env
+from planners.residual import ResidualAction, ResidualActionError, make_residual_env
 from shields import SafeSetShield
 
 ENV = "rsis/PickPlace-v0"
@@ -102,8 +102,8 @@ def test_bad_input_raises_clear_errors():
     with pytest.raises(ValueError, match="scale must be a positive"):
         ResidualAction(gym.make(ENV), "expert", scale=float("nan"))
     with pytest.raises(ValueError, match="unknown base policy 'smart'"):
-        make_base_policy("smart", gym.make(ENV))
-    with pytest.raises(ValueError, match="no expert base policy for task 'planar_reach'"):
+        ResidualAction(gym.make(ENV), "smart")
+    with pytest.raises(ValueError, match="no expert policy for task 'planar_reach'"):
         ResidualAction(gym.make("rsis/PlanarReach-v0"), "expert")
     with pytest.raises(TypeError, match="predict"):
         ResidualAction(gym.make(ENV), base=object())

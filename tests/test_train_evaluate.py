@@ -15,6 +15,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO, SAC  # noqa: E402
 
 import rsis_gym  # noqa: E402,F401
+from planners.policies import PolicySpecError, load_sb3, make_robot_policy  # noqa: E402
 from shields import SafeSetShield  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +82,7 @@ def test_shielded_ppo_trains_saves_and_counts_from_the_infos(trained):
 
 def test_saved_model_loads_and_evaluates(trained, evaluate, tmp_path):
     out, _ = trained
-    model = evaluate.load_sb3(out / "model")  # suffix optional
+    model = load_sb3(out / "model")  # suffix optional
     assert isinstance(model, PPO)
     summary = evaluate.main(["--env", ENV, "--policies", f"sb3:{out / 'model.zip'}", "--shields", "ssa,none",
                              "--episodes", "2", "--out", str(tmp_path), "--no-progress", "--json",
@@ -91,10 +92,10 @@ def test_saved_model_loads_and_evaluates(trained, evaluate, tmp_path):
     assert json.loads((tmp_path / "e.json").read_text())["rows"][0]["policy"] == f"sb3:{out / 'model.zip'}"
 
 
-def test_sac_trains_and_is_detected_on_load(train, evaluate, tmp_path):
+def test_sac_trains_and_is_detected_on_load(train, tmp_path):
     train.main(["--algo", "sac", "--env", ENV, "--shield", "none", "--timesteps", "150", "--batch-size", "32",
                 "--out", str(tmp_path), "--no-progress", "--no-tensorboard", "--checkpoint-freq", "0"])
-    assert isinstance(evaluate.load_sb3(tmp_path / "model.zip"), SAC)
+    assert isinstance(load_sb3(tmp_path / "model.zip"), SAC)
 
 
 def test_shielded_residual_trains_and_evaluates(train, evaluate, tmp_path):
@@ -123,8 +124,8 @@ def test_shielded_residual_trains_and_evaluates(train, evaluate, tmp_path):
     assert [r["policy"] for r in result["rows"]] == ["expert", spec]
     assert result["residual_scales"] == {spec: 0.2}  # as trained, from summary.json
     assert all(r["episodes"] == 1 and r["contact_steps"] == 0 for r in result["rows"])
-    with pytest.raises(evaluate.PolicySpecError, match="needs the env wrapped in ResidualAction"):
-        evaluate.make_policy(spec, plain)
+    with pytest.raises(PolicySpecError, match="needs the env wrapped in ResidualAction"):
+        make_robot_policy(spec, plain)
     with pytest.raises(SystemExit):
         evaluate.main(["--policies", "residual:smart:x.zip", "--no-progress"])
 
@@ -195,21 +196,21 @@ def test_table_equals_an_independent_count_of_the_raw_episodes(trained, evaluate
 
 def test_evaluate_rejects_bad_specs(evaluate, tmp_path):
     env = gym.make(ENV)
-    with pytest.raises(evaluate.PolicySpecError, match="no expert policy for task 'planar_reach'"):
-        evaluate.make_policy("expert", env)
-    with pytest.raises(evaluate.PolicySpecError, match="unknown policy 'smart'"):
-        evaluate.make_policy("smart", env)
+    with pytest.raises(PolicySpecError, match="no expert policy for task 'planar_reach'"):
+        make_robot_policy("expert", env)
+    with pytest.raises(PolicySpecError, match="unknown policy 'smart'"):
+        make_robot_policy("smart", env)
     with pytest.raises(FileNotFoundError, match="no saved SB3 model"):
-        evaluate.make_policy(f"sb3:{tmp_path / 'missing.zip'}", env)
+        make_robot_policy(f"sb3:{tmp_path / 'missing.zip'}", env)
     with pytest.raises(SystemExit):
         evaluate.main(["--shields", "wall", "--no-progress"])
 
 
-def test_evaluate_rejects_a_model_for_another_env(trained, evaluate):
+def test_evaluate_rejects_a_model_for_another_env(trained):
     out, _ = trained
     env = gym.make("rsis/NeutralHold-v0")
-    with pytest.raises(evaluate.PolicySpecError, match=r"the env observes"):
-        evaluate.make_policy(f"sb3:{out / 'model.zip'}", env)
+    with pytest.raises(PolicySpecError, match=r"the env observes"):
+        make_robot_policy(f"sb3:{out / 'model.zip'}", env)
 
 
 def test_train_rejects_bad_arguments(train, tmp_path):

@@ -13,14 +13,12 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import agents  # noqa: E402
-from agents.learned import (  # noqa: E402
-    HAND_RADIUS,
-    ContactOnsets,
-    HumanFeatures,
+from agents.learned import HAND_RADIUS, HumanFeatures, read_sidecar  # noqa: E402
+from planners.human_training import (  # noqa: E402
     RedTeamEnv,
     RewardWeights,
+    RobotInputOnsets,
     make_human_env,
-    read_sidecar,
     shaped_reward,
 )
 
@@ -129,7 +127,7 @@ class _Algorithm:
 
 
 def test_contact_onsets_classify_like_the_guarantee_test():
-    onsets = ContactOnsets(None, 0.05, _Algorithm())
+    onsets = RobotInputOnsets(None, 0.05, _Algorithm())
     rest, fast = np.zeros(1), np.array([1.0])
     assert onsets.update(False, rest, rest, None, False) is None
     assert onsets.update(True, rest, rest, None, True) == "standstill"  # a hand walks into a stopped arm, pushes
