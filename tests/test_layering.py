@@ -1,7 +1,7 @@
 """The packages depend one way (docs/design.md, "Layering"): rsis_gym ← shields, agents ← planners.
 
 Each package is imported in a fresh interpreter, and what it pulled in is checked; every module's
-module-level imports are parsed and checked against the layers.
+imports are parsed and checked against the layers.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = ("rsis_gym", "shields", "agents", "planners")
-#: Which project packages each one may import at module level.
+#: Which project packages each one may import.
 ALLOWED = {
     "rsis_gym": {"rsis_gym"},
     "shields": {"rsis_gym", "shields"},
@@ -53,10 +53,12 @@ def test_importing_a_package_pulls_in_only_its_layers(package):
         assert not {"rsis_gym.envs", "rsis_gym.core"} & set(loaded)
 
 
-@pytest.mark.parametrize("order", ["rsis_gym first", "gymnasium first"])
-def test_the_ids_are_registered_whichever_is_imported_first(order):
-    imports = "import rsis_gym; import gymnasium as gym" if order == "rsis_gym first" else \
-        "import gymnasium as gym; import rsis_gym"
+@pytest.mark.parametrize("imports", [
+    "import rsis_gym; import gymnasium as gym",
+    "import gymnasium as gym; import rsis_gym",
+    "import rsis_gym; from gymnasium.spaces import Box; import gymnasium as gym",  # a submodule first
+])
+def test_the_ids_are_registered_whichever_is_imported_first(imports):
     out = _fresh(f"""import json; {imports}
 env = gym.make("rsis/PlanarReach-v0")
 from rsis_gym import RobotEnv, HumanBounds
@@ -79,37 +81,33 @@ def test_a_lazy_name_that_does_not_exist_is_an_attribute_error():
     assert "RobotEnv" in dir(rsis_gym)
 
 
-def _module_level_imports(tree: ast.Module) -> list[tuple[str, int]]:
-    """Absolute imports executed when the module is imported (``if TYPE_CHECKING:`` blocks excluded)."""
+def _imports(tree: ast.Module) -> list[tuple[str, int]]:
+    """Absolute imports anywhere in the module, in functions too (``if TYPE_CHECKING:`` blocks excluded)."""
     found: list[tuple[str, int]] = []
 
-    def visit(body):
-        for node in body:
-            if isinstance(node, ast.Import):
-                found.extend((alias.name, node.lineno) for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                found.append((node.module, node.lineno))
-            elif isinstance(node, ast.If):
-                if not (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"):
-                    visit(node.body)
-                visit(node.orelse)
-            elif isinstance(node, ast.Try):
-                visit(node.body)
-                for handler in node.handlers:
-                    visit(handler.body)
-                visit(node.orelse)
-                visit(node.finalbody)
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            found.extend((alias.name, node.lineno) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.module, node.lineno))
+        for child in ast.iter_child_nodes(node):
+            visit(child)
 
-    visit(tree.body)
+    visit(tree)
     return found
 
 
-def test_no_module_imports_a_higher_package_at_module_level():
+def test_no_module_imports_a_higher_package():
+    """Not at module level, and not in a function either (a deferred import up is still a cycle)."""
     wrong = []
     for package, allowed in ALLOWED.items():
         for path in sorted((ROOT / package).rglob("*.py")):
             tree = ast.parse(path.read_text(), filename=str(path))
-            for name, line in _module_level_imports(tree):
+            for name, line in _imports(tree):
                 top = name.split(".")[0]
                 if top in PROJECT and top not in allowed:
                     wrong.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
@@ -119,4 +117,4 @@ def test_no_module_imports_a_higher_package_at_module_level():
 def test_the_static_check_sees_a_violation():
     tree = ast.parse("import numpy\nfrom agents import x\nif TYPE_CHECKING:\n    import planners\n"
                      "try:\n    import shields.core\nexcept ImportError:\n    pass\ndef f():\n    import planners\n")
-    assert _module_level_imports(tree) == [("numpy", 1), ("agents", 2), ("shields.core", 6)]
+    assert _imports(tree) == [("numpy", 1), ("agents", 2), ("shields.core", 6), ("planners", 10)]
