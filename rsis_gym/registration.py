@@ -58,19 +58,22 @@ class _RegisteringLoader:
 
     def exec_module(self, module: ModuleType) -> None:
         self.loader.exec_module(module)
+        sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _GymnasiumHook)]
         register_envs()
 
 
 class _GymnasiumHook(importlib.abc.MetaPathFinder):
-    """Finds ``gymnasium`` through the other finders and wraps its loader; removes itself when used."""
+    """Finds ``gymnasium`` through the other finders and wraps its loader.
+
+    It stays on ``sys.meta_path`` until Gymnasium is executed (a ``find_spec`` that only probes
+    for it, as optional-dependency checks do, imports nothing).
+    """
 
     def find_spec(self, fullname, path, target=None):
-        if fullname != "gymnasium":
+        if fullname != "gymnasium" or "gymnasium" in sys.modules:
             return None
-        if self in sys.meta_path:
-            sys.meta_path.remove(self)
         for finder in sys.meta_path:
-            find = getattr(finder, "find_spec", None)
+            find = None if finder is self else getattr(finder, "find_spec", None)
             spec = None if find is None else find(fullname, path, target)
             if spec is not None:
                 if spec.loader is not None:

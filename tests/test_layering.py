@@ -57,6 +57,7 @@ def test_importing_a_package_pulls_in_only_its_layers(package):
     "import rsis_gym; import gymnasium as gym",
     "import gymnasium as gym; import rsis_gym",
     "import rsis_gym; from gymnasium.spaces import Box; import gymnasium as gym",  # a submodule first
+    "import rsis_gym, importlib.util; importlib.util.find_spec('gymnasium'); import gymnasium as gym",  # a probe
 ])
 def test_the_ids_are_registered_whichever_is_imported_first(imports):
     out = _fresh(f"""import json; {imports}
