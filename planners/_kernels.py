@@ -12,13 +12,10 @@ Pinocchio pass (:class:`planners.problem._JointPoses`) and only does the geometr
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from shields._capsule_pairs import capsule_sphere, normal_jacobian  # the shield's geometry, shared
 from shields._jit import kernel  # the compile options of every rsis kernel, in one place
-
-_EPS = 1e-12  # as rsis_gym.geometry: shortest segment length², smallest distance
 
 
 @kernel
@@ -28,7 +25,9 @@ def capsule_sphere_rows(placement, joint, local, jac, support, capsule_radius, c
 
     ``c_k`` is the point of capsule ``k``'s axis closest to sphere centre ``p_i``; the gradient is
     ``nᵀ J_lin + (c × n)ᵀ J_ang`` with ``n = (c − p)/‖c − p‖`` and the world-origin joint twists
-    ``J`` (Danskin: the closest point may be held fixed), masked to the dofs that move capsule ``k``.
+    ``J`` (Danskin: the closest point may be held fixed), masked to the dofs that move capsule ``k``:
+    the shield's capsule–sphere geometry (:mod:`shields._capsule_pairs`), so both layers linearise
+    the same distance.
 
     Args:
         placement: ``(h, njoints, 4, 4)`` homogeneous joint placements.
@@ -44,37 +43,32 @@ def capsule_sphere_rows(placement, joint, local, jac, support, capsule_radius, c
     Returns:
         ``(values, gradients)``: ``(h, K·P)`` [m] and ``(h, K·P, n)``, rows ordered ``(capsule, part)``.
     """
-    h, n = jac.shape[0], jac.shape[2]
+    h = jac.shape[0]
     K, P = joint.shape[0], centre.shape[1]
     values = np.empty((h, K * P))
-    grads = np.empty((h, K * P, n))
-    a = np.empty(3)
-    ab = np.empty(3)
+    grads = np.empty((h, K * P, jac.shape[2]))
     for q in range(h):
         for k in range(K):
             M = placement[q, joint[k]]
-            for r in range(3):
-                a[r] = M[r, 0] * local[k, 0, 0] + M[r, 1] * local[k, 1, 0] + M[r, 2] * local[k, 2, 0] + M[r, 3]
-                b_r = M[r, 0] * local[k, 0, 1] + M[r, 1] * local[k, 1, 1] + M[r, 2] * local[k, 2, 1] + M[r, 3]
-                ab[r] = b_r - a[r]
-            ab2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]
+            a0, a1, a2 = _transform(M, local[k], 0)
+            b0, b1, b2 = _transform(M, local[k], 1)
+            u0, u1, u2 = b0 - a0, b1 - a1, b2 - a2
             for i in range(P):
-                p0, p1, p2 = centre[q, i, 0], centre[q, i, 1], centre[q, i, 2]
-                t = ((p0 - a[0]) * ab[0] + (p1 - a[1]) * ab[1] + (p2 - a[2]) * ab[2]) / max(ab2, _EPS)
-                t = min(max(t, 0.0), 1.0)
-                c0, c1, c2 = a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]
-                d0, d1, d2 = c0 - p0, c1 - p1, c2 - p2
-                dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                dist, x0, x1, x2, n0, n1, n2 = capsule_sphere(a0, a1, a2, u0, u1, u2, centre[q, i, 0],
+                                                              centre[q, i, 1], centre[q, i, 2])
                 row = k * P + i
                 values[q, row] = dist - capsule_radius[k] - sphere_radius[i] - clearance[q, k, i]
-                inv = 1.0 / max(dist, _EPS)
-                n0, n1, n2 = d0 * inv, d1 * inv, d2 * inv
-                l0, l1, l2 = c1 * n2 - c2 * n1, c2 * n0 - c0 * n2, c0 * n1 - c1 * n0  # c × n
-                for j in range(n):
-                    g = (n0 * jac[q, 0, j] + n1 * jac[q, 1, j] + n2 * jac[q, 2, j]
-                         + l0 * jac[q, 3, j] + l1 * jac[q, 4, j] + l2 * jac[q, 5, j])
-                    grads[q, row, j] = g * support[k, j]
+                normal_jacobian(jac[q], support[k], x0, x1, x2, n0, n1, n2, grads[q, row])
     return values, grads
+
+
+@kernel
+def _transform(M, local, end):  # pragma: no cover - compiled
+    """World coordinates of the homogeneous point ``local[:, end]`` under the placement ``M`` (4×4)."""
+    p0, p1, p2 = local[0, end], local[1, end], local[2, end]
+    return (M[0, 0] * p0 + M[0, 1] * p1 + M[0, 2] * p2 + M[0, 3],
+            M[1, 0] * p0 + M[1, 1] * p1 + M[1, 2] * p2 + M[1, 3],
+            M[2, 0] * p0 + M[2, 1] * p1 + M[2, 2] * p2 + M[2, 3])
 
 
 @kernel

@@ -27,13 +27,14 @@ from rsis_gym.robot import JointLimits, RobotModel
 from rsis_gym.state import ControllerView
 from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
 from shields._jit import kernel
+from shields._scalars import N_SCALARS, Scalar
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldConfigError, ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import _clip
 from shields.projection import SafeProjection
 from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
-from shields.safety_index import SafetyIndex, _pair_kernel, pairs
+from shields.safety_index import SafetyIndex, pair_kernel, pairs
 from shields.sources import default_sources
 from shields.sources.base import Step
 from shields.sources.humans import TOOL_SPEED
@@ -140,7 +141,7 @@ class SafeSetAlgorithm:
         parts = int(self.params.max_parts)
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
         self._scalars_key: tuple | None = None
-        self._scalars_value = np.zeros(9)
+        self._scalars_value = np.zeros(N_SCALARS)
         self._limits_key: float | None = None
         self._limits_value = robot.limits
 
@@ -214,29 +215,32 @@ class SafeSetAlgorithm:
             *self._hand_args(view.human), self._scalars(view, 0.0))
 
     def _scalars(self, view: ControllerView, sweep: float) -> np.ndarray:
-        """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels; margin = least + sweep."""
+        """The kernels' scalars, entries named by :class:`shields._scalars.Scalar`; margin = least + sweep."""
         key = self._scalars_key
         if key is None or view.bounds is not key[0] or view.control_dt != key[1]:
             p, b = self.params, view.bounds
-            self._scalars_value = np.array([
-                b.keep_out_radius, b.keep_out_height, p.d_min + self.keep_out_margin, self._D, p.k_phi, p.eta,
-                b.max_acceleration, b.max_speed, view.control_dt,
-            ], dtype=float)
+            values = np.empty(N_SCALARS)
+            values[Scalar.KEEP_OUT_RADIUS], values[Scalar.KEEP_OUT_HEIGHT] = b.keep_out_radius, b.keep_out_height
+            values[Scalar.MARGIN] = p.d_min + self.keep_out_margin
+            values[Scalar.D], values[Scalar.K_PHI], values[Scalar.ETA] = self._D, p.k_phi, p.eta
+            values[Scalar.A_MAX], values[Scalar.V_MAX] = b.max_acceleration, b.max_speed
+            values[Scalar.DT] = view.control_dt
+            self._scalars_value = values
             self._scalars_key = (view.bounds, view.control_dt)
         if sweep == 0.0:
             return self._scalars_value
         scalars = self._scalars_value.copy()
-        scalars[2] += sweep
+        scalars[Scalar.MARGIN] += sweep
         return scalars
 
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
         """Safety indices of the obstacle pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
         args = self._guarded(view, q, dq)
-        guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(*args)
+        guarded, terms = _guarded_pairs(*args)
         if len(guarded) == 0:
             return None
         cap, part = pairs(guarded, len(view.human.radius))
-        return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift, cap, part)
+        return SafetyIndex._make((*terms, cap, part))
 
     # --- the filter -----------------------------------------------------------------------------
     def filter(
@@ -491,28 +495,27 @@ def _velocity_balls(velocity_set, n_parts: int) -> tuple[np.ndarray, np.ndarray]
 
 
 @kernel
-def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars):  # pragma: no cover - compiled
+def _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity, part_radius,
+                   scalars):  # pragma: no cover - compiled
     """The pairs the shield guards and their safety indices (:mod:`shields.keep_out`, :mod:`shields.safety_index`).
 
     Capsules ``capsules`` of the kinematics' table are clipped to the part a hand can come within
-    ``d_min + r_part + margin`` of; unreachable ones are dropped (``scalars``: see
-    ``SafeSetAlgorithm._scalars``). Returns the guarded capsule indices and the fields of
-    :class:`SafetyIndex` up to ``n_drift`` for their pairs with every part (capsule-major).
+    ``d_min + r_part + margin`` of; unreachable ones are dropped (``scalars``: entries named by
+    :class:`shields._scalars.Scalar`). Returns the guarded capsule indices and the
+    :class:`shields.safety_index.PairTerms` of their pairs with every part (capsule-major).
     """
-    keep_out_radius, keep_out_height, margin, D, k_phi = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
-    a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], keep_out_radius, keep_out_height,
-                                    margin + hr.max())
+    a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], scalars[Scalar.KEEP_OUT_RADIUS],
+                                    scalars[Scalar.KEEP_OUT_HEIGHT], scalars[Scalar.MARGIN] + part_radius.max())
     keep = np.flatnonzero(reachable)
     guarded = capsules[keep]
-    phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _pair_kernel(
-        a_seg[keep], b_seg[keep], cap_radius[guarded], support[guarded], JdJ, dq, hp, hv, hr, D, k_phi,
-    )
-    return guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift
+    terms = pair_kernel(a_seg[keep], b_seg[keep], cap_radius[guarded], support[guarded], jacobians, dq,
+                        part_position, part_velocity, part_radius, scalars[Scalar.D], scalars[Scalar.K_PHI])
+    return guarded, terms
 
 
 @kernel
-def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars, u_ref, lo, hi, v_centre,
-                        v_radius, extrapolate):  # pragma: no cover - compiled
+def _sampled_constraint(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
+                        part_radius, scalars, u_ref, lo, hi, v_centre, v_radius, extrapolate):  # pragma: no cover
     """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
 
     Linearised at the clipped ``u_ref``; a predictor's velocity balls ``(v_centre, v_radius)``
@@ -530,17 +533,16 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     capsule does not change d to first order), which gives rows with the same slope,
     ``−(|d₁| t_s² + k_φ t_s) nᵀJ``, and only the hands' worst-case approach added.
     """
-    guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
-        a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars,
-    )
-    D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
-    cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
+    _, t = _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
+                          part_radius, scalars)
+    cap = _approach_caps(t.normal, v_centre, v_radius, part_position.shape[0])
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
-                         extrapolate)
-    if len(d) == 0:
+    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, u_lin, scalars[Scalar.K_PHI],
+                         scalars[Scalar.ETA], scalars[Scalar.A_MAX], scalars[Scalar.V_MAX], scalars[Scalar.DT],
+                         scalars[Scalar.D], cap, extrapolate)
+    if len(t.d) == 0:
         return G, h, -np.inf, np.inf
-    return G, h, phi.max(), d.min()
+    return G, h, t.phi.max(), t.d.min()
 
 
 @kernel

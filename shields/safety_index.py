@@ -14,7 +14,8 @@ For a pair with closest point ``c`` on the capsule axis and human-part centre ``
 Why ``φ ≤ ε`` everywhere implies ``d ≥ d_min`` when ``ε < D − d_min²``: at ``d = d_min``,
 ``k_φ ḋ = D − d_min² − φ ≥ D − d_min² − ε > 0``, so ``d`` cannot cross ``d_min`` downwards.
 
-All pairs are evaluated in one compiled loop (:mod:`shields._jit`).
+All pairs are evaluated in one compiled loop (:mod:`shields._jit`) on the capsule–sphere geometry
+the planner's collision rows share (:mod:`shields._capsule_pairs`).
 """
 
 from __future__ import annotations
@@ -26,9 +27,8 @@ import numpy as np
 
 from rsis_gym.robot import Kinematics
 from rsis_gym.state import HumanEstimate
+from shields._capsule_pairs import DISTANCE_FLOOR, capsule_sphere, normal_jacobian
 from shields._jit import kernel
-
-_RHO_FLOOR = 1e-9
 
 
 class SafetyIndex(NamedTuple):
@@ -88,75 +88,88 @@ def safety_index(
     else:
         a, b = segments
     uncertainty = human.uncertainty if len(human.uncertainty) == n_parts else 0.0
-    phi, d, d_dot, rho, normal, v_rel, approach, n_jacobian, n_drift = _pair_kernel(
+    terms = pair_kernel(
         np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), caps.radius[capsules],
         kin.support[capsules], kin.jacobians, kin.dq, np.ascontiguousarray(human.position, dtype=float),
         np.ascontiguousarray(human.velocity, dtype=float), np.asarray(human.radius + uncertainty, dtype=float),
         float(D), float(k_phi),
     )
-    return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jacobian, n_drift, cap, part)
+    return SafetyIndex._make((*terms, cap, part))
+
+
+class PairTerms(NamedTuple):
+    """What :func:`pair_kernel` computes per pair: the fields of :class:`SafetyIndex` up to ``n_drift``.
+
+    A named tuple so compiled callers read fields by name (free inside numba); see
+    :class:`SafetyIndex` for their meaning.
+    """
+
+    phi: np.ndarray
+    d: np.ndarray
+    d_dot: np.ndarray
+    rho: np.ndarray
+    normal: np.ndarray
+    v_rel: np.ndarray
+    approach: np.ndarray
+    n_jacobian: np.ndarray
+    n_drift: np.ndarray
 
 
 @kernel
-def _pair_kernel(a, b, cap_radius, support, JdJ, dq, hp, hv, hr, D, k_phi):  # pragma: no cover - compiled
+def pair_kernel(a, b, cap_radius, support, jacobians, dq, part_position, part_velocity, part_radius, D,
+                k_phi):  # pragma: no cover - compiled
     """All pairs in one compiled loop; the formulas of the module docstring, term by term.
 
     Per capsule ``c`` the twists ``J θ̇ = (v_O, ω)`` and ``J̇ θ̇ = (a_O, α)`` at the world origin
-    (masked to the capsule's chain); per pair the closest axis point ``x``, ``n = (x − p_r)/ρ``,
-    ``nᵀJ_x = nᵀJ_lin + (x × n)ᵀJ_ang``, ``ẋ = v_O + ω × x`` and
+    (masked to the capsule's chain; ``jacobians`` is :attr:`rsis_gym.robot.Kinematics.jacobians`,
+    ``J`` stacked on ``J̇``); per pair the closest axis point ``x``, ``n`` and ``nᵀJ_x``
+    (:mod:`shields._capsule_pairs`), ``ẋ = v_O + ω × x`` and
     ``nᵀH_x = n·a_O + α·(x × n) + ω·(ẋ × n)``.
+
+    Returns:
+        :class:`PairTerms` of the ``C·H`` pairs, capsule-major.
     """
-    C, H, nv = a.shape[0], hp.shape[0], dq.shape[0]
+    C, H, nv = a.shape[0], part_position.shape[0], dq.shape[0]
     P = C * H
     phi, d, d_dot, rho = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
     normal, v_rel = np.empty((P, 3)), np.empty((P, 3))
     approach, n_drift = np.empty(P), np.empty(P)
     n_jac = np.empty((P, nv))
     tw = np.empty(12)
-    x, n, pxn, vel = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for c in range(C):
-        for r in range(12):
-            acc = 0.0
-            for j in range(nv):
-                acc += JdJ[r, j] * support[c, j] * dq[j]
-            tw[r] = acc  # 0-2 v_O, 3-5 ω, 6-8 a_O, 9-11 α
-        ab0, ab1, ab2 = b[c, 0] - a[c, 0], b[c, 1] - a[c, 1], b[c, 2] - a[c, 2]
-        ab2sum = max(ab0 * ab0 + ab1 * ab1 + ab2 * ab2, 1e-12)
+        _chain_twists(jacobians, support[c], dq, tw)
+        u0, u1, u2 = b[c, 0] - a[c, 0], b[c, 1] - a[c, 1], b[c, 2] - a[c, 2]
         for h in range(H):
             i = c * H + h
-            t = ((hp[h, 0] - a[c, 0]) * ab0 + (hp[h, 1] - a[c, 1]) * ab1 + (hp[h, 2] - a[c, 2]) * ab2) / ab2sum
-            t = min(max(t, 0.0), 1.0)
-            x[0], x[1], x[2] = a[c, 0] + t * ab0, a[c, 1] + t * ab1, a[c, 2] + t * ab2
-            e0, e1, e2 = x[0] - hp[h, 0], x[1] - hp[h, 1], x[2] - hp[h, 2]
-            r_ = max(np.sqrt(e0 * e0 + e1 * e1 + e2 * e2), _RHO_FLOOR)
-            n[0], n[1], n[2] = e0 / r_, e1 / r_, e2 / r_
-            pxn[0] = x[1] * n[2] - x[2] * n[1]
-            pxn[1] = x[2] * n[0] - x[0] * n[2]
-            pxn[2] = x[0] * n[1] - x[1] * n[0]
-            for j in range(nv):
-                acc = 0.0
-                for k in range(3):
-                    acc += n[k] * JdJ[k, j] + pxn[k] * JdJ[3 + k, j]
-                n_jac[i, j] = acc * support[c, j]
-            vel[0] = tw[0] + tw[4] * x[2] - tw[5] * x[1]
-            vel[1] = tw[1] + tw[5] * x[0] - tw[3] * x[2]
-            vel[2] = tw[2] + tw[3] * x[1] - tw[4] * x[0]
+            hp0, hp1, hp2 = part_position[h, 0], part_position[h, 1], part_position[h, 2]
+            dist, x0, x1, x2, n0, n1, n2 = capsule_sphere(a[c, 0], a[c, 1], a[c, 2], u0, u1, u2, hp0, hp1, hp2)
+            r_ = max(dist, DISTANCE_FLOOR)
+            l0, l1, l2 = normal_jacobian(jacobians, support[c], x0, x1, x2, n0, n1, n2, n_jac[i])
+            vel0 = tw[0] + tw[4] * x2 - tw[5] * x1
+            vel1 = tw[1] + tw[5] * x0 - tw[3] * x2
+            vel2 = tw[2] + tw[3] * x1 - tw[4] * x0
             # ω · (ẋ × n)
-            w_vn = (tw[3] * (vel[1] * n[2] - vel[2] * n[1]) + tw[4] * (vel[2] * n[0] - vel[0] * n[2])
-                    + tw[5] * (vel[0] * n[1] - vel[1] * n[0]))
-            n_drift[i] = n[0] * tw[6] + n[1] * tw[7] + n[2] * tw[8] + pxn[0] * tw[9] + pxn[1] * tw[10] \
-                + pxn[2] * tw[11] + w_vn
-            dd = 0.0
-            ap = 0.0
-            for k in range(3):
-                v_rel[i, k] = vel[k] - hv[h, k]
-                normal[i, k] = n[k]
-                dd += n[k] * v_rel[i, k]
-                ap += n[k] * hv[h, k]
-            dist = r_ - cap_radius[c] - hr[h]
-            rho[i], d[i], d_dot[i], approach[i] = r_, dist, dd, ap
+            w_vn = (tw[3] * (vel1 * n2 - vel2 * n1) + tw[4] * (vel2 * n0 - vel0 * n2)
+                    + tw[5] * (vel0 * n1 - vel1 * n0))
+            n_drift[i] = n0 * tw[6] + n1 * tw[7] + n2 * tw[8] + l0 * tw[9] + l1 * tw[10] + l2 * tw[11] + w_vn
+            hv0, hv1, hv2 = part_velocity[h, 0], part_velocity[h, 1], part_velocity[h, 2]
+            v_rel[i, 0], v_rel[i, 1], v_rel[i, 2] = vel0 - hv0, vel1 - hv1, vel2 - hv2
+            normal[i, 0], normal[i, 1], normal[i, 2] = n0, n1, n2
+            dd = n0 * v_rel[i, 0] + n1 * v_rel[i, 1] + n2 * v_rel[i, 2]
+            dist = r_ - cap_radius[c] - part_radius[h]
+            rho[i], d[i], d_dot[i], approach[i] = r_, dist, dd, n0 * hv0 + n1 * hv1 + n2 * hv2
             phi[i] = D - dist * abs(dist) - k_phi * dd
-    return phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift
+    return PairTerms(phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift)
+
+
+@kernel
+def _chain_twists(jacobians, support, dq, tw):  # pragma: no cover - compiled
+    """``tw = [v_O, ω, a_O, α]``: ``J θ̇`` and ``J̇ θ̇`` at the world origin over the dofs ``support`` marks."""
+    for r in range(12):
+        acc = 0.0
+        for j in range(dq.shape[0]):
+            acc += jacobians[r, j] * support[j] * dq[j]
+        tw[r] = acc
 
 
 @functools.lru_cache(maxsize=64)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from shields._jit import kernel
+from shields._scalars import Scalar
 from shields.sources.base import SourceRows, Step
 
 #: Robot-side speed at which the tool may meet a hand it hands over to [m/s] (ISO 10218-1's
@@ -97,8 +98,8 @@ class HumanSource:
         if self.others and step.others is not None:
             hands = step.others
             scalars = shield._scalars(view, step.sweep).copy()
-            scalars[3], scalars[4] = (shield.params.d_min + GOAL_D_OFFSET) ** 2, GOAL_K_PHI
-            scalars[5], scalars[6] = GOAL_ETA, 0.0  # η; a_max = 0: the hand keeps its velocity
+            scalars[Scalar.D], scalars[Scalar.K_PHI] = (shield.params.d_min + GOAL_D_OFFSET) ** 2, GOAL_K_PHI
+            scalars[Scalar.ETA], scalars[Scalar.A_MAX] = GOAL_ETA, 0.0  # a_max = 0: the hand keeps its velocity
             none = shield._no_set
             rest = (step.u_ref, step.lo, step.hi, none[0], none[1])
             if len(self._body):
@@ -111,9 +112,9 @@ class HumanSource:
             if len(tool):
                 from shields.core import _guarded_pairs
 
-                _, _, d, d_dot, _, _, _, approach, n_jac, n_drift = _guarded_pairs(
-                    *(step.robot_args + (tool,) + hands + (scalars,)))
-                G, h = _tool_rows(n_jac, n_drift, d, d_dot, approach, step.dt, TOOL_SPEED, TOOL_DECELERATION)
+                _, t = _guarded_pairs(*(step.robot_args + (tool,) + hands + (scalars,)))
+                G, h = _tool_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, step.dt, TOOL_SPEED,
+                                  TOOL_DECELERATION)
                 blocks_G.append(G)
                 blocks_h.append(h)
         if not blocks_G:
