@@ -16,6 +16,7 @@ import numpy as np
 
 from shields._capsule_pairs import capsule_sphere, normal_jacobian  # the shield's geometry, shared
 from shields._jit import kernel  # the compile options of every rsis kernel, in one place
+from shields.safe_set import human_worst_approach
 
 
 @kernel
@@ -69,6 +70,21 @@ def _transform(M, local, end):  # pragma: no cover - compiled
     return (M[0, 0] * p0 + M[0, 1] * p1 + M[0, 2] * p2 + M[0, 3],
             M[1, 0] * p0 + M[1, 1] * p1 + M[1, 2] * p2 + M[1, 3],
             M[2, 0] * p0 + M[2, 1] * p1 + M[2, 2] * p2 + M[2, 3])
+
+
+@kernel
+def worst_approach(w, a_max, v_max, dt):  # pragma: no cover - compiled
+    """The shield's worst-case hand approach over one period for every approach speed in ``w`` (1-D).
+
+    :func:`shields.safe_set.human_worst_approach` (no predictor cap) element by element.
+
+    Returns:
+        ``(travel, final)``: the displacement ``Δ_h`` [m] and final approach speed ``w₁`` [m/s].
+    """
+    travel, final = np.empty(w.shape[0]), np.empty(w.shape[0])
+    for i in range(w.shape[0]):
+        travel[i], final[i] = human_worst_approach(w[i], a_max, v_max, dt, np.inf)
+    return travel, final
 
 
 @kernel
@@ -177,6 +193,7 @@ def _warm_up() -> None:
     box_and_step_violation(f(2), f(2), f(2), np.ones(1))
     row_violation(f(1), f((1, 1)), f(2), f(2), 1)
     linearized_rows(f((1, 1, 1)), f((1, 1)), f(2), np.array([-1, 0]), f(2), f((1, 1)), f(1))
+    worst_approach(f(1), 1.0, 1.0, 1.0)
     all_finite(f(1))
     all_finite(f((1, 1)))
     P = f((1, 1))

@@ -8,8 +8,9 @@ revoked at every step, and the arm ends up parked on the shield's boundary while
 pulling it in (a local minimum of the two layers together, not of either one).
 
 :class:`ShieldStandoff` computes that distance for :class:`shields.SafeSetShield`'s sampled set of
-safe control from its parameters alone (no import of ``shields``: it reads ``D``, ``k_φ``,
-``η_R`` and the discretisation of the shield found in the env's wrapper chain). With the
+safe control from its parameters alone (it reads ``D``, ``k_φ``,
+``η_R`` and the discretisation of the shield found in the env's wrapper chain; the hand's worst
+case over a period is the shield's own :func:`shields.safe_set.human_worst_approach`). With the
 safety index ``φ = D − d|d| − k_φ ḋ`` (Section IV-D) the sampled shield requires the next sample
 to satisfy ``φ₁ ≤ −η_R t_c`` (the sampled counterpart of eq. 12–13, ``t_c`` the control period)
 for the worst human within its bounds: approaching along the normal at ``a_max`` until
@@ -40,6 +41,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from planners._kernels import worst_approach
 
 
 @dataclass(frozen=True)
@@ -105,10 +108,15 @@ class ShieldStandoff:
         return np.maximum(s * dt + travel + root, 0.0)
 
     def _hand_terms(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(Δ_h, w₁)`` of the module docstring for hand approach speeds ``w`` [m/s]."""
-        dt, a = self.control_dt, self.max_acceleration
-        tau = np.clip((self.max_speed - w) / a, 0.0, dt)
-        return w * tau + 0.5 * a * tau * tau + self.max_speed * (dt - tau), w + a * tau
+        """``(Δ_h, w₁)`` of the module docstring for hand approach speeds ``w`` [m/s]: the shield's own bound.
+
+        :func:`shields.safe_set.human_worst_approach`, what the sampled rows assume, so the
+        standoff cannot drift from the shield it predicts.
+        """
+        flat = np.ascontiguousarray(w, dtype=float).reshape(-1)
+        travel, final = worst_approach(flat, float(self.max_acceleration), float(self.max_speed),
+                                       float(self.control_dt))
+        return travel.reshape(np.shape(w)), final.reshape(np.shape(w))
 
     def approach_speed(self, distance: np.ndarray | float, human_approach: np.ndarray | float = 0.0) -> np.ndarray:
         """``s_max(d, w)`` [m/s]: the fastest robot approach the shield accepts at surface distance ``d`` [m].
