@@ -7,7 +7,7 @@ beside the module, so only the first import on a machine compiles). ``fastmath``
 constraint values are compared against the feasibility tolerance exactly as written.
 
 The kinematics stay Pinocchio's: a kernel receives the joint placements and Jacobians of one
-Pinocchio pass (:class:`planners.problem._JointPoses`) and only does the geometry on top.
+Pinocchio pass (:class:`planners._poses.JointPoses`) and only does the geometry on top.
 """
 
 from __future__ import annotations

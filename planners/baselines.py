@@ -23,7 +23,9 @@ import time
 
 import numpy as np
 
-from planners.problem import Linearization, PlanResult, ProblemError, SolverError, TrajectoryProblem
+from planners.errors import ProblemError, SolverError
+from planners.problem import Linearization, TrajectoryProblem
+from planners.results import PlanResult
 
 
 class _LinearizationCache:

@@ -42,7 +42,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.cfs_qp import CFSQP, DaqpQP, OsqpQP
-from planners.problem import PlanResult, ProblemError, TrajectoryProblem
+from planners.errors import ProblemError
+from planners.problem import TrajectoryProblem
+from planners.results import PlanResult
 
 #: ``qp_solver="auto"`` takes DAQP up to this many free variables, OSQP above. Measured per QP on
 #: the bench problems (``scripts/bench_planners.py``, 6-DOF arm, h = 6…50): DAQP is 4.6× faster at

@@ -24,7 +24,9 @@ growing linearly with the horizon, never more than the human-motion bounds allow
 :meth:`HumanPredictor.estimate` returns a :class:`~rsis_gym.state.HumanEstimate` whose
 ``uncertainty`` is that radius (plus the measurement's own) — what the shield adds to the part's
 radius — and :meth:`HumanPredictor.predict` the predicted positions ``(h + 1, n_parts, 3)`` for the
-long-term planner.
+long-term planner; :class:`HumanPrediction` is what the planner takes: the parts as spheres over
+its horizon, from a predictor's positions or from the constant-velocity model directly
+(:meth:`HumanPrediction.constant_velocity`, with a stop after ``T_v`` and workspace clipping).
 
 Like the shields, predictors see only what a controller sees: the perceived
 :class:`~rsis_gym.state.HumanEstimate` and, for the approach feature, the robot's capsules from
@@ -35,10 +37,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planners._checks import as_float_array, check_horizon, check_positive, part_index
+from planners.errors import ProblemError
 from rsis_gym.geometry import segment_point
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate
 
@@ -481,3 +485,103 @@ def _check_estimate(estimate: HumanEstimate, n_parts: int | None) -> tuple[np.nd
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
         raise PredictionError("the human estimate contains NaN or inf")
     return p, v
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner's input: predicted parts as spheres over the horizon
+@dataclass(frozen=True, eq=False)
+class HumanPrediction:
+    """Predicted human parts over the horizon, as spheres (Section III-C "rough estimation").
+
+    Attributes:
+        position: ``(h+1, n_parts, 3)`` sphere centres at ``t_0 + q t_s`` in [m].
+        radius: ``(n_parts,)`` sphere radii in [m].
+        names: part names (optional, for diagnostics).
+
+    Raises:
+        ProblemError: wrong shapes, NaN/inf or negative radii.
+    """
+
+    position: np.ndarray
+    radius: np.ndarray
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        pos = as_float_array(self.position, "HumanPrediction.position")
+        if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[0] < 1 or pos.shape[1] < 1:
+            raise ProblemError(f"HumanPrediction.position must have shape (h+1, n_parts, 3), got {pos.shape}")
+        bad = ~np.isfinite(pos).all(axis=(1, 2))
+        if bad.any():
+            raise ProblemError(
+                f"HumanPrediction.position must be finite, got NaN/inf at steps {np.flatnonzero(bad).tolist()}"
+            )
+        rad = as_float_array(self.radius, "HumanPrediction.radius").reshape(-1)
+        if rad.shape != (pos.shape[1],):
+            raise ProblemError(f"HumanPrediction.radius must have shape ({pos.shape[1]},), got {rad.shape}")
+        if not (np.isfinite(rad).all() and (rad >= 0).all()):
+            raise ProblemError(f"HumanPrediction.radius must be finite and ≥ 0, got {rad}")
+        if self.names and len(self.names) != pos.shape[1]:
+            raise ProblemError(f"HumanPrediction.names must name {pos.shape[1]} parts, got {len(self.names)}")
+        pos.flags.writeable = False
+        rad.flags.writeable = False
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "radius", rad)
+
+    @property
+    def horizon(self) -> int:
+        """``h``: the prediction covers steps ``0…h``."""
+        return self.position.shape[0] - 1
+
+    @classmethod
+    def constant_velocity(
+        cls,
+        human: HumanEstimate,
+        horizon: int,
+        ts: float,
+        bounds: HumanBounds | None = None,
+        parts: Sequence[str] | None = None,
+        duration: float | None = None,
+    ) -> HumanPrediction:
+        """Constant-velocity prediction ``p^q = p + min(q t_s, T_v) ṗ`` (Section VII-B, "constant speed").
+
+        Args:
+            human: the current estimate (positions, velocities, radii, uncertainty).
+            horizon: ``h`` (number of steps after the current one).
+            ts: sampling time ``t_s`` [s].
+            bounds: if given, predictions are clipped to the human workspace box.
+            parts: names of the parts to keep (default all).
+            duration: ``T_v`` [s], how long the parts keep their velocity before they stop (a hand
+                reaches somewhere and stays); ``None`` = the whole horizon (the paper's model).
+
+        Returns:
+            The prediction; radii include the estimate's uncertainty.
+        """
+        h = check_horizon(horizon)
+        ts = check_positive(ts, "ts")
+        keep = list(range(len(human.names))) if parts is None else [part_index(human, p) for p in parts]
+        pos = np.asarray(human.position, dtype=float)[keep]
+        vel = np.asarray(human.velocity, dtype=float)[keep]
+        for name, arr in (("position", pos), ("velocity", vel)):
+            if not np.isfinite(arr).all():
+                raise ProblemError(f"human {name} must be finite, got {arr.tolist()}")
+        steps = np.arange(h + 1)[:, None, None] * ts
+        if duration is not None:
+            if not np.isfinite(duration) or duration < 0:
+                raise ProblemError(f"duration must be a time ≥ 0 in seconds or None, got {duration!r}")
+            steps = np.minimum(steps, float(duration))
+        traj = pos[None] + steps * vel[None]
+        if bounds is not None:
+            traj = np.clip(traj, bounds.workspace_low, bounds.workspace_high)
+        radius = np.asarray(human.radius, dtype=float)[keep]
+        unc = np.asarray(human.uncertainty, dtype=float)
+        if unc.size:
+            radius = radius + unc[keep]
+        return cls(traj, radius, tuple(human.names[i] for i in keep))
+
+    @classmethod
+    def static(cls, position: np.ndarray, radius: np.ndarray | float, horizon: int) -> HumanPrediction:
+        """Parts that stay at ``position`` (``(n_parts, 3)``) for the whole horizon."""
+        h = check_horizon(horizon)
+        pos = as_float_array(position, "position").reshape(-1, 3)
+        rad = np.broadcast_to(np.asarray(radius, dtype=float), (pos.shape[0],)).copy()
+        return cls(np.repeat(pos[None], h + 1, axis=0), rad)

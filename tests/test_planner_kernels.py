@@ -15,7 +15,8 @@ from planners._kernels import (
     quadratic_value,
     row_violation,
 )
-from planners.problem import CapsuleSphereCollision, HumanPrediction, TrajectoryProblem, _CapsuleAxes
+from planners._poses import CapsuleAxes
+from planners.problem import CapsuleSphereCollision, HumanPrediction, TrajectoryProblem
 from rsis_gym.geometry import segment_point
 from rsis_gym.state import Payload
 
@@ -43,7 +44,7 @@ def test_capsule_sphere_rows_match_the_numpy_formulation(arm, with_payload):
     payload = Payload(joint=arm.nq, a=np.array([0.14, 0.0, 0.0]), b=np.array([0.17, 0.0, 0.02]), radius=0.035)
     payload = payload if with_payload else None
     caps = np.arange(1, arm.n_capsules + with_payload)
-    axes = _CapsuleAxes(arm, caps, payload)
+    axes = CapsuleAxes(arm, caps, payload)
     clearance = rng.uniform(0.0, 0.1, size=(h, caps.size, parts))
     placement, jac = axes.poses(theta)
     values, grads = capsule_sphere_rows(placement, axes.joint, axes.local, jac, axes.support, axes.radius,
@@ -58,7 +59,7 @@ def test_capsule_sphere_rows_match_the_numpy_formulation(arm, with_payload):
 
 
 def test_sphere_centre_on_a_capsule_axis_gives_a_zero_gradient_not_nan(arm):
-    axes = _CapsuleAxes(arm, np.array([1]), None)
+    axes = CapsuleAxes(arm, np.array([1]), None)
     theta = arm.neutral[None]
     a, b, _ = axes(theta)
     centre = 0.5 * (a + b)  # (h, parts, 3) = (1, 1, 3): on the axis

@@ -120,11 +120,11 @@ def test_capsule_constraints_share_one_pinocchio_pass_per_iterate(arm, monkeypat
     """Both capsule constraints at one iterate cost one pass; a new iterate or another thread gets its own."""
     import threading
 
-    import planners.problem as problem
+    import planners._poses as poses
 
     calls = []
-    real = problem.pin.computeJointJacobians
-    monkeypatch.setattr(problem.pin, "computeJointJacobians", lambda *a: calls.append(1) or real(*a))
+    real = poses.pin.computeJointJacobians
+    monkeypatch.setattr(poses.pin, "computeJointJacobians", lambda *a: calls.append(1) or real(*a))
     h = 3
     theta = arm.neutral + np.random.default_rng(11).uniform(-0.3, 0.3, size=(h, arm.nq))  # not seen before
     caps = np.arange(1, arm.n_capsules)
@@ -139,10 +139,10 @@ def test_capsule_constraints_share_one_pinocchio_pass_per_iterate(arm, monkeypat
     table.evaluate(moved)
     assert len(calls) == 2 * h and not np.allclose(changed[0], first[0])
     out = []
-    worker = threading.Thread(target=lambda: out.append(problem._JointPoses.of(arm)))
+    worker = threading.Thread(target=lambda: out.append(poses.JointPoses.of(arm)))
     worker.start()
     worker.join()
-    assert out[0] is not problem._JointPoses.of(arm)
+    assert out[0] is not poses.JointPoses.of(arm)
 
 
 def test_cost_is_eq22a_and_its_gradient(arm):
