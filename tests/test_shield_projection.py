@@ -242,7 +242,8 @@ def test_active_set_solution_is_the_qp_solution(shield_problems):
 def test_active_set_is_refused_unless_its_kkt_conditions_hold():
     # min ½‖u − u_ref‖² on the box [−5, 5]² and the row u₀ ≤ 1, from different starts: only the
     # right active set is accepted, and a refused one leaves the start as it was.
-    from shields.projection import _CERTIFICATE, _active_set_solution
+    from shields._certificates import CERTIFICATE as _CERTIFICATE
+    from shields._certificates import active_set_solution as _active_set_solution
 
     G, h, lo, hi = np.array([[1.0, 0.0]]), np.array([1.0]), -5 * np.ones(2), 5 * np.ones(2)
 
@@ -273,7 +274,7 @@ def test_uncertified_fallback_is_solved_by_osqp(monkeypatch):
     rng = np.random.default_rng(4)
     problems = [_random_infeasible(rng) for _ in range(30)]
     certified = [SafeProjection(4, 6).solve(*p, np.zeros(4)) for p in problems]
-    monkeypatch.setattr(projection, "_CERTIFICATE", -1.0)
+    monkeypatch.setattr(projection, "CERTIFICATE", -1.0)
     proj = SafeProjection(4, 6)
     for p, cert in zip(problems, certified):
         res = proj.solve(*p, np.zeros(4))
@@ -283,7 +284,8 @@ def test_uncertified_fallback_is_solved_by_osqp(monkeypatch):
 
 
 def test_kkt_certificate_rejects_points_that_are_not_the_minimiser():
-    from shields.projection import _kkt_certified, _penalty_newton
+    from shields._certificates import kkt_certified as _kkt_certified
+    from shields._penalty import penalty_newton as _penalty_newton
 
     rng = np.random.default_rng(8)
     w, Q = 1e7, np.eye(4)
@@ -314,7 +316,7 @@ def test_penalty_newton_finds_the_penalty_minimum():
     # the box, against L-BFGS-B on the same (C¹, convex) function.
     from scipy.optimize import minimize
 
-    from shields.projection import _penalty_newton
+    from shields._penalty import penalty_newton as _penalty_newton
 
     rng = np.random.default_rng(5)
     for _ in range(40):
@@ -340,7 +342,8 @@ def test_penalty_newton_does_not_stall_next_to_a_bound():
     # bound got a Newton component through it, the projection cancelled it, and what was left did
     # not descend. With Bertsekas' ε-active set it ends on the minimiser, which the certificate
     # accepts.
-    from shields.projection import _kkt_certified, _penalty_newton
+    from shields._certificates import kkt_certified as _kkt_certified
+    from shields._penalty import penalty_newton as _penalty_newton
 
     u_ref, G, h = np.array([1.3, -0.4]), np.array([[1.1, 3.2], [-0.2, -0.8]]), np.array([-1.5, -1.5])
     lo, hi, w, Q = -np.ones(2), np.ones(2), 1e3, np.eye(2)
