@@ -222,6 +222,13 @@ def _make_callbacks():
     """Define the CasADi callback classes lazily (CasADi is an optional dependency)."""
     import casadi as ca
 
+    jacobian = _jacobian_callback(ca)
+    return _constraints_callback(ca, jacobian), jacobian
+
+
+def _constraints_callback(ca, Jacobian):  # noqa: N803 - the class its get_jacobian builds
+    """The class of ``g(θ)``'s callback, its Jacobian given by ``Jacobian``."""
+
     class Constraints(ca.Callback):
         """``g(θ)`` of the problem's non-convex constraints, with an analytic sparse Jacobian."""
 
@@ -259,6 +266,12 @@ def _make_callbacks():
         def get_jacobian(self, name, inames, onames, opts):
             self._jac = Jacobian(name, self, opts)
             return self._jac
+
+    return Constraints
+
+
+def _jacobian_callback(ca):
+    """The class of ``∂g/∂θ``'s callback."""
 
     class Jacobian(ca.Callback):
         """``∂g/∂θ`` as a sparse matrix (inputs: θ and the nominal output, as CasADi requires)."""
@@ -298,7 +311,7 @@ def _make_callbacks():
             nnz = N * m
             return ca.Function(name, [xs, gs, js], [ca.MX(nnz, N), ca.MX(nnz, m)], inames, onames, opts)
 
-    return Constraints, Jacobian
+    return Jacobian
 
 
 _CALLBACKS = None

@@ -37,7 +37,7 @@ updated in place for every iteration and for every later problem of the same str
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -183,96 +183,123 @@ class CFS:
         if not isinstance(problem, TrajectoryProblem):
             raise ProblemError(f"CFS.solve expects a TrajectoryProblem, got {type(problem).__name__}")
         opt = self.options
-        t_start = time.perf_counter()
+        run = _Run(time.perf_counter(), opt.feasibility_tolerance)
         lo, hi = problem.variable_bounds()
         fixed = np.flatnonzero(lo == hi)
         x = problem.initial_guess() if x0 is None else np.clip(problem.vector(x0), lo, hi)
-        t_conv = 0.0
-        t_qp = 0.0
         lin = problem.linearize(x)
-        t_conv += lin.time
-        viol = problem.max_violation(x, lin)
-        cost = problem.cost(x)
-        tol = opt.feasibility_tolerance
-        best = (x, cost, viol) if viol <= tol else None
-        costs, viols = [cost], [viol]
+        run.t_conv = lin.time
+        viol, cost = problem.max_violation(x, lin), problem.cost(x)
+        run.record(x, cost, viol)
         t0 = time.perf_counter()
         ws = self._workspace_for(problem)
-        t_qp += time.perf_counter() - t0
-        status, converged, iterations, fallbacks = "max_iterations", False, 0, 0
+        run.t_qp += time.perf_counter() - t0
+        status, converged, iterations = "max_iterations", False, 0
         while iterations < opt.max_iterations:
             iterations += 1
-            t0 = time.perf_counter()
-            ws.set_convex_feasible_set(x, lin)
-            t1 = time.perf_counter()
-            res = ws.solve(x)
-            if res.x is None and ws.name != "osqp":  # not certified: OSQP solves the same QP
-                fallbacks += 1
-                backup = self._fallback_for(problem)
-                backup.set_convex_feasible_set(x, lin)
-                res = backup.solve(x)
-            t2 = time.perf_counter()
-            t_conv += t1 - t0
-            t_qp += t2 - t1
+            res, used_backup, dt_conv, dt_qp = self._solve_qp(problem, ws, x, lin)
+            run.fallbacks += used_backup
+            run.t_conv += dt_conv
+            run.t_qp += dt_qp
             if res.x is None:
                 status = "qp_" + res.status
                 break
             x_qp = np.minimum(np.maximum(res.x, lo), hi)  # np.clip's result, at half its overhead
             x_qp[fixed] = lo[fixed]
-            direction = x_qp - x
-            step = float(np.abs(direction).max())
-            alpha = 1.0
-            x_new = x_qp
-            lin_new = problem.linearize(x_new)
-            t_conv += lin_new.time
-            viol_new = problem.max_violation(x_new, lin_new)
-            if opt.safeguard and best is not None and viol_new > tol:
-                for _ in range(opt.max_backtracks):
-                    alpha *= 0.5
-                    x_new = x + alpha * direction
-                    lin_new = problem.linearize(x_new)
-                    t_conv += lin_new.time
-                    viol_new = problem.max_violation(x_new, lin_new)
-                    if viol_new <= tol:
-                        break
-                else:
-                    status = "stalled"
-                    break
+            step = float(np.abs(x_qp - x).max())
+            alpha, x_new, lin_new, viol_new, dt_conv = self._accepted_step(problem, x, x_qp, run.best is not None)
+            run.t_conv += dt_conv
+            if alpha == 0.0:
+                status = "stalled"
+                break
             cost_new = problem.cost(x_new)
-            descent = cost - cost_new
-            was_feasible = viol <= tol
+            # The paper's rule: stop when the solution converges or the descent of J is small.
+            small = step <= opt.step_tolerance or (
+                viol <= run.tol and abs(cost - cost_new) <= opt.cost_tolerance * abs(cost_new)
+            )
             x, lin, viol, cost = x_new, lin_new, viol_new, cost_new
-            costs.append(cost)
-            viols.append(viol)
+            run.record(x, cost, viol)
+            if viol <= run.tol and alpha == 1.0 and small:
+                status, converged = "converged", True
+                break
+        return run.result(problem, (x, cost, viol), status, converged, iterations, self.name,
+                          ws.name + (f"+osqp×{run.fallbacks}" if run.fallbacks else ""))
+
+    def _solve_qp(self, problem: TrajectoryProblem, ws, x: np.ndarray, lin) -> tuple:
+        """The QP (19) at ``x``: ``(result, OSQP re-solved it, convexification time, QP time)``.
+
+        A backend that does not certify its answer hands the same QP to OSQP.
+        """
+        t0 = time.perf_counter()
+        ws.set_convex_feasible_set(x, lin)
+        t1 = time.perf_counter()
+        res = ws.solve(x)
+        used_backup = False
+        if res.x is None and ws.name != "osqp":  # not certified: OSQP solves the same QP
+            used_backup = True
+            backup = self._fallback_for(problem)
+            backup.set_convex_feasible_set(x, lin)
+            res = backup.solve(x)
+        return res, used_backup, t1 - t0, time.perf_counter() - t1
+
+    def _accepted_step(self, problem: TrajectoryProblem, x: np.ndarray, x_qp: np.ndarray, had_feasible: bool) -> tuple:
+        """The next iterate from ``x`` towards the QP's ``x_qp``, and its linearisation and violation.
+
+        The full step, unless the safeguard applies (on, a feasible iterate seen, the full step
+        infeasible): then halve it until the iterate is feasible again. Returns ``(alpha, x_new,
+        lin_new, viol_new, convexification time)``; ``alpha = 0`` when ``max_backtracks`` halvings
+        found no feasible iterate (CFS stalls).
+        """
+        opt = self.options
+        tol = opt.feasibility_tolerance
+        lin = problem.linearize(x_qp)
+        t_conv = lin.time
+        viol = problem.max_violation(x_qp, lin)
+        if not (opt.safeguard and had_feasible and viol > tol):
+            return 1.0, x_qp, lin, viol, t_conv
+        direction = x_qp - x
+        alpha = 1.0
+        for _ in range(opt.max_backtracks):
+            alpha *= 0.5
+            x_new = x + alpha * direction
+            lin = problem.linearize(x_new)
+            t_conv += lin.time
+            viol = problem.max_violation(x_new, lin)
             if viol <= tol:
-                best = (x, cost, viol)
-                # The paper's rule: stop when the solution converges or the descent of J is small.
-                small = step <= opt.step_tolerance or (
-                    was_feasible and abs(descent) <= opt.cost_tolerance * abs(cost)
-                )
-                if alpha == 1.0 and small:
-                    status, converged = "converged", True
-                    break
-        if best is None:
-            traj, cost_out, viol_out, feasible = x, cost, viol, False
-            if status == "max_iterations":
-                status = "infeasible"
-        else:
-            traj, cost_out, viol_out = best
-            feasible = True
+                return alpha, x_new, lin, viol, t_conv
+        return 0.0, x, lin, viol, t_conv
+
+
+@dataclass
+class _Run:
+    """Bookkeeping of one CFS solve: timers, the accepted iterates' history and the best feasible one."""
+
+    t_start: float
+    tol: float
+    t_conv: float = 0.0
+    t_qp: float = 0.0
+    fallbacks: int = 0
+    best: tuple | None = None
+    costs: list = field(default_factory=list)
+    viols: list = field(default_factory=list)
+
+    def record(self, x: np.ndarray, cost: float, viol: float) -> None:
+        """An accepted iterate: its cost and violation, and it as the best if it is feasible."""
+        self.costs.append(cost)
+        self.viols.append(viol)
+        if viol <= self.tol:
+            self.best = (x, cost, viol)
+
+    def result(self, problem: TrajectoryProblem, last: tuple, status: str, converged: bool, iterations: int,
+               solver: str, qp_solver: str) -> PlanResult:
+        """The plan: the last feasible iterate, else (``status="infeasible"`` if no QP failed) the last one."""
+        feasible = self.best is not None
+        if not feasible and status == "max_iterations":
+            status = "infeasible"
+        traj, cost, viol = self.best if self.best is not None else last
         return PlanResult(
-            trajectory=traj.reshape(problem.reference.shape).copy(),
-            cost=float(cost_out),
-            max_violation=float(viol_out),
-            feasible=feasible,
-            converged=converged,
-            status=status,
-            solver=self.name,
-            iterations=iterations,
-            solve_time=time.perf_counter() - t_start,
-            convexify_time=t_conv,
-            qp_time=t_qp,
-            qp_solver=ws.name + (f"+osqp×{fallbacks}" if fallbacks else ""),
-            cost_history=tuple(costs),
-            violation_history=tuple(viols),
+            trajectory=traj.reshape(problem.reference.shape).copy(), cost=float(cost), max_violation=float(viol),
+            feasible=feasible, converged=converged, status=status, solver=solver, iterations=iterations,
+            solve_time=time.perf_counter() - self.t_start, convexify_time=self.t_conv, qp_time=self.t_qp,
+            qp_solver=qp_solver, cost_history=tuple(self.costs), violation_history=tuple(self.viols),
         )

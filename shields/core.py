@@ -262,18 +262,7 @@ class SafeSetAlgorithm:
                 malformed (a caller's error); a malformed *human estimate* brakes instead.
         """
         t0 = time.perf_counter()
-        nq = self.robot.nq
-        u_ref = _check_vector("u_ref", u_ref, nq)
-        q = _check_vector("view.q", view.q, nq)
-        dq = _check_vector("view.dq", view.dq, nq)
-        dt = view.control_dt
-        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) or not (
-                math.isfinite(dt) and dt > 0):
-            raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
-        dt = float(dt)
-        p = self.params
-        if velocity_set is not None and p.discretization != "sampled":
-            raise ShieldInputError("velocity_set needs discretization='sampled'")
+        u_ref, q, dq, dt = self._checked_inputs(view, u_ref, velocity_set)
         lo, hi = joint_limit_interval(q, dq, self._braking_limits(dt), dt)
         try:
             obstacles = self._hand_args(view.human)
@@ -281,28 +270,12 @@ class SafeSetAlgorithm:
         except _BadEstimate as err:
             return self._braked(q, dq, u_ref, dt, t0, f"bad human estimate: {err}")
         n_parts = len(view.human.radius)
-        if n_parts > p.max_parts:
+        if n_parts > self.params.max_parts:
             raise ShieldInputError(
-                f"the shield was built for at most max_parts={p.max_parts} human parts, got {n_parts}"
+                f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
             )
-        constraint, phi_max, d_min_seen = None, -np.inf, np.inf
-        if p.discretization == "sampled":
-            u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-            centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
-            step = Step(self, view, q, dq, dt, u_ref, lo, hi, u_lin, self._robot_args(view, q, dq),
-                        self._stop_model.sweep(dq, dt, view.payload), (centre, radius), obstacles, others)
-            blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
-            if blocks:
-                G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
-                h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
-                constraint = Constraint(G, h)
-                phi_max = max(r.phi for r in blocks)
-                d_min_seen = min(r.distance for r in blocks)
-        elif n_parts:  # the paper's continuous-time U_S at the sample, switch (13b) included
-            index = self._index(view, q, dq)
-            if index is not None:
-                phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
-                constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
+        constraint, phi_max, d_min_seen = self._set_of_safe_control(view, q, dq, dt, u_ref, lo, hi, velocity_set,
+                                                                    obstacles, others)
         G, h = (self._no_rows, self._no_bound) if constraint is None else constraint
         t1 = time.perf_counter()
         if _inside(u_ref, G, h, lo, hi, 1e-9):
@@ -312,31 +285,58 @@ class SafeSetAlgorithm:
             u, status, _, path = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
         t2 = time.perf_counter()
         clearance, ssa_status, pair = np.inf, status, (-1, 0)
-        if p.stop:
+        if self.params.stop:
             hands = _stop_hands(obstacles, others)
-            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, p)
+            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, self.params)
             if not verified:
                 u, clearance, pair, path = self._fall_back_to_stop(q, dq, u, dt, view, hands, clearance, pair)
                 status = "stop"
         t3 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
-            active=status != "inactive",
-            phi=phi_max,
-            min_distance=d_min_seen,
-            correction=math.sqrt(change @ change),
-            status=status,
-            time=t3 - t0,
-            constraint=constraint,
-            build_time=t1 - t0,
-            solve_time=t2 - t1,
-            path=path,
-            stop_clearance=float(clearance),
-            u=u,
-            stop_time=t3 - t2,
-            ssa_status=ssa_status,
-            stop_pair=pair,
+            active=status != "inactive", phi=phi_max, min_distance=d_min_seen,
+            correction=math.sqrt(change @ change), status=status, time=t3 - t0, constraint=constraint,
+            build_time=t1 - t0, solve_time=t2 - t1, path=path, stop_clearance=float(clearance), u=u,
+            stop_time=t3 - t2, ssa_status=ssa_status, stop_pair=pair,
         )
+
+    def _checked_inputs(
+        self, view: ControllerView, u_ref, velocity_set
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(u_ref, q, dq, t_s)`` validated (a caller's error raises :class:`ShieldInputError`)."""
+        nq = self.robot.nq
+        u_ref = _check_vector("u_ref", u_ref, nq)
+        q = _check_vector("view.q", view.q, nq)
+        dq = _check_vector("view.dq", view.dq, nq)
+        dt = view.control_dt
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(dt) and dt > 0):
+            raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
+        if velocity_set is not None and self.params.discretization != "sampled":
+            raise ShieldInputError("velocity_set needs discretization='sampled'")
+        return u_ref, q, dq, float(dt)
+
+    def _set_of_safe_control(self, view, q, dq, dt, u_ref, lo, hi, velocity_set, obstacles,
+                             others) -> tuple[Constraint | None, float, float]:
+        """``(Constraint(G, h) or None, max φ, min d)`` of the step: every source's rows (sampled) or eq. (13)."""
+        p = self.params
+        n_parts = len(view.human.radius)
+        if p.discretization == "sampled":
+            u_lin = np.minimum(np.maximum(u_ref, lo), hi)
+            centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
+            step = Step(self, view, q, dq, dt, u_ref, lo, hi, u_lin, self._robot_args(view, q, dq),
+                        self._stop_model.sweep(dq, dt, view.payload), (centre, radius), obstacles, others)
+            blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
+            if not blocks:
+                return None, -np.inf, np.inf
+            G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
+            h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
+            return Constraint(G, h), max(r.phi for r in blocks), min(r.distance for r in blocks)
+        index = self._index(view, q, dq) if n_parts else None  # the paper's continuous-time U_S, switch (13b)
+        if index is None:
+            return None, -np.inf, np.inf
+        return (set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration), float(index.phi.max()),
+                float(index.d.min()))
 
     #: Fractions of the way from the braking input to SSA's refused input the stop tries, largest first.
     stop_fractions = (0.5, 0.25)

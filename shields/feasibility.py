@@ -275,15 +275,9 @@ def check_feasibility(
     if n_checked == 0:
         raise ShieldConfigError(f"no sampled state of {robot.name} reaches min_capability={min_cap} m/s²")
     report = FeasibilityReport(float(worst_c), float(worst_s), n_checked, n_excluded, worst_q, p.discretization)
+    limits = f"v_max={v_max} m/s, a_max={a_max} m/s², t_s={control_dt} s"
     if raise_on_failure and not report.feasible:
-        condition = (f"min_Ω φ̇ + η = {worst_c:.4g} (must be < 0; discretization='paper')"
-                     if p.discretization == "paper" else
-                     f"sampled slack {worst_s:.4g} (must be ≤ 0; discretization='sampled')")
-        raise ShieldConfigError(
-            f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
-            f"{robot.name} under v_max={v_max} m/s, a_max={a_max} m/s², t_s={control_dt} s: "
-            f"at θ={np.round(worst_q, 3)} {condition}. Increase k_phi or decrease D, eta or control_dt."
-        )
+        raise ShieldConfigError(_rest_failure(p, report, robot.name, limits))
     if moving:
         states, rejected = sample_moving_states(
             robot, bounds, control_dt, p, samples, rng, speed_fraction=speed_fraction, hands=hands,
@@ -295,17 +289,34 @@ def check_feasibility(
         and max_infeasible_fraction is not None
         and report.infeasible_fraction > max_infeasible_fraction
     ):
-        w = report.worst_state
-        assert w is not None  # infeasible_fraction > 0 ⇒ a worst state was kept
-        raise ShieldConfigError(
-            f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
-            f"{robot.name} in {report.infeasible_fraction:.1%} of {report.n_moving} moving states "
-            f"(allowed {max_infeasible_fraction:.1%}) under v_max={v_max} m/s, a_max={a_max} m/s², "
-            f"t_s={control_dt} s; worst: θ={np.round(w.q, 3)}, θ̇={np.round(w.dq, 3)}, "
-            f"hand at {np.round(w.hand_position, 3).tolist()} moving {np.round(w.hand_velocity, 3).tolist()}, "
-            f"pair {w.pair}, slack {w.slack:.4g} m² (must be ≤ 0)."
-        )
+        raise ShieldConfigError(_moving_failure(p, report, max_infeasible_fraction, robot.name, limits))
     return report
+
+
+def _rest_failure(p: ShieldParams, report: FeasibilityReport, robot: str, limits: str) -> str:
+    """Why the rest states fail the condition: the parameters, the worst state and what to change."""
+    condition = (f"min_Ω φ̇ + η = {report.worst_continuous:.4g} (must be < 0; discretization='paper')"
+                 if p.discretization == "paper" else
+                 f"sampled slack {report.worst_sampled:.4g} (must be ≤ 0; discretization='sampled')")
+    return (
+        f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
+        f"{robot} under {limits}: at θ={np.round(report.worst_q, 3)} {condition}. Increase k_phi or decrease D, eta or "
+        "control_dt."
+    )
+
+
+def _moving_failure(p: ShieldParams, report: FeasibilityReport, allowed: float, robot: str, limits: str) -> str:
+    """Why too many moving states fail: the fraction, the worst state and its pair."""
+    w = report.worst_state
+    assert w is not None  # infeasible_fraction > 0 ⇒ a worst state was kept
+    return (
+        f"shield parameters D={p.D:.4g} m², k_phi={p.k_phi:.4g}, eta={p.eta:.4g} are infeasible for "
+        f"{robot} in {report.infeasible_fraction:.1%} of {report.n_moving} moving states "
+        f"(allowed {allowed:.1%}) under {limits}; "
+        f"worst: θ={np.round(w.q, 3)}, θ̇={np.round(w.dq, 3)}, "
+        f"hand at {np.round(w.hand_position, 3).tolist()} moving {np.round(w.hand_velocity, 3).tolist()}, "
+        f"pair {w.pair}, slack {w.slack:.4g} m² (must be ≤ 0)."
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -612,50 +623,58 @@ def sample_moving_states(
         The states and the number of rejected draws.
     """
     params = params.resolved()
-    a_max, v_max = bounds.max_acceleration, bounds.max_speed
     moving = np.array([i for i, n in enumerate(robot.capsule_names) if n not in robot.static_capsules], dtype=int)
-    names = robot.capsule_names
     region = _Region(bounds, _planar_z(robot))
     clearance = params.d_min + part_radius + keep_out_margin
-    ubar = robot.limits.acceleration
-    D = float(params.D)  # type: ignore[arg-type]  # resolved
     states: list[MovingState] = []
     rejected = 0
     for draw in range(50 * samples if max_draws is None else max_draws):
         if len(states) == samples:
             break
-        q, dq = sample_joint_state(rng, robot, speed_fraction)
-        kin = robot.kinematics(q, dq)
-        caps = kin.capsules
-        a, b, reach = clip_to_reachable(caps.a[moving], caps.b[moving], caps.radius[moving], bounds.keep_out_radius,
-                                        bounds.keep_out_height, clearance)
-        guarded, segments = moving[reach], (a[reach], b[reach])
-        # Every draw takes the same random numbers whatever happens to it, so draw k is the same
-        # situation under any parameters (MovingState.draw pairs them across settings).
-        draws = [_draw_hand(rng, region, v_max) for _k in range(hands)]
-        tried = [_place_hand(x, kin, guarded, segments, region, params, part_radius) for x in draws] \
-            if len(guarded) else [None]
-        placed = [x for x in tried if x is not None]
-        if len(placed) < hands:
+        state = _moving_state(draw, rng, robot, bounds, control_dt, params, speed_fraction, hands, part_radius,
+                              clearance, region, moving)
+        if state is None:
             rejected += 1
-            continue
-        position = np.array([x[0] for x in placed])
-        velocity = np.array([x[1] for x in placed])
-        index = safety_index(kin, guarded, _hand(position, velocity, part_radius), D, params.k_phi, segments)
-        if index.phi.max() > 1e-9 or index.d.min() < params.d_min:  # outside the safe set, or unreachable
-            rejected += 1
-            continue
-        lo, hi = joint_limit_interval(q, dq, robot.limits, control_dt)
-        G, h = _pair_rows(index, params, a_max, v_max, control_dt, lo, hi)
-        slack, u = min_max_slack(G, h, lo, hi)
-        level = tuple(int(np.flatnonzero(guarded == x[2])[0]) * hands + k for k, x in enumerate(placed))
-        states.append(MovingState(
-            draw=draw, q=q, dq=dq, hand_position=position, hand_velocity=velocity, level_set_rows=level,
-            capability=np.abs(index.n_jacobian[list(level)]) @ ubar, rows=Constraint(G, h),
-            row_capsules=tuple(names[c] for c in index.capsule), row_parts=tuple(int(k) for k in index.part),
-            phi=index.phi, distance=index.d, row_slack=_box_min(G, lo, hi) - h, lo=lo, hi=hi, slack=slack, u=u,
-        ))
+        else:
+            states.append(state)
     return states, rejected
+
+
+def _moving_state(draw: int, rng: np.random.Generator, robot: RobotModel, bounds: HumanBounds, control_dt: float,
+                  params: ShieldParams, speed_fraction: float, hands: int, part_radius: float, clearance: float,
+                  region: _Region, moving: np.ndarray) -> MovingState | None:
+    """One draw of :func:`sample_moving_states`: the state with its rows, or ``None`` if it is rejected."""
+    a_max, v_max = bounds.max_acceleration, bounds.max_speed
+    q, dq = sample_joint_state(rng, robot, speed_fraction)
+    kin = robot.kinematics(q, dq)
+    caps = kin.capsules
+    a, b, reach = clip_to_reachable(caps.a[moving], caps.b[moving], caps.radius[moving], bounds.keep_out_radius,
+                                    bounds.keep_out_height, clearance)
+    guarded, segments = moving[reach], (a[reach], b[reach])
+    # Every draw takes the same random numbers whatever happens to it, so draw k is the same
+    # situation under any parameters (MovingState.draw pairs them across settings).
+    draws = [_draw_hand(rng, region, v_max) for _k in range(hands)]
+    tried = [_place_hand(x, kin, guarded, segments, region, params, part_radius) for x in draws] \
+        if len(guarded) else [None]
+    placed = [x for x in tried if x is not None]
+    if len(placed) < hands:
+        return None
+    position = np.array([x[0] for x in placed])
+    velocity = np.array([x[1] for x in placed])
+    D = float(params.D)  # type: ignore[arg-type]  # resolved
+    index = safety_index(kin, guarded, _hand(position, velocity, part_radius), D, params.k_phi, segments)
+    if index.phi.max() > 1e-9 or index.d.min() < params.d_min:  # outside the safe set, or unreachable
+        return None
+    lo, hi = joint_limit_interval(q, dq, robot.limits, control_dt)
+    G, h = _pair_rows(index, params, a_max, v_max, control_dt, lo, hi)
+    slack, u = min_max_slack(G, h, lo, hi)
+    level = tuple(int(np.flatnonzero(guarded == x[2])[0]) * hands + k for k, x in enumerate(placed))
+    return MovingState(
+        draw=draw, q=q, dq=dq, hand_position=position, hand_velocity=velocity, level_set_rows=level,
+        capability=np.abs(index.n_jacobian[list(level)]) @ robot.limits.acceleration, rows=Constraint(G, h),
+        row_capsules=tuple(robot.capsule_names[c] for c in index.capsule), row_parts=tuple(int(k) for k in index.part),
+        phi=index.phi, distance=index.d, row_slack=_box_min(G, lo, hi) - h, lo=lo, hi=hi, slack=slack, u=u,
+    )
 
 
 def _moving_report(report: FeasibilityReport, robot: RobotModel, states: list[MovingState], rejected: int,

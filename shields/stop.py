@@ -140,9 +140,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     H = hp.shape[0]
     B = box_centre.shape[0]
     step = dt / substeps
-    theta = q.copy()
-    vel = dq.copy()
-    acc = u.copy()
+    theta, vel, acc = q.copy(), dq.copy(), u.copy()
     speed_h = np.empty(H)
     hr_max = 0.0
     for h in range(H):
@@ -150,10 +148,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
         hr_max = max(hr_max, hr[h])
     cell_floor = np.empty((k, B))
     worst, worst_t, worst_c, worst_o = np.inf, 0.0, -1, 0
-    x = np.empty(nv)
-    w = np.empty(nv)
-    centre = np.empty(3)
-    delta = np.empty(k)
+    x, w, centre, delta = np.empty(nv), np.empty(nv), np.empty(3), np.empty(k)
     tool_fast = np.zeros(k, dtype=np.bool_)
     last_speed = np.zeros(nv)
     crept = creep <= 0.0
@@ -162,18 +157,13 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     while True:
         if period > 0:
             acc = braking_input(vel, u_bar, dt)
-        moving_period = False
-        for i in range(nv):
-            if vel[i] != 0.0 or acc[i] != 0.0:
-                moving_period = True
-        if not moving_period:
+        if not _moves(vel, acc):
             if crept:
                 break  # at rest from here on
             crept = True  # the residual of an imperfect stop (A3), braked in one more period
             for i in range(nv):
                 vel[i] = creep * last_speed[i]
-                moving_period = moving_period or vel[i] != 0.0
-            if not moving_period:
+            if not _moves(vel, np.zeros(nv)):
                 break
             acc = braking_input(vel, u_bar, dt)
         for i in range(nv):
@@ -183,54 +173,26 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             t = period * dt + tau
             if t > MAX_BRAKING_TIME:
                 return False, -np.inf, t, -1, 0
-            moving = False
-            for i in range(nv):
-                x[i] = theta[i] + vel[i] * tau + 0.5 * acc[i] * tau * tau
-                w[i] = max(abs(vel[i] + acc[i] * tau), abs(vel[i] + acc[i] * (tau + step)))
-                if w[i] != 0.0:
-                    moving = True
+            moving = _window_state(theta, vel, acc, tau, step, x, w)
             R, o, z = joint_frames(x, parent, rot, trans, axis, dof)
             a, b = capsule_axes(R, o, cap_joint, cap_local)
-            d_max = 0.0
+            d_max = _window_sweeps(w, lever, step, delta)
             for c in range(k):
-                s = 0.0
-                for i in range(nv):
-                    s += w[i] * lever[c, i]
-                delta[c] = step * s
-                d_max = max(d_max, delta[c])
                 if tool[c]:  # the tool's true top speed over the window (for the hands it may meet)
                     tool_fast[c] = _window_speed(a[c], b[c], vel, acc, tau, step, parent, o, z, dof,
                                                  cap_joint[c]) > tool_speed
-            for bx in range(B):  # the cell, from the first sample on
-                for c in range(k):
-                    if not cell_guarded[c]:
-                        continue
-                    dist, _, _, _ = segment_box(a[c], b[c], box_centre[bx], box_rot[bx], box_half[bx])
-                    gap = dist - cap_radius[c]
-                    if first:  # a part already within the margin (a workpiece resting on the table) is exempt
-                        cell_floor[c, bx] = 0.0 if gap >= cell_margin else -np.inf
-                    clear = gap - delta[c] - cell_floor[c, bx]
-                    if moving and clear < worst:
-                        worst, worst_t, worst_c, worst_o = clear, t, c, -1 - bx
+            clear, c, bx = _cell_clearance(a, b, cap_radius, delta, box_centre, box_rot, box_half, cell_margin,
+                                           cell_guarded, cell_floor, first)
+            if moving and clear < worst:  # the cell, from the first sample on
+                worst, worst_t, worst_c, worst_o = clear, t, c, -1 - bx
             first = False
             if H == 0 or not moving:
                 continue
             ac, bc, reachable = _clip(a, b, cap_radius, keep_out_radius, keep_out_height, hr_max + d_max + margin)
-            t_hi = t + step
-            for h in range(H):
-                r1 = _reach(speed_h[h], a_max, v_max, t_hi)
-                r2 = 0.5 * a_max * t_hi * t_hi + speed_h[h] * step
-                for j in range(3):
-                    centre[j] = hp[h, j] + hv[h, j] * t
-                for c in range(k):
-                    if not reachable[c] or (goal[h] and tool[c] and not tool_fast[c]):
-                        continue  # unreachable, or the tool meeting a hand it hands over to, slowly
-                    base = cap_radius[c] + hr[h] + delta[c] + margin
-                    clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1
-                    clear2 = _segment_point(ac[c], bc[c], centre) - base - r2
-                    clear = max(clear1, clear2)
-                    if clear < worst:
-                        worst, worst_t, worst_c, worst_o = clear, t, c, h
+            clear, c, h = _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal,
+                                          tool, tool_fast, a_max, v_max, t, step, centre)
+            if clear < worst:
+                worst, worst_t, worst_c, worst_o = clear, t, c, h
         for i in range(nv):
             theta[i] += vel[i] * dt + 0.5 * acc[i] * dt * dt
             v_new = vel[i] + acc[i] * dt
@@ -238,3 +200,90 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             vel[i] = 0.0 if period > 0 and abs(v_new) <= 1e-9 * (1.0 + abs(vel[i])) else v_new
         period += 1
     return worst >= 0.0, worst, worst_t, worst_c, worst_o
+
+
+@kernel
+def _moves(vel, acc):  # pragma: no cover - compiled
+    """Some joint has a non-zero velocity or acceleration."""
+    for i in range(vel.shape[0]):
+        if vel[i] != 0.0 or acc[i] != 0.0:
+            return True
+    return False
+
+
+@kernel
+def _window_state(theta, vel, acc, tau, step, x, w):  # pragma: no cover - compiled
+    """Pose ``x`` at ``τ`` of the period and each joint's top speed ``w`` over ``[τ, τ + Δ]``; whether any moves."""
+    moving = False
+    for i in range(theta.shape[0]):
+        x[i] = theta[i] + vel[i] * tau + 0.5 * acc[i] * tau * tau
+        w[i] = max(abs(vel[i] + acc[i] * tau), abs(vel[i] + acc[i] * (tau + step)))
+        if w[i] != 0.0:
+            moving = True
+    return moving
+
+
+@kernel
+def _window_sweeps(w, lever, step, delta):  # pragma: no cover - compiled
+    """``delta[c] = Δ Σ_i w_i ℓ_{c,i}``: how far each capsule's points can move in the window; returns the largest."""
+    d_max = 0.0
+    for c in range(lever.shape[0]):
+        s = 0.0
+        for i in range(w.shape[0]):
+            s += w[i] * lever[c, i]
+        delta[c] = step * s
+        d_max = max(d_max, delta[c])
+    return d_max
+
+
+@kernel
+def _cell_clearance(a, b, cap_radius, delta, box_centre, box_rot, box_half, cell_margin, cell_guarded, cell_floor,
+                    first):  # pragma: no cover - compiled
+    """Smallest clearance of the guarded capsules (grown by their sweep ``delta``) to the cell's boxes in one window.
+
+    At the ``first`` window each pair's floor is set: ``0`` for a capsule at least ``cell_margin``
+    from the box, ``−∞`` (exempt) for one already closer (a workpiece resting on the table).
+    Returns ``(clearance, capsule, box)``; ``(inf, −1, 0)`` without a box or guarded capsule.
+    """
+    worst, worst_c, worst_b = np.inf, -1, 0
+    for bx in range(box_centre.shape[0]):
+        for c in range(a.shape[0]):
+            if not cell_guarded[c]:
+                continue
+            dist, _, _, _ = segment_box(a[c], b[c], box_centre[bx], box_rot[bx], box_half[bx])
+            gap = dist - cap_radius[c]
+            if first:
+                cell_floor[c, bx] = 0.0 if gap >= cell_margin else -np.inf
+            clear = gap - delta[c] - cell_floor[c, bx]
+            if clear < worst:
+                worst, worst_c, worst_b = clear, c, bx
+    return worst, worst_c, worst_b
+
+
+@kernel
+def _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal, tool, tool_fast, a_max,
+                    v_max, t, step, centre):  # pragma: no cover - compiled
+    """Smallest clearance of the (clipped) capsules to every hand's reachable set over ``[t, t + Δ]``.
+
+    A hand is within ``r1`` (its bounded reach from where it is) of its position and within
+    ``r2`` of its constant-velocity extrapolation; the clearance is the larger of the two bounds.
+    Unreachable capsules, and the tool meeting a hand it hands over to slowly, are skipped.
+    Returns ``(clearance, capsule, hand)``; ``(inf, −1, 0)`` when nothing is checked.
+    """
+    worst, worst_c, worst_h = np.inf, -1, 0
+    t_hi = t + step
+    for h in range(hp.shape[0]):
+        r1 = _reach(speed_h[h], a_max, v_max, t_hi)
+        r2 = 0.5 * a_max * t_hi * t_hi + speed_h[h] * step
+        for j in range(3):
+            centre[j] = hp[h, j] + hv[h, j] * t
+        for c in range(ac.shape[0]):
+            if not reachable[c] or (goal[h] and tool[c] and not tool_fast[c]):
+                continue
+            base = cap_radius[c] + hr[h] + delta[c] + margin
+            clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1
+            clear2 = _segment_point(ac[c], bc[c], centre) - base - r2
+            clear = max(clear1, clear2)
+            if clear < worst:
+                worst, worst_c, worst_h = clear, c, h
+    return worst, worst_c, worst_h
