@@ -39,7 +39,7 @@ from shields.sources import default_sources
 from shields.sources.base import Step
 from shields.sources.humans import TOOL_SPEED
 from shields.sources.workcell import CELL_CLEARANCE
-from shields.stop import braking_input, verify_trajectory
+from shields.stop import braking_input, capsule_sweeps, verify_trajectory
 
 
 @dataclass(frozen=True)
@@ -562,13 +562,10 @@ def _approach_caps(normal, v_centre, v_radius, n_parts):  # pragma: no cover - c
 @kernel
 def _sweep(lever, dq, u_bar, dt):  # pragma: no cover - compiled
     """``max_c Σ_i ℓ_{c,i} (|θ̇_i| + ū_i t_s) t_s``: the farthest any capsule point moves within a period."""
-    worst = 0.0
-    for c in range(lever.shape[0]):
-        s = 0.0
-        for i in range(dq.shape[0]):
-            s += lever[c, i] * (abs(dq[i]) + u_bar[i] * dt)
-        worst = max(worst, s)
-    return worst * dt
+    w = np.empty(dq.shape[0])
+    for i in range(dq.shape[0]):
+        w[i] = abs(dq[i]) + u_bar[i] * dt  # the top joint speed within the period
+    return capsule_sweeps(w, lever, dt, np.empty(lever.shape[0]))
 
 
 @kernel

@@ -176,7 +176,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
             moving = _window_state(theta, vel, acc, tau, step, x, w)
             R, o, z = joint_frames(x, parent, rot, trans, axis, dof)
             a, b = capsule_axes(R, o, cap_joint, cap_local)
-            d_max = _window_sweeps(w, lever, step, delta)
+            d_max = capsule_sweeps(w, lever, step, delta)
             for c in range(k):
                 if tool[c]:  # the tool's true top speed over the window (for the hands it may meet)
                     tool_fast[c] = _window_speed(a[c], b[c], vel, acc, tau, step, parent, o, z, dof,
@@ -224,8 +224,8 @@ def _window_state(theta, vel, acc, tau, step, x, w):  # pragma: no cover - compi
 
 
 @kernel
-def _window_sweeps(w, lever, step, delta):  # pragma: no cover - compiled
-    """``delta[c] = Δ Σ_i w_i ℓ_{c,i}``: how far each capsule's points can move in the window; returns the largest."""
+def capsule_sweeps(w, lever, step, delta):  # pragma: no cover - compiled
+    """``delta[c] = Δ Σ_i w_i ℓ_{c,i}``: how far capsule ``c`` moves in ``Δ`` at joint speeds ``≤ w``; the largest."""
     d_max = 0.0
     for c in range(lever.shape[0]):
         s = 0.0
