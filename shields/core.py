@@ -27,18 +27,19 @@ from rsis_gym.robot import JointLimits, RobotModel
 from rsis_gym.state import ControllerView
 from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
 from shields._jit import kernel
+from shields._scalars import N_SCALARS, Scalar
 from shields.config import ShieldParams, default_params
 from shields.exceptions import ShieldConfigError, ShieldInputError
 from shields.joint_limits import joint_limit_interval
 from shields.keep_out import _clip
 from shields.projection import SafeProjection
 from shields.safe_set import Constraint, _sampled_rows, set_of_safe_control
-from shields.safety_index import SafetyIndex, _pair_kernel, pairs
+from shields.safety_index import SafetyIndex, pair_kernel, pairs
 from shields.sources import default_sources
 from shields.sources.base import Step
 from shields.sources.humans import TOOL_SPEED
 from shields.sources.workcell import CELL_CLEARANCE
-from shields.stop import braking_input, verify_trajectory
+from shields.stop import braking_input, capsule_sweeps, verify_trajectory
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,7 @@ class SafeSetAlgorithm:
         parts = int(self.params.max_parts)
         self._no_set = (np.zeros((parts, 3)), np.full(parts, np.inf))  # no velocity set: no cap
         self._scalars_key: tuple | None = None
-        self._scalars_value = np.zeros(9)
+        self._scalars_value = np.zeros(N_SCALARS)
         self._limits_key: float | None = None
         self._limits_value = robot.limits
 
@@ -214,29 +215,32 @@ class SafeSetAlgorithm:
             *self._hand_args(view.human), self._scalars(view, 0.0))
 
     def _scalars(self, view: ControllerView, sweep: float) -> np.ndarray:
-        """``[R, H, d_min + margin, D, k_φ, η_R, a_max, v_max, t_s]`` for the kernels; margin = least + sweep."""
+        """The kernels' scalars, entries named by :class:`shields._scalars.Scalar`; margin = least + sweep."""
         key = self._scalars_key
         if key is None or view.bounds is not key[0] or view.control_dt != key[1]:
             p, b = self.params, view.bounds
-            self._scalars_value = np.array([
-                b.keep_out_radius, b.keep_out_height, p.d_min + self.keep_out_margin, self._D, p.k_phi, p.eta,
-                b.max_acceleration, b.max_speed, view.control_dt,
-            ], dtype=float)
+            values = np.empty(N_SCALARS)
+            values[Scalar.KEEP_OUT_RADIUS], values[Scalar.KEEP_OUT_HEIGHT] = b.keep_out_radius, b.keep_out_height
+            values[Scalar.MARGIN] = p.d_min + self.keep_out_margin
+            values[Scalar.D], values[Scalar.K_PHI], values[Scalar.ETA] = self._D, p.k_phi, p.eta
+            values[Scalar.A_MAX], values[Scalar.V_MAX] = b.max_acceleration, b.max_speed
+            values[Scalar.DT] = view.control_dt
+            self._scalars_value = values
             self._scalars_key = (view.bounds, view.control_dt)
         if sweep == 0.0:
             return self._scalars_value
         scalars = self._scalars_value.copy()
-        scalars[2] += sweep
+        scalars[Scalar.MARGIN] += sweep
         return scalars
 
     def _index(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> SafetyIndex | None:
         """Safety indices of the obstacle pairs hands can reach (:mod:`shields.keep_out`), or ``None``."""
         args = self._guarded(view, q, dq)
-        guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(*args)
+        guarded, terms = _guarded_pairs(*args)
         if len(guarded) == 0:
             return None
         cap, part = pairs(guarded, len(view.human.radius))
-        return SafetyIndex(phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift, cap, part)
+        return SafetyIndex._make((*terms, cap, part))
 
     # --- the filter -----------------------------------------------------------------------------
     def filter(
@@ -258,18 +262,7 @@ class SafeSetAlgorithm:
                 malformed (a caller's error); a malformed *human estimate* brakes instead.
         """
         t0 = time.perf_counter()
-        nq = self.robot.nq
-        u_ref = _check_vector("u_ref", u_ref, nq)
-        q = _check_vector("view.q", view.q, nq)
-        dq = _check_vector("view.dq", view.dq, nq)
-        dt = view.control_dt
-        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) or not (
-                math.isfinite(dt) and dt > 0):
-            raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
-        dt = float(dt)
-        p = self.params
-        if velocity_set is not None and p.discretization != "sampled":
-            raise ShieldInputError("velocity_set needs discretization='sampled'")
+        u_ref, q, dq, dt = self._checked_inputs(view, u_ref, velocity_set)
         lo, hi = joint_limit_interval(q, dq, self._braking_limits(dt), dt)
         try:
             obstacles = self._hand_args(view.human)
@@ -277,28 +270,12 @@ class SafeSetAlgorithm:
         except _BadEstimate as err:
             return self._braked(q, dq, u_ref, dt, t0, f"bad human estimate: {err}")
         n_parts = len(view.human.radius)
-        if n_parts > p.max_parts:
+        if n_parts > self.params.max_parts:
             raise ShieldInputError(
-                f"the shield was built for at most max_parts={p.max_parts} human parts, got {n_parts}"
+                f"the shield was built for at most max_parts={self.params.max_parts} human parts, got {n_parts}"
             )
-        constraint, phi_max, d_min_seen = None, -np.inf, np.inf
-        if p.discretization == "sampled":
-            u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-            centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
-            step = Step(self, view, q, dq, dt, u_ref, lo, hi, u_lin, self._robot_args(view, q, dq),
-                        self._stop_model.sweep(dq, dt, view.payload), (centre, radius), obstacles, others)
-            blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
-            if blocks:
-                G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
-                h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
-                constraint = Constraint(G, h)
-                phi_max = max(r.phi for r in blocks)
-                d_min_seen = min(r.distance for r in blocks)
-        elif n_parts:  # the paper's continuous-time U_S at the sample, switch (13b) included
-            index = self._index(view, q, dq)
-            if index is not None:
-                phi_max, d_min_seen = float(index.phi.max()), float(index.d.min())
-                constraint = set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration)
+        constraint, phi_max, d_min_seen = self._set_of_safe_control(view, q, dq, dt, u_ref, lo, hi, velocity_set,
+                                                                    obstacles, others)
         G, h = (self._no_rows, self._no_bound) if constraint is None else constraint
         t1 = time.perf_counter()
         if _inside(u_ref, G, h, lo, hi, 1e-9):
@@ -308,31 +285,58 @@ class SafeSetAlgorithm:
             u, status, _, path = self._projection.solve(u_ref, G, h, lo, hi, -dq / dt)
         t2 = time.perf_counter()
         clearance, ssa_status, pair = np.inf, status, (-1, 0)
-        if p.stop:
+        if self.params.stop:
             hands = _stop_hands(obstacles, others)
-            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, p)
+            verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, self.params)
             if not verified:
                 u, clearance, pair, path = self._fall_back_to_stop(q, dq, u, dt, view, hands, clearance, pair)
                 status = "stop"
         t3 = time.perf_counter()
         change = u - u_ref
         return u, ShieldDiagnostics(
-            active=status != "inactive",
-            phi=phi_max,
-            min_distance=d_min_seen,
-            correction=math.sqrt(change @ change),
-            status=status,
-            time=t3 - t0,
-            constraint=constraint,
-            build_time=t1 - t0,
-            solve_time=t2 - t1,
-            path=path,
-            stop_clearance=float(clearance),
-            u=u,
-            stop_time=t3 - t2,
-            ssa_status=ssa_status,
-            stop_pair=pair,
+            active=status != "inactive", phi=phi_max, min_distance=d_min_seen,
+            correction=math.sqrt(change @ change), status=status, time=t3 - t0, constraint=constraint,
+            build_time=t1 - t0, solve_time=t2 - t1, path=path, stop_clearance=float(clearance), u=u,
+            stop_time=t3 - t2, ssa_status=ssa_status, stop_pair=pair,
         )
+
+    def _checked_inputs(
+        self, view: ControllerView, u_ref, velocity_set
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(u_ref, q, dq, t_s)`` validated (a caller's error raises :class:`ShieldInputError`)."""
+        nq = self.robot.nq
+        u_ref = _check_vector("u_ref", u_ref, nq)
+        q = _check_vector("view.q", view.q, nq)
+        dq = _check_vector("view.dq", view.dq, nq)
+        dt = view.control_dt
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(dt) and dt > 0):
+            raise ShieldInputError(f"view.control_dt must be a positive number, got {view.control_dt!r}")
+        if velocity_set is not None and self.params.discretization != "sampled":
+            raise ShieldInputError("velocity_set needs discretization='sampled'")
+        return u_ref, q, dq, float(dt)
+
+    def _set_of_safe_control(self, view, q, dq, dt, u_ref, lo, hi, velocity_set, obstacles,
+                             others) -> tuple[Constraint | None, float, float]:
+        """``(Constraint(G, h) or None, max φ, min d)`` of the step: every source's rows (sampled) or eq. (13)."""
+        p = self.params
+        n_parts = len(view.human.radius)
+        if p.discretization == "sampled":
+            u_lin = np.minimum(np.maximum(u_ref, lo), hi)
+            centre, radius = self._no_set if velocity_set is None else _velocity_balls(velocity_set, n_parts)
+            step = Step(self, view, q, dq, dt, u_ref, lo, hi, u_lin, self._robot_args(view, q, dq),
+                        self._stop_model.sweep(dq, dt, view.payload), (centre, radius), obstacles, others)
+            blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
+            if not blocks:
+                return None, -np.inf, np.inf
+            G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
+            h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
+            return Constraint(G, h), max(r.phi for r in blocks), min(r.distance for r in blocks)
+        index = self._index(view, q, dq) if n_parts else None  # the paper's continuous-time U_S, switch (13b)
+        if index is None:
+            return None, -np.inf, np.inf
+        return (set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration), float(index.phi.max()),
+                float(index.d.min()))
 
     #: Fractions of the way from the braking input to SSA's refused input the stop tries, largest first.
     stop_fractions = (0.5, 0.25)
@@ -491,28 +495,27 @@ def _velocity_balls(velocity_set, n_parts: int) -> tuple[np.ndarray, np.ndarray]
 
 
 @kernel
-def _guarded_pairs(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars):  # pragma: no cover - compiled
+def _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity, part_radius,
+                   scalars):  # pragma: no cover - compiled
     """The pairs the shield guards and their safety indices (:mod:`shields.keep_out`, :mod:`shields.safety_index`).
 
     Capsules ``capsules`` of the kinematics' table are clipped to the part a hand can come within
-    ``d_min + r_part + margin`` of; unreachable ones are dropped (``scalars``: see
-    ``SafeSetAlgorithm._scalars``). Returns the guarded capsule indices and the fields of
-    :class:`SafetyIndex` up to ``n_drift`` for their pairs with every part (capsule-major).
+    ``d_min + r_part + margin`` of; unreachable ones are dropped (``scalars``: entries named by
+    :class:`shields._scalars.Scalar`). Returns the guarded capsule indices and the
+    :class:`shields.safety_index.PairTerms` of their pairs with every part (capsule-major).
     """
-    keep_out_radius, keep_out_height, margin, D, k_phi = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
-    a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], keep_out_radius, keep_out_height,
-                                    margin + hr.max())
+    a_seg, b_seg, reachable = _clip(a[capsules], b[capsules], cap_radius[capsules], scalars[Scalar.KEEP_OUT_RADIUS],
+                                    scalars[Scalar.KEEP_OUT_HEIGHT], scalars[Scalar.MARGIN] + part_radius.max())
     keep = np.flatnonzero(reachable)
     guarded = capsules[keep]
-    phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _pair_kernel(
-        a_seg[keep], b_seg[keep], cap_radius[guarded], support[guarded], JdJ, dq, hp, hv, hr, D, k_phi,
-    )
-    return guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift
+    terms = pair_kernel(a_seg[keep], b_seg[keep], cap_radius[guarded], support[guarded], jacobians, dq,
+                        part_position, part_velocity, part_radius, scalars[Scalar.D], scalars[Scalar.K_PHI])
+    return guarded, terms
 
 
 @kernel
-def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars, u_ref, lo, hi, v_centre,
-                        v_radius, extrapolate):  # pragma: no cover - compiled
+def _sampled_constraint(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
+                        part_radius, scalars, u_ref, lo, hi, v_centre, v_radius, extrapolate):  # pragma: no cover
     """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
 
     Linearised at the clipped ``u_ref``; a predictor's velocity balls ``(v_centre, v_radius)``
@@ -530,17 +533,16 @@ def _sampled_constraint(a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr
     capsule does not change d to first order), which gives rows with the same slope,
     ``−(|d₁| t_s² + k_φ t_s) nᵀJ``, and only the hands' worst-case approach added.
     """
-    guarded, phi, d, d_dot, rho, normal, v_rel, approach, n_jac, n_drift = _guarded_pairs(
-        a, b, cap_radius, support, JdJ, dq, capsules, hp, hv, hr, scalars,
-    )
-    D, k_phi, eta, a_max, v_max, dt = scalars[3], scalars[4], scalars[5], scalars[6], scalars[7], scalars[8]
-    cap = _approach_caps(normal, v_centre, v_radius, hp.shape[0])
+    _, t = _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
+                          part_radius, scalars)
+    cap = _approach_caps(t.normal, v_centre, v_radius, part_position.shape[0])
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(n_jac, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
-                         extrapolate)
-    if len(d) == 0:
+    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, u_lin, scalars[Scalar.K_PHI],
+                         scalars[Scalar.ETA], scalars[Scalar.A_MAX], scalars[Scalar.V_MAX], scalars[Scalar.DT],
+                         scalars[Scalar.D], cap, extrapolate)
+    if len(t.d) == 0:
         return G, h, -np.inf, np.inf
-    return G, h, phi.max(), d.min()
+    return G, h, t.phi.max(), t.d.min()
 
 
 @kernel
@@ -560,13 +562,10 @@ def _approach_caps(normal, v_centre, v_radius, n_parts):  # pragma: no cover - c
 @kernel
 def _sweep(lever, dq, u_bar, dt):  # pragma: no cover - compiled
     """``max_c Σ_i ℓ_{c,i} (|θ̇_i| + ū_i t_s) t_s``: the farthest any capsule point moves within a period."""
-    worst = 0.0
-    for c in range(lever.shape[0]):
-        s = 0.0
-        for i in range(dq.shape[0]):
-            s += lever[c, i] * (abs(dq[i]) + u_bar[i] * dt)
-        worst = max(worst, s)
-    return worst * dt
+    w = np.empty(dq.shape[0])
+    for i in range(dq.shape[0]):
+        w[i] = abs(dq[i]) + u_bar[i] * dt  # the top joint speed within the period
+    return capsule_sweeps(w, lever, dt, np.empty(lever.shape[0]))
 
 
 @kernel
