@@ -55,7 +55,7 @@ from rsis_gym.options import (  # noqa: F401 - re-exported
     check_options,
     read_options,
 )
-from rsis_gym.perception import Perception
+from rsis_gym.perception import Perception, SkeletonPerception
 from rsis_gym.spaces import Interval, observation_bounds
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.tasks import TASKS, Task
@@ -107,6 +107,10 @@ class RSISParallelEnv(ParallelEnv):
         human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         render_width, render_height: ``"rgb_array"`` frame size in pixels (default 640 × 480).
+        human_model: ``"hands"`` (default: the paper's two hand spheres) or ``"body"`` (an
+            articulated person whose arms follow the hands, :mod:`rsis_gym.human_body`; 3-D
+            tasks only). The human's action stays the hands' accelerations; every body part
+            counts for ``min_distance`` / ``collision`` and is perceived (a skeleton).
 
     Every option is checked once (:func:`rsis_gym.options.read_options`): a value of the wrong
     type or out of range raises :class:`RSISOptionError` naming the option; nothing is coerced.
@@ -135,12 +139,16 @@ class RSISParallelEnv(ParallelEnv):
         self._render_size = (opts.render_height, opts.render_width)
 
         self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
-                           human_substeps=opts.human_substeps, obstacles=cfg.obstacles)
+                           human_substeps=opts.human_substeps, obstacles=cfg.obstacles,
+                           human_model=opts.human_model)
         self.robot = self.world.robot
         self.bounds = bounds
         self.control_dt = self.world.control_dt
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
-        self.perception = Perception(perception, HAND_NAMES, self.world.hand_radius, bounds, self.control_dt)
+        body = self.world.body
+        self.perception: Perception | SkeletonPerception = (
+            Perception(perception, HAND_NAMES, self.world.hand_radius, bounds, self.control_dt) if body is None
+            else SkeletonPerception(perception, body, bounds, self.control_dt))
         self.action_scale = self.robot.limits.acceleration.copy()
         self.has_suction = cfg.suction
 
@@ -188,11 +196,15 @@ class RSISParallelEnv(ParallelEnv):
         self._renderer = None
         self._viewer = None
         self._payload = _payload_capsule(self.world) if self.has_suction else None
-        # controller_view() index arrays, built once: obstacle hands (→ human), the others (→ others).
-        obstacles = [int(i) for i in cfg.obstacles]
-        others = [i for i in range(len(HAND_NAMES)) if i not in obstacles]
+        # controller_view() index arrays, built once: obstacle parts (→ human), the others (→ others):
+        # the hands the task does not avoid (with the body, every other part is an obstacle).
+        free = {HAND_NAMES[i] for i in range(len(HAND_NAMES)) if i not in cfg.obstacles}
+        entries = self.perception.names
+        part = entries if body is None else body.entry_part
+        obstacles = [i for i, p in enumerate(part) if p not in free]
+        others = [i for i, p in enumerate(part) if p in free]
         self._view_index = None if not others else tuple(
-            (np.array(i, dtype=np.intp), tuple(HAND_NAMES[k] for k in i)) for i in (obstacles, others)
+            (np.array(i, dtype=np.intp), tuple(entries[k] for k in i)) for i in (obstacles, others)
         )
 
     # --- PettingZoo API -----------------------------------------------------------------------
@@ -218,7 +230,7 @@ class RSISParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self.task.reset(self.world, self.np_random)
         self._steps = 0
-        self._estimate = self.perception.reset(self.world.hands.position, self.world.hands.velocity, self.np_random)
+        self._estimate = self.perception.reset(*self.world.skeleton(), self.np_random)
         info = self._info()
         return self._observations(), {a: info for a in self.agents}
 
@@ -243,7 +255,7 @@ class RSISParallelEnv(ParallelEnv):
         world.step(u, human_action.reshape(-1, 3) * self.bounds.max_acceleration)
         self.task.update(world)
         self._steps += 1
-        self._estimate = self.perception.observe(world.hands.position, world.hands.velocity, self.np_random)
+        self._estimate = self.perception.observe(*world.skeleton(), self.np_random)
         info = self._info()
         collision = info["collision"]
         r_robot = float(self.task.reward(world, collision))
@@ -314,10 +326,12 @@ class RSISParallelEnv(ParallelEnv):
     def controller_view(self) -> ControllerView:
         """What a controller may read now: joint state, perceived hands, bounds, payload, workcell.
 
-        ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``); ``others``
-        the perceived hands that are not obstacles (the receiving left hand of reach and
-        pick-and-place; ``None`` when every hand is an obstacle); ``workcell`` the static
-        ``cell/...`` obstacles. The robot observation carries all perceived hands.
+        ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``) and, with
+        ``human_model="body"``, every other body part's spheres; ``others`` the perceived hands
+        that are not obstacles (the receiving left hand of reach and pick-and-place; ``None``
+        when every part is an obstacle); ``workcell`` the static ``cell/...`` obstacles. The
+        robot observation carries the perceived hands. ``bounds`` are the hands' bounds; the
+        body's parts carry their own (``HumanEstimate.max_speed`` / ``max_acceleration``).
         """
         est = self._require_estimate()
         others = None
@@ -380,7 +394,8 @@ class RSISParallelEnv(ParallelEnv):
         world = self.world
         q, dq, tcp = world.q, world.dq, world.tcp
         task_obs = self.task.observation(world, est)
-        robot = np.concatenate([q, dq, tcp, est.position.ravel(), est.velocity.ravel(), task_obs])
+        hands = len(HAND_NAMES)  # the estimate's first entries (the body's other parts are not observed)
+        robot = np.concatenate([q, dq, tcp, est.position[:hands].ravel(), est.velocity[:hands].ravel(), task_obs])
         a, b = world.capsule_segments()
         human = np.concatenate([
             world.hands.position.ravel(), world.hands.velocity.ravel(), q, dq, a.ravel(), b.ravel(), tcp, task_obs,
@@ -402,7 +417,9 @@ def _check_agent(agent: str) -> str:
 
 def _select(est: HumanEstimate, index: np.ndarray, names: tuple[str, ...]) -> HumanEstimate:
     """The parts ``index`` (named ``names``) of a human estimate."""
-    return HumanEstimate(names, est.position[index], est.velocity[index], est.radius[index], est.uncertainty[index])
+    bounds = [b[index] if b.size else b for b in (est.max_speed, est.max_acceleration)]
+    return HumanEstimate(names, est.position[index], est.velocity[index], est.radius[index], est.uncertainty[index],
+                         *bounds)
 
 
 def _payload_capsule(world: World) -> Payload:

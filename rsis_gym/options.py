@@ -20,6 +20,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 HUMAN_REWARDS = ("cooperative", "indifferent", "adversarial")
 RENDER_MODES = ("rgb_array", "human")
+#: Values of ``human_model``: the paper's two hand spheres, or the articulated body (rsis_gym.human_body).
+HUMAN_MODELS = ("hands", "body")
 
 
 class RSISOptionError(ValueError):
@@ -42,6 +44,7 @@ class EnvOptions:
         human_substeps: hand-pose refreshes per control period, ≥ 1.
         render_mode: ``None`` or one of :data:`RENDER_MODES`.
         render_width, render_height: frame size in pixels, ≥ 1.
+        human_model: one of :data:`HUMAN_MODELS` (default ``"hands"``).
     """
 
     control_dt: float
@@ -55,6 +58,7 @@ class EnvOptions:
     render_mode: str | None
     render_width: int
     render_height: int
+    human_model: str = "hands"
 
 
 #: Every option name an rsis env accepts.
@@ -83,6 +87,12 @@ def read_options(options: dict[str, Any], config: TaskConfig) -> EnvOptions:
     render_mode = get("render_mode", None)
     if render_mode is not None and (not isinstance(render_mode, str) or render_mode not in RENDER_MODES):
         raise err(f"unknown render_mode {render_mode!r}; expected None or one of {list(RENDER_MODES)}")
+    human_model = get("human_model", "hands")
+    if not isinstance(human_model, str) or human_model not in HUMAN_MODELS:
+        raise err(f"unknown human_model {human_model!r}; expected one of {list(HUMAN_MODELS)}")
+    if human_model == "body" and config.planar:
+        raise err("human_model='body' needs a 3-D task; the planar arm's task moves the hands in its plane "
+                  "(use human_model='hands')")
     human_reward = get("human_reward", "indifferent")
     if not isinstance(human_reward, str) or human_reward not in HUMAN_REWARDS:
         raise err(f"unknown human_reward {human_reward!r}; expected one of {HUMAN_REWARDS}")
@@ -100,6 +110,7 @@ def read_options(options: dict[str, Any], config: TaskConfig) -> EnvOptions:
         render_mode=render_mode,
         render_width=checks.integer(get("render_width", 640), "render_width", err, minimum=1),
         render_height=checks.integer(get("render_height", 480), "render_height", err, minimum=1),
+        human_model=human_model,
     )
 
 

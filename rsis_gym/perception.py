@@ -9,17 +9,27 @@ error a shield must cover (Section IV-A, Γ_H):
 * a delay of ``delay_steps`` control periods contributes ``max_speed · delay_steps · dt``;
 * on dropout (probability ``dropout``) the last estimate is extrapolated at constant velocity and
   its uncertainty grows by ``max_speed · dt`` per missed frame.
+
+With the articulated body (``human_model="body"``) :class:`SkeletonPerception` tracks a Kinect-like
+skeleton instead (:data:`rsis_gym.human_body.JOINTS`): the same noise and delay per joint, dropout
+per joint (each joint is lost on its own with probability ``dropout``), and every joint's own speed
+bound in place of ``max_speed``; :meth:`rsis_gym.human_body.BodyModel.parts` turns the joints into
+the estimate's spheres.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rsis_gym.checks import integer, real_number
 from rsis_gym.state import HumanBounds, HumanEstimate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rsis_gym.human_body import BodyModel
 
 
 @dataclass(frozen=True)
@@ -106,3 +116,59 @@ class Perception:
             est = HumanEstimate(self.names, p, v, self.radius, self._zero + self._static)
         self._last = est
         return est
+
+
+class SkeletonPerception:
+    """Turns the true skeleton of the articulated body into the robot's :class:`HumanEstimate` (module doc).
+
+    The estimate's entries are :attr:`rsis_gym.human_body.BodyModel.names` (the hands first, as
+    in the hands-only estimate); its ``uncertainty`` of a limb sphere is the larger of its two
+    joints' (a point between two joints is off by at most the larger of their errors), and its
+    ``max_speed`` / ``max_acceleration`` are the parts' bounds.
+    """
+
+    def __init__(self, config: PerceptionConfig, body: BodyModel, bounds: HumanBounds, dt: float):
+        self.config = config
+        self.body = body
+        self.names = body.names
+        self.dt = dt
+        speed, acc = body.joint_bounds(bounds)
+        self._joint_speed = speed
+        self._static = config.noise_bound_sigmas * config.noise_std * np.sqrt(3.0) + speed * config.delay_steps * dt
+        zero = np.zeros_like(body.fixed)
+        self.max_speed = body.parts(body.fixed, zero, speed)[3]
+        self.max_acceleration = body.parts(body.fixed, zero, acc)[3]
+        self._zero = np.zeros(len(speed))
+        self._buffer: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=config.delay_steps + 1)
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def reset(self, position: np.ndarray, velocity: np.ndarray, rng: np.random.Generator) -> HumanEstimate:
+        """Start a new episode at the given true skeleton."""
+        self._buffer.clear()
+        self._last = None
+        return self.observe(position, velocity, rng)
+
+    def observe(self, position: np.ndarray, velocity: np.ndarray, rng: np.random.Generator) -> HumanEstimate:
+        """One control period's estimate of the true joint ``position`` / ``velocity`` ``(len(JOINTS), 3)``."""
+        cfg = self.config
+        if cfg.exact:
+            p, v, unc = position.copy(), velocity.copy(), self._zero
+        else:
+            self._buffer.append((position.copy(), velocity.copy()))
+            p, v = self._buffer[0]
+            if cfg.noise_std > 0:
+                p = p + rng.normal(0.0, cfg.noise_std, size=p.shape)
+            if cfg.velocity_noise_std > 0:
+                v = v + rng.normal(0.0, cfg.velocity_noise_std, size=v.shape)
+            unc = self._static.copy()
+            if self._last is not None and cfg.dropout > 0:
+                lost = rng.random(len(unc)) < cfg.dropout
+                if lost.any():
+                    lp, lv, lu = self._last
+                    p, v = p.copy(), v.copy()
+                    p[lost] = lp[lost] + lv[lost] * self.dt
+                    v[lost] = lv[lost]
+                    unc[lost] = lu[lost] + self._joint_speed[lost] * self.dt
+        self._last = (p, v, unc)
+        centre, vel, radius, part_unc = self.body.parts(p, v, unc)
+        return HumanEstimate(self.names, centre, vel, radius, part_unc, self.max_speed, self.max_acceleration)

@@ -87,6 +87,9 @@ class HumanEstimate:
         radius: ``(n_parts,)`` in [m].
         uncertainty: extra radius [m] around each position that the estimate may be off by
             (perception noise, delay); 0 for exact perception. Shields add it to the radius.
+        max_speed, max_acceleration: ``(n_parts,)`` bounds [m/s, m/s²] on each part's true motion
+            where they differ from the hands' (the articulated body's elbows and forearms,
+            :mod:`rsis_gym.human_body`); empty: the view's :class:`HumanBounds` hold for every part.
     """
 
     names: tuple[str, ...]
@@ -94,6 +97,8 @@ class HumanEstimate:
     velocity: np.ndarray
     radius: np.ndarray
     uncertainty: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    max_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    max_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)

@@ -52,12 +52,15 @@ import mujoco
 import numpy as np
 
 from rsis_gym.human import HandDynamics
-from rsis_gym.options import RSISOptionError
+from rsis_gym.human_body import BODY_XML, LIMBS, SPHERES, BodyModel, arm_quaternions
+from rsis_gym.options import HUMAN_MODELS, RSISOptionError
 from rsis_gym.robot import ASSETS, RobotModel
 from rsis_gym.state import HumanBounds
 from rsis_gym.workcell import Workcell
 
 HAND_NAMES = ("human/left_hand", "human/right_hand")
+#: Skin colour of the body's hands (the hands-only model keeps its green / red spheres).
+SKIN = (0.90, 0.72, 0.60, 1.0)
 
 #: Where the left hand holds the target box, relative to the hand centre [m].
 TARGET_OFFSET = np.array([-0.17, 0.0, -0.07])
@@ -81,14 +84,25 @@ class World:
         planar: hands move in the robot's plane z = 0.
         obstacles: indices of the hands (0 left, 1 right) the robot must avoid; ``collision`` and
             ``min_distance`` refer to these (a hand receiving the workpiece is the task's goal).
+        human_model: ``"hands"`` (two spheres) or ``"body"`` (the articulated person of
+            :mod:`rsis_gym.human_body`, attached from ``assets/human_body.xml``; every body part
+            is an obstacle, a non-obstacle hand stays the only part that is not).
     """
 
     def __init__(self, scene: str | Path, robot: str, bounds: HumanBounds, control_dt: float,
-                 human_substeps: int = 5, planar: bool = False, obstacles: tuple[int, ...] = (0, 1)):
+                 human_substeps: int = 5, planar: bool = False, obstacles: tuple[int, ...] = (0, 1),
+                 human_model: str = "hands"):
+        if human_model not in HUMAN_MODELS:
+            raise RSISOptionError(f"unknown human_model {human_model!r}; expected one of {list(HUMAN_MODELS)}")
+        if human_model == "body" and planar:
+            raise RSISOptionError("human_model='body' needs a 3-D task; the planar arm's hands move in its plane")
         path = Path(scene)
         if not path.is_absolute():
             path = ASSETS / path
         spec = mujoco.MjSpec.from_file(str(path))
+        self.human_model = human_model
+        if human_model == "body":
+            _attach_body(spec)
         self.robot = RobotModel.load(robot)
         self._add_servos(spec)
         self.model = spec.compile()
@@ -131,7 +145,11 @@ class World:
         kind = np.zeros(m.ngeom, dtype=np.int8)
         kind[self.robot_geoms] = 1
         kind[self.human_geoms] = 4  # human geoms that are not obstacles (e.g. a receiving hand)
-        kind[[m.geom(HAND_NAMES[i]).id for i in self.obstacles]] = 2
+        if human_model == "body":  # every part is an obstacle but a hand the task says is not
+            kind[self.human_geoms] = 2
+            kind[[m.geom(HAND_NAMES[i]).id for i in range(len(HAND_NAMES)) if i not in self.obstacles]] = 4
+        else:
+            kind[[m.geom(HAND_NAMES[i]).id for i in self.obstacles]] = 2
         self._geom_kind = kind
         # Pair tables indexed by g1 * ngeom + g2 (obstacles: the hands the robot must avoid;
         # anything else: table, objects, a receiving hand).
@@ -174,8 +192,31 @@ class World:
         self._hand_geoms = np.array([m.geom(n).id for n in HAND_NAMES])
         self.hand_radius = m.geom_size[self._hand_geoms, 0].copy()
         self._pair_radius = self._cap_radius[:, None] + self.hand_radius[None, :]
-        self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None)
+        #: The articulated body (``human_model="body"``), else ``None``.
+        self.body = BodyModel.from_model(m) if human_model == "body" else None
+        self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None,
+                                  reach=None if self.body is None else self.body.ik)
         self.bounds = bounds
+        self._elbows = np.zeros((2, 3))
+        self._elbow_state: tuple[np.ndarray, np.ndarray] | None = None
+        if self.body is not None:
+            arms = ("human/left_upper_arm", "human/right_upper_arm", "human/left_forearm", "human/right_forearm")
+            ids = [int(m.body_mocapid[m.body(n).id]) for n in arms]
+            if np.any(np.diff(ids) != 1):
+                raise ValueError("the arm mocap bodies must be consecutive in the scene")
+            self._arm_mocap = slice(ids[0], ids[-1] + 1)
+            # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
+            spheres = [f"human/{name}" for name, _ in SPHERES]
+            limbs = [f"human/{name}" for name, *_ in LIMBS]
+            self.part_names = tuple(spheres + limbs)
+            self._part_geoms = np.array([m.geom(n).id for n in self.part_names])
+            self._part_len = np.array([2.0 * m.geom_size[g, 1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+                                       else 0.0 for g in self._part_geoms])
+            self._part_len2 = np.maximum(self._part_len**2, 1e-12)
+            self._cap_len2 = np.maximum(4.0 * self._cap_half**2, 1e-12)
+            radius = m.geom_size[self._part_geoms, 0]
+            self._part_pair_radius = self._cap_radius[:, None] + radius[None, :]
+            self._part_obstacle = np.array([kind[m.geom(n).id] == 2 for n in self.part_names])
         # Optional task objects.
         self.workpiece = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "workpiece")
         self.target = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "target")
@@ -186,6 +227,7 @@ class World:
         if self._tcp < 0:
             self._tcp = _maybe_id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/ee")
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._parts: np.ndarray | None = None
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         #: Robot touching an obstacle hand during the last step.
@@ -262,6 +304,9 @@ class World:
         if self.suction >= 0:
             d.eq_active[self.suction] = 0
         self.hands.reset(hand_position)
+        if self.body is not None:
+            self._elbow_state = self.body.ik.elbow_state(self.hands.position, self.hands.velocity)
+            self._elbows = self._elbow_state[0]
         self._place_hands()
         mujoco.mj_forward(m, d)
         codes = self._contacts()
@@ -291,9 +336,14 @@ class World:
         self.hands.step(hand_acceleration, dt)
         # Hand poses along the period's chord, exact at the period's end.
         poses = p0 + self._fractions * (self.hands.position - p0)
+        arms = self._arm_poses(self.body, poses) if self.body is not None else None
         last = len(poses) - 1
         for k, pose in enumerate(poses):
             self._place_hands(pose)
+            if arms is not None:
+                arm_pos, arm_quat = arms
+                d.mocap_pos[self._arm_mocap] = arm_pos[k]
+                d.mocap_quat[self._arm_mocap] = arm_quat[k]
             mujoco.mj_step(m, d, self._chunk_steps)
             if k == last:
                 # Poses and contacts of the final qpos/mocap (mj_step leaves them one timestep
@@ -323,6 +373,43 @@ class World:
         d.mocap_pos[self._mocap_slice] = p
         if self._carrier >= 0:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
+        if self.body is not None and position is None:
+            pos, quat = self._arm_frames(self.body, p, self._elbows)
+            d.mocap_pos[self._arm_mocap] = pos
+            d.mocap_quat[self._arm_mocap] = quat
+
+    def _arm_poses(self, body: BodyModel, hands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arm body poses ``(chunks, 4, 3)``, ``(chunks, 4, 4)`` along the period for hand poses ``(chunks, 2, 3)``.
+
+        The IK runs once, at the period's end (where the hands are exact); the elbows move along
+        the chord from the last period's, as the hands do, so the segment lengths are exact at
+        both ends of the period and off by the chord's sag in between.
+        """
+        e0 = self._elbows
+        self._elbow_state = body.ik.elbow_state(hands[-1], self.hands.velocity)
+        self._elbows = e1 = self._elbow_state[0]
+        return self._arm_frames(body, hands, e0 + self._fractions * (e1 - e0))
+
+    @staticmethod
+    def _arm_frames(body: BodyModel, hands: np.ndarray, elbows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and quaternions of (left, right upper arm, left, right forearm) bodies."""
+        proximal = np.empty(elbows.shape[:-2] + (4, 3))
+        distal = np.empty_like(proximal)
+        proximal[..., :2, :] = body.ik.shoulder
+        proximal[..., 2:, :] = distal[..., :2, :] = elbows
+        distal[..., 2:, :] = hands
+        return proximal, arm_quaternions(proximal, distal)
+
+    def skeleton(self) -> tuple[np.ndarray, np.ndarray]:
+        """True positions and velocities of the human's tracked points: the hands, or the body's joints.
+
+        ``(2, 3)`` each for ``human_model="hands"``; ``(len(JOINTS), 3)`` for ``"body"``
+        (:data:`rsis_gym.human_body.JOINTS`, the hands first).
+        """
+        hands = self.hands
+        if self.body is None:
+            return hands.position, hands.velocity
+        return self.body.skeleton(hands.position, hands.velocity, self._elbow_state)
 
     def _contacts(self) -> int:
         """Bit codes of the current MuJoCo contacts: 1 robot–obstacle, 2 robot–anything else, 4 robot–human."""
@@ -385,6 +472,10 @@ class World:
             c = d.geom_xpos[caps]
             off = d.geom_xmat[caps, 2::3] * self._cap_half[:, None]  # rotation's 3rd column = axis
             a = c - off
+            self._parts = None
+            if self.body is not None:  # the hands' columns come with part_distances()
+                self._measured = (a, c + off, np.zeros(0))
+                return self._measured
             ab = off + off
             rel = d.mocap_pos[self._mocap_slice][None, :, :] - a[:, None, :]  # (k, h, 3)
             t = (rel @ ab[:, :, None])[..., 0] * self._cap_inv_len2[:, None]
@@ -394,6 +485,38 @@ class World:
             self._measured = (a, c + off, dist)
         return self._measured
 
+    def part_distances(self) -> np.ndarray:
+        """Signed surface distance [m] of every (robot capsule, body part) pair, ``(n_capsules, len(part_names))``.
+
+        Body model only: spheres (hands, head) and limb capsules from MuJoCo's geom poses. This is
+        :func:`rsis_gym.geometry.segment_segment` (Ericson's closest points) specialised to this
+        hot path: the squared lengths are constants, a sphere is a zero-length segment.
+        """
+        if self.body is None:
+            raise RuntimeError("part_distances() needs human_model='body'; use hand_distances()")
+        a, b, _ = self._measure()
+        if self._parts is None:
+            d = self.data
+            geoms = self._part_geoms
+            centre = d.geom_xpos[geoms]
+            d2 = d.geom_xmat[geoms, 2::3] * self._part_len[:, None]  # spheres: zero-length segments
+            d1 = b - a
+            aa, ee = self._cap_len2, self._part_len2
+            rel = a[:, None, :] - (centre - 0.5 * d2)[None, :, :]  # a1 − a2, (k, m, 3)
+            bb = d1 @ d2.T
+            cc = np.einsum("kd,kmd->km", d1, rel)
+            ff = np.einsum("kmd,md->km", rel, d2)
+            denom = aa[:, None] * ee[None, :] - bb * bb
+            general = denom > 1e-12 * aa[:, None] * ee[None, :]  # else parallel (or a sphere): s = 0
+            s_ = np.where(general, bb * ff - cc * ee[None, :], 0.0) / np.where(general, denom, 1.0)
+            s_ = np.minimum(np.maximum(s_, 0.0), 1.0)
+            t = (bb * s_ + ff) / ee[None, :]
+            tc = np.minimum(np.maximum(t, 0.0), 1.0)
+            s_ = np.where(t != tc, np.minimum(np.maximum((bb * tc - cc) / aa[:, None], 0.0), 1.0), s_)
+            gap = rel + s_[..., None] * d1[:, None, :] - tc[..., None] * d2[None, :, :]
+            self._parts = np.sqrt((gap * gap).sum(axis=2)) - self._part_pair_radius
+        return self._parts
+
     def capsule_segments(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame axis end points ``(a, b)`` of the robot capsules from MuJoCo geom poses."""
         a, b, _ = self._measure()
@@ -401,11 +524,27 @@ class World:
 
     def hand_distances(self) -> np.ndarray:
         """Signed surface distance [m] of every (capsule, hand) pair, shape ``(n_capsules, n_hands)``."""
+        if self.body is not None:
+            return self.part_distances()[:, : len(HAND_NAMES)]
         return self._measure()[2]
 
     def min_distance(self) -> float:
-        """``min_distance`` info key: robot capsules vs the obstacle hands, radii subtracted [m]."""
+        """``min_distance`` info key: robot capsules vs the obstacle hands (or body parts), radii subtracted [m]."""
+        if self.body is not None:
+            return float(self.part_distances()[:, self._part_obstacle].min())
         return float(self._measure()[2][:, self.obstacles].min())
+
+
+def _attach_body(spec: mujoco.MjSpec) -> None:
+    """Attach ``assets/human_body.xml`` with the prefix ``human/`` and give the hands skin."""
+    body = mujoco.MjSpec.from_file(str(ASSETS / BODY_XML))
+    frame = spec.worldbody.add_frame()
+    part = body.worldbody.first_body()
+    while part is not None:
+        frame.attach_body(part, "human/", "")
+        part = body.worldbody.next_body(part)
+    for name in HAND_NAMES:
+        spec.geom(name).rgba = SKIN
 
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
