@@ -367,6 +367,11 @@ class BodyModel:
                  "limb_a": limb_a, "limb_b": limb_b, "gaps": np.array(self.chains, dtype=float) - 1.0}
         object.__setattr__(self, "_index", index)
 
+    def interpolate(self, position: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centres and velocities of the estimate's entries for a skeleton (the first half of :meth:`parts`)."""
+        weights = self._index["weights"]
+        return weights @ position, weights @ velocity
+
     def parts(self, position: np.ndarray, velocity: np.ndarray, per_joint: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The estimate's entries from a skeleton: centres, velocities, radii, per-entry max of ``per_joint``.
@@ -376,9 +381,8 @@ class BodyModel:
         √(r² + (s/2)²) uses its spacing s on the *given* skeleton (module doc: covering).
         """
         ix = self._index
-        a, b, weights = ix["a"], ix["b"], ix["weights"]
-        centre = weights @ position
-        vel = weights @ velocity
+        a, b = ix["a"], ix["b"]
+        centre, vel = self.interpolate(position, velocity)
         gap = position[ix["limb_b"]] - position[ix["limb_a"]]
         half = 0.5 * np.sqrt((gap * gap).sum(axis=1)) / ix["gaps"]  # s/2 of each chain
         radius = ix["radius"].copy()

@@ -139,6 +139,10 @@ class SkeletonPerception:
         self.max_speed = body.parts(body.fixed, zero, speed)[3]
         self.max_acceleration = body.parts(body.fixed, zero, acc)[3]
         self._zero = np.zeros(len(speed))
+        # Exact perception sees the true skeleton, whose limb lengths are constant: so are the chain
+        # radii, taken from the first skeleton of an episode (reset).
+        self._exact_radius: np.ndarray | None = None
+        self._zero_entries = np.zeros(len(self.names))
         self._buffer: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=config.delay_steps + 1)
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -146,29 +150,34 @@ class SkeletonPerception:
         """Start a new episode at the given true skeleton."""
         self._buffer.clear()
         self._last = None
+        if self.config.exact:
+            self._exact_radius = self.body.parts(position, velocity, self._zero)[2]
         return self.observe(position, velocity, rng)
 
     def observe(self, position: np.ndarray, velocity: np.ndarray, rng: np.random.Generator) -> HumanEstimate:
         """One control period's estimate of the true joint ``position`` / ``velocity`` ``(len(JOINTS), 3)``."""
         cfg = self.config
+        if self._exact_radius is not None:
+            centre, vel = self.body.interpolate(position, velocity)
+            return HumanEstimate(self.names, centre, vel, self._exact_radius, self._zero_entries, self.max_speed,
+                                 self.max_acceleration)
         if cfg.exact:
-            p, v, unc = position.copy(), velocity.copy(), self._zero
-        else:
-            self._buffer.append((position.copy(), velocity.copy()))
-            p, v = self._buffer[0]
-            if cfg.noise_std > 0:
-                p = p + rng.normal(0.0, cfg.noise_std, size=p.shape)
-            if cfg.velocity_noise_std > 0:
-                v = v + rng.normal(0.0, cfg.velocity_noise_std, size=v.shape)
-            unc = self._static.copy()
-            if self._last is not None and cfg.dropout > 0:
-                lost = rng.random(len(unc)) < cfg.dropout
-                if lost.any():
-                    lp, lv, lu = self._last
-                    p, v = p.copy(), v.copy()
-                    p[lost] = lp[lost] + lv[lost] * self.dt
-                    v[lost] = lv[lost]
-                    unc[lost] = lu[lost] + self._joint_speed[lost] * self.dt
+            raise RuntimeError("SkeletonPerception.observe() before reset()")
+        self._buffer.append((position.copy(), velocity.copy()))
+        p, v = self._buffer[0]
+        if cfg.noise_std > 0:
+            p = p + rng.normal(0.0, cfg.noise_std, size=p.shape)
+        if cfg.velocity_noise_std > 0:
+            v = v + rng.normal(0.0, cfg.velocity_noise_std, size=v.shape)
+        unc = self._static.copy()
+        if self._last is not None and cfg.dropout > 0:
+            lost = rng.random(len(unc)) < cfg.dropout
+            if lost.any():
+                lp, lv, lu = self._last
+                p, v = p.copy(), v.copy()
+                p[lost] = lp[lost] + lv[lost] * self.dt
+                v[lost] = lv[lost]
+                unc[lost] = lu[lost] + self._joint_speed[lost] * self.dt
         self._last = (p, v, unc)
         centre, vel, radius, part_unc = self.body.parts(p, v, unc)
         return HumanEstimate(self.names, centre, vel, radius, part_unc, self.max_speed, self.max_acceleration)

@@ -42,6 +42,13 @@ a given input sequence is unchanged (the next ``mj_step`` recomputes everything 
 steps). Distances come from geom poses (robot capsules vs hand spheres, radii subtracted).
 
 The static workcell (``cell/...`` geoms) is read once into :attr:`World.workcell`.
+
+Articulated body (``human_model="body"``). ``assets/human_body.xml`` is attached to the scene
+(torso, neck, head, arms; :mod:`rsis_gym.human_body`), and every one of its geoms is a human geom
+for the contact codes above, an obstacle like the obstacle hands (only a non-obstacle hand keeps
+its role). The arm bodies are posed by the IK each physics chunk, the elbows along the period's
+chord as the hands; ``min_distance`` covers every part (:meth:`World.part_distances`), and
+:meth:`World.skeleton` gives the true joints the perception model tracks.
 """
 
 from __future__ import annotations
@@ -205,6 +212,7 @@ class World:
             if np.any(np.diff(ids) != 1):
                 raise ValueError("the arm mocap bodies must be consecutive in the scene")
             self._arm_mocap = slice(ids[0], ids[-1] + 1)
+            self._mocap_pos, self._mocap_quat = self.data.mocap_pos, self.data.mocap_quat
             # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
             spheres = [f"human/{name}" for name, _ in SPHERES]
             limbs = [f"human/{name}" for name, *_ in LIMBS]
@@ -336,14 +344,14 @@ class World:
         self.hands.step(hand_acceleration, dt)
         # Hand poses along the period's chord, exact at the period's end.
         poses = p0 + self._fractions * (self.hands.position - p0)
-        arms = self._arm_poses(self.body, poses) if self.body is not None else None
+        body = self._body_poses(self.body, poses) if self.body is not None else None
         last = len(poses) - 1
         for k, pose in enumerate(poses):
-            self._place_hands(pose)
-            if arms is not None:
-                arm_pos, arm_quat = arms
-                d.mocap_pos[self._arm_mocap] = arm_pos[k]
-                d.mocap_quat[self._arm_mocap] = arm_quat[k]
+            if body is None:
+                self._place_hands(pose)
+            else:  # every mocap pose at once (views cached: the hot path)
+                self._mocap_pos[:] = body[0][k]
+                self._mocap_quat[self._arm_mocap] = body[1][k]
             mujoco.mj_step(m, d, self._chunk_steps)
             if k == last:
                 # Poses and contacts of the final qpos/mocap (mj_step leaves them one timestep
@@ -378,8 +386,8 @@ class World:
             d.mocap_pos[self._arm_mocap] = pos
             d.mocap_quat[self._arm_mocap] = quat
 
-    def _arm_poses(self, body: BodyModel, hands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Arm body poses ``(chunks, 4, 3)``, ``(chunks, 4, 4)`` along the period for hand poses ``(chunks, 2, 3)``.
+    def _body_poses(self, body: BodyModel, hands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mocap positions ``(chunks, nmocap, 3)``, arm quaternions ``(chunks, 4, 4)`` for hands ``(chunks, 2, 3)``.
 
         The IK runs once, at the period's end (where the hands are exact); the elbows move along
         the chord from the last period's, as the hands do, so the segment lengths are exact at
@@ -388,7 +396,14 @@ class World:
         e0 = self._elbows
         self._elbow_state = body.ik.elbow_state(hands[-1], self.hands.velocity)
         self._elbows = e1 = self._elbow_state[0]
-        return self._arm_frames(body, hands, e0 + self._fractions * (e1 - e0))
+        arm_pos, arm_quat = self._arm_frames(body, hands, e0 + self._fractions * (e1 - e0))
+        pos = np.empty((len(hands),) + self._mocap_pos.shape)
+        pos[:] = self._mocap_pos  # the fixed torso
+        pos[:, self._mocap_slice] = hands
+        if self._carrier >= 0:
+            pos[:, self._carrier] = hands[:, 0] + TARGET_OFFSET
+        pos[:, self._arm_mocap] = arm_pos
+        return pos, arm_quat
 
     @staticmethod
     def _arm_frames(body: BodyModel, hands: np.ndarray, elbows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -501,19 +516,18 @@ class World:
             centre = d.geom_xpos[geoms]
             d2 = d.geom_xmat[geoms, 2::3] * self._part_len[:, None]  # spheres: zero-length segments
             d1 = b - a
-            aa, ee = self._cap_len2, self._part_len2
-            rel = a[:, None, :] - (centre - 0.5 * d2)[None, :, :]  # a1 − a2, (k, m, 3)
+            aa, ee = self._cap_len2[:, None], self._part_len2[None, :]
+            a2 = centre - 0.5 * d2
             bb = d1 @ d2.T
-            cc = np.einsum("kd,kmd->km", d1, rel)
-            ff = np.einsum("kmd,md->km", rel, d2)
-            denom = aa[:, None] * ee[None, :] - bb * bb
-            general = denom > 1e-12 * aa[:, None] * ee[None, :]  # else parallel (or a sphere): s = 0
-            s_ = np.where(general, bb * ff - cc * ee[None, :], 0.0) / np.where(general, denom, 1.0)
-            s_ = np.minimum(np.maximum(s_, 0.0), 1.0)
-            t = (bb * s_ + ff) / ee[None, :]
-            tc = np.minimum(np.maximum(t, 0.0), 1.0)
-            s_ = np.where(t != tc, np.minimum(np.maximum((bb * tc - cc) / aa[:, None], 0.0), 1.0), s_)
-            gap = rel + s_[..., None] * d1[:, None, :] - tc[..., None] * d2[None, :, :]
+            cc = (d1 * a).sum(axis=1)[:, None] - d1 @ a2.T  # d1 · (a1 − a2)
+            ff = a @ d2.T - (a2 * d2).sum(axis=1)[None, :]  # (a1 − a2) · d2
+            # Closest s on the lines, clamped; for parallel segments (or a sphere) any s ∈ [0, 1]
+            # serves, as the clamped t and the s re-minimised for it below give a closest pair.
+            s_ = np.minimum(np.maximum((bb * ff - cc * ee) / np.maximum(aa * ee - bb * bb, 1e-30), 0.0), 1.0)
+            t = np.minimum(np.maximum((bb * s_ + ff) / ee, 0.0), 1.0)
+            # s re-minimised for the clamped t (unchanged where t needed no clamping: the minimiser).
+            s_ = np.minimum(np.maximum((bb * t - cc) / aa, 0.0), 1.0)
+            gap = (a[:, None, :] - a2[None, :, :]) + s_[..., None] * d1[:, None, :] - t[..., None] * d2[None, :, :]
             self._parts = np.sqrt((gap * gap).sum(axis=2)) - self._part_pair_radius
         return self._parts
 

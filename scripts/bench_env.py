@@ -3,8 +3,12 @@
 For each env, in one process: steps/s with a uniformly random policy (human agent included),
 the raw physics time of a step (``n_substeps`` × ``mj_step`` on the same model, from the same
 states), and their ratio (Python overhead factor; target ≤ 1.5). Medians over ``--repeats``.
+``--human-model both`` times each 3-D env with the hands and with the articulated body,
+alternating run by run in one process, and prints the body's steps/s as a fraction of the hands'
+(target ≥ 0.8 for PickPlace).
 
-    python scripts/bench_env.py [--steps 2000] [--repeats 5] [--human waypoints] [--json out.json]
+    python scripts/bench_env.py [--steps 2000] [--repeats 5] [--human waypoints] [--human-model hands]
+                                [--json out.json]
 """
 
 from __future__ import annotations
@@ -69,6 +73,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=positive_int, default=5, help="timing runs; medians are reported")
     parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
                         help="human agent of the rsis envs (a name of agents.HUMANS)")
+    parser.add_argument("--human-model", default="hands", choices=["hands", "body", "both"],
+                        help="human_model of the rsis envs; 'both' compares the two in the same run (the "
+                             "planar task has no body and is timed with the hands)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first timing run (then +1, …)")
     parser.add_argument("--json", default=None, help="write the headline numbers to this file")
     args = parser.parse_args(argv)
@@ -78,24 +85,35 @@ def main(argv: list[str] | None = None) -> None:
     r_times = [time_env(reacher, args.steps, args.seed + i)[0] for i in range(args.repeats)]
     rows["Reacher-v5"] = {"steps_per_s": 1.0 / statistics.median(r_times)}
     for env_id in rsis_gym.ENV_IDS:
-        env = gym.make(env_id, human=args.human)
-        step_t = statistics.median(time_env(env, args.steps, args.seed + i)[0] for i in range(args.repeats))
-        phys_t = statistics.median(time_raw_physics(env, args.steps, args.seed + i) for i in range(args.repeats))
-        rows[env_id] = {
-            "steps_per_s": 1.0 / step_t,
-            "step_us": step_t * 1e6,
-            "raw_physics_us": phys_t * 1e6,
-            "overhead_ratio": step_t / phys_t,
-            "substeps": env.unwrapped.core.world.n_substeps,
-        }
-    print(f"{'env':24s} {'steps/s':>9s} {'step µs':>9s} {'physics µs':>11s} {'ratio':>6s} {'substeps':>8s}")
+        planar = env_id == "rsis/PlanarReach-v0"
+        models = ["hands"] if planar else ["hands", "body"] if args.human_model == "both" else [args.human_model]
+        envs = {model: gym.make(env_id, human=args.human, human_model=model) for model in models}
+        times: dict[str, list[float]] = {model: [] for model in models}
+        for i in range(args.repeats):  # alternating, so the models share the machine's load
+            for model, env in envs.items():
+                times[model].append(time_env(env, args.steps, args.seed + i)[0])
+        for model, env in envs.items():
+            step_t = statistics.median(times[model])
+            phys_t = statistics.median(time_raw_physics(env, args.steps, args.seed + i) for i in range(args.repeats))
+            rows[env_id if model == "hands" else f"{env_id} [body]"] = {
+                "steps_per_s": 1.0 / step_t,
+                "step_us": step_t * 1e6,
+                "raw_physics_us": phys_t * 1e6,
+                "overhead_ratio": step_t / phys_t,
+                "substeps": env.unwrapped.core.world.n_substeps,
+            }
+    print(f"{'env':31s} {'steps/s':>9s} {'step µs':>9s} {'physics µs':>11s} {'ratio':>6s} {'substeps':>8s}")
     base = rows["Reacher-v5"]["steps_per_s"]
     for name, r in rows.items():
         if name == "Reacher-v5":
-            print(f"{name:24s} {r['steps_per_s']:9.0f} {'':>9s} {'':>11s} {'':>6s} {'':>8s}")
+            print(f"{name:31s} {r['steps_per_s']:9.0f} {'':>9s} {'':>11s} {'':>6s} {'':>8s}")
         else:
-            print(f"{name:24s} {r['steps_per_s']:9.0f} {r['step_us']:9.1f} {r['raw_physics_us']:11.1f} "
+            print(f"{name:31s} {r['steps_per_s']:9.0f} {r['step_us']:9.1f} {r['raw_physics_us']:11.1f} "
                   f"{r['overhead_ratio']:6.2f} {r['substeps']:8d}   ({r['steps_per_s'] / base:.2f}× Reacher-v5)")
+    for name, r in rows.items():
+        if name.endswith(" [body]"):
+            hands = rows[name.removesuffix(" [body]")]["steps_per_s"]
+            print(f"{name.removesuffix(' [body]')}: body / hands steps/s = {r['steps_per_s'] / hands:.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)

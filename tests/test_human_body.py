@@ -317,3 +317,28 @@ def test_the_body_is_drawn_from_the_default_camera():
     assert person.mean() > 0.05  # a person, not two balls
     np.testing.assert_allclose(model.geom_rgba[model.geom("human/left_hand").id], (0.90, 0.72, 0.60, 1.0))
     env.close()
+
+
+def test_part_distances_match_the_general_closest_points():
+    from rsis_gym.geometry import segment_point, segment_segment
+
+    env = gym.make("rsis/PickPlace-v0", human_model="body")
+    env.action_space.seed(8)
+    env.reset(seed=8)
+    world = env.unwrapped.core.world
+    m, d = world.model, world.data
+    for _ in range(60):
+        env.step(env.action_space.sample())
+        a, b = world.capsule_segments()
+        got = world.part_distances()
+        for j, name in enumerate(world.part_names):
+            g = m.geom(name).id
+            r = m.geom_size[g, 0] + np.array([m.geom(n).size[0] for n in world.robot.capsule_names])
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+                want = segment_point(a, b, d.geom_xpos[g]).distance - r
+            else:
+                off = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+                want = segment_segment(a, b, d.geom_xpos[g] - off, d.geom_xpos[g] + off).distance - r
+            np.testing.assert_allclose(got[:, j], want, atol=1e-12)
+        assert world.min_distance() == got[:, 1:].min()  # every part but the receiving left hand
+    np.testing.assert_allclose(world.hand_distances(), got[:, :2])
