@@ -342,3 +342,29 @@ def test_part_distances_match_the_general_closest_points():
             np.testing.assert_allclose(got[:, j], want, atol=1e-12)
         assert world.min_distance() == got[:, 1:].min()  # every part but the receiving left hand
     np.testing.assert_allclose(world.hand_distances(), got[:, :2])
+
+
+def test_numerical_bounds_hold_on_a_finer_grid(world):
+    from rsis_gym.human_body import BOUND_MARGIN, arm_motion_bounds
+
+    ik, b = world.body.ik, world.bounds
+    key = (tuple(map(tuple, ik.shoulder.tolist())), ik.upper, ik.lower, b.workspace_low, b.workspace_high)
+    j, h = arm_motion_bounds(*key)
+    j_fine, h_fine = arm_motion_bounds(*key, samples=4000, radii=32)
+    assert j_fine / BOUND_MARGIN <= j and h_fine / BOUND_MARGIN <= h
+
+
+def test_hand_brakes_at_the_reach_within_the_acceleration_bound(world):
+    ik, hands, b = world.body.ik, world.hands, world.bounds
+    start = ik.shoulder[1] + 0.35 * ik.forward[1]
+    hands.reset(np.array([[0.9, 0.3, 0.5], start]))
+    dt, pushed = 0.01, 0
+    for _ in range(200):  # full acceleration straight out along the arm
+        v0 = hands.velocity[1].copy()
+        hands.step(np.array([np.zeros(3), b.max_acceleration * ik.forward[1]]), dt)
+        assert np.linalg.norm(hands.velocity[1] - v0) <= b.max_acceleration * dt * (1 + 1e-9)
+        r = np.linalg.norm(hands.position[1] - ik.shoulder[1])
+        assert r <= ik.r_max + 1e-9
+        pushed += r > ik.r_max - 1e-3
+    assert pushed > 100  # it got to the reach and stayed there
+    assert np.linalg.norm(hands.velocity[1]) < 0.05  # braked, not clipped at speed
