@@ -161,31 +161,36 @@ class ArmIK:
     def elbow_state(self, hands: np.ndarray, hand_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Elbow positions and velocities ``(2, 3)``: :meth:`elbows` and its derivative along ``hand_velocity``.
 
-        The world's hot path, so plain Python per arm (the same formula as :meth:`elbows`; the
-        velocity is a central difference of e(h ± v τ), exact to O(τ²)).
+        The world's hot path, so plain Python per arm: the same formula as :meth:`elbows` and its
+        directional derivative ė = J v by the chain rule (r held where a hand lies beyond the
+        reach, which the hand dynamics prevents).
         """
-        tau = 1e-4  # [s]
+        shoulder, forward, hint = self._plain  # type: ignore[attr-defined]
+        l1, l2 = self.upper, self.lower
         pos, vel = [], []
         for arm, (h, v) in enumerate(zip(hands.tolist(), hand_velocity.tolist())):
-            e = self._elbow(arm, h)
-            ahead = self._elbow(arm, [h[i] + tau * v[i] for i in range(3)])
-            behind = self._elbow(arm, [h[i] - tau * v[i] for i in range(3)])
-            pos.append(e)
-            vel.append([(ahead[i] - behind[i]) / (2 * tau) for i in range(3)])
+            s, b, w0 = shoulder[arm], forward[arm], hint[arm]
+            d = [h[0] - s[0], h[1] - s[1], h[2] - s[2]]
+            r = max(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 1e-12)
+            u = [d[0] / r, d[1] / r, d[2] / r]
+            dr = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+            du = [(v[i] - dr * u[i]) / r for i in range(3)]  # (I − u uᵀ) v / r
+            if not self.r_min <= r <= self.r_max:
+                r, dr = min(max(r, self.r_min), self.r_max), 0.0
+            cos_b = (l1 * l1 + r * r - l2 * l2) / (2.0 * l1 * r)
+            sin_b = math.sqrt(max(1.0 - cos_b * cos_b, 0.0))
+            d_cos = (1.0 - (l1 * l1 - l2 * l2) / (r * r)) / (2.0 * l1) * dr
+            d_sin = -cos_b * d_cos / max(sin_b, 1e-12)
+            c = max(1.0 + u[0] * b[0] + u[1] * b[1] + u[2] * b[2], 1e-12)
+            uw = u[0] * w0[0] + u[1] * w0[1] + u[2] * w0[2]
+            k = uw / c
+            dk = ((du[0] * w0[0] + du[1] * w0[1] + du[2] * w0[2])
+                  - k * (du[0] * b[0] + du[1] * b[1] + du[2] * b[2])) / c
+            w = [w0[i] - k * (b[i] + u[i]) for i in range(3)]
+            pos.append([s[i] + l1 * (cos_b * u[i] + sin_b * w[i]) for i in range(3)])
+            vel.append([l1 * (d_cos * u[i] + cos_b * du[i] + d_sin * w[i] - sin_b * (dk * (b[i] + u[i]) + k * du[i]))
+                        for i in range(3)])
         return np.array(pos), np.array(vel)
-
-    def _elbow(self, arm: int, h: list) -> list:
-        shoulder, forward, hint = self._plain  # type: ignore[attr-defined]
-        s, b, w0 = shoulder[arm], forward[arm], hint[arm]
-        d = [h[0] - s[0], h[1] - s[1], h[2] - s[2]]
-        r = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        u = [x / max(r, 1e-12) for x in d]
-        r = min(max(r, self.r_min), self.r_max)
-        l1, l2 = self.upper, self.lower
-        cos_b = (l1 * l1 + r * r - l2 * l2) / (2.0 * l1 * r)
-        sin_b = math.sqrt(max(1.0 - cos_b * cos_b, 0.0))
-        k = (u[0] * w0[0] + u[1] * w0[1] + u[2] * w0[2]) / max(1.0 + u[0] * b[0] + u[1] * b[1] + u[2] * b[2], 1e-12)
-        return [s[i] + l1 * (cos_b * u[i] + sin_b * (w0[i] - k * (b[i] + u[i]))) for i in range(3)]
 
 
 def _elbow(h, s, b, w0, upper, lower, r_min, r_max):

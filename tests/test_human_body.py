@@ -73,9 +73,17 @@ def test_ik_reaches_reachable_targets_exactly(world):
     elbows = ik.elbows(targets)
     np.testing.assert_allclose(np.linalg.norm(elbows - ik.shoulder, axis=-1), ik.upper, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(targets - elbows, axis=-1), ik.lower, atol=1e-9)
-    # The plain-Python hot path agrees with the vectorised IK.
-    for target in targets[:20]:
-        np.testing.assert_allclose(ik.elbow_state(target, np.zeros((2, 3)))[0], ik.elbows(target), atol=1e-12)
+    # The plain-Python hot path agrees with the vectorised IK, its velocity with e(h ± v τ).
+    for _ in range(50):  # inside the reach, around the forward reach direction
+        u = ik.forward + 0.5 * rng.normal(size=(2, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        target = ik.shoulder + rng.uniform(ik.r_min + 0.01, ik.r_max - 0.01, (2, 1)) * u
+        v = rng.normal(size=(2, 3))
+        e, de = ik.elbow_state(target, v)
+        np.testing.assert_allclose(e, ik.elbows(target), atol=1e-12)
+        tau = 1e-6
+        np.testing.assert_allclose(de, (ik.elbows(target + tau * v) - ik.elbows(target - tau * v)) / (2 * tau),
+                                   atol=1e-6)
 
 
 def test_ik_respects_joint_limits_and_clips_unreachable_targets(world):
