@@ -212,7 +212,6 @@ class World:
             if np.any(np.diff(ids) != 1):
                 raise ValueError("the arm mocap bodies must be consecutive in the scene")
             self._arm_mocap = slice(ids[0], ids[-1] + 1)
-            self._mocap_pos, self._mocap_quat = self.data.mocap_pos, self.data.mocap_quat
             # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
             spheres = [f"human/{name}" for name, _ in SPHERES]
             limbs = [f"human/{name}" for name, *_ in LIMBS]
@@ -349,9 +348,9 @@ class World:
         for k, pose in enumerate(poses):
             if body is None:
                 self._place_hands(pose)
-            else:  # every mocap pose at once (views cached: the hot path)
-                self._mocap_pos[:] = body[0][k]
-                self._mocap_quat[self._arm_mocap] = body[1][k]
+            else:  # every mocap pose at once
+                d.mocap_pos[:] = body[0][k]
+                d.mocap_quat[self._arm_mocap] = body[1][k]
             mujoco.mj_step(m, d, self._chunk_steps)
             if k == last:
                 # Poses and contacts of the final qpos/mocap (mj_step leaves them one timestep
@@ -397,8 +396,9 @@ class World:
         self._elbow_state = body.ik.elbow_state(hands[-1], self.hands.velocity)
         self._elbows = e1 = self._elbow_state[0]
         arm_pos, arm_quat = self._arm_frames(body, hands, e0 + self._fractions * (e1 - e0))
-        pos = np.empty((len(hands),) + self._mocap_pos.shape)
-        pos[:] = self._mocap_pos  # the fixed torso
+        mocap = self.data.mocap_pos
+        pos = np.empty((len(hands),) + mocap.shape)
+        pos[:] = mocap  # the fixed torso
         pos[:, self._mocap_slice] = hands
         if self._carrier >= 0:
             pos[:, self._carrier] = hands[:, 0] + TARGET_OFFSET

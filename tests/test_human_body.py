@@ -376,3 +376,22 @@ def test_hand_brakes_at_the_reach_within_the_acceleration_bound(world):
         pushed += r > ik.r_max - 1e-3
     assert pushed > 100  # it got to the reach and stayed there
     assert np.linalg.norm(hands.velocity[1]) < 0.05  # braked, not clipped at speed
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_body_env_copy_steps_as_the_original(how):
+    import copy
+    import pickle
+
+    env = gym.make("rsis/PickPlace-v0", human_model="body")
+    env.reset(seed=9)
+    rng = np.random.default_rng(10)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    for action in rng.uniform(-1, 1, (5, *env.action_space.shape)):
+        obs_c, r_c, *_, info_c = clone.step(action)
+        obs, r, *_, info = env.step(action)
+        np.testing.assert_array_equal(obs_c, obs)
+        assert r_c == r and info_c == info
+    np.testing.assert_array_equal(clone.unwrapped.core.world.data.mocap_pos, env.unwrapped.core.world.data.mocap_pos)
