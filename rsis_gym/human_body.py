@@ -396,20 +396,21 @@ class BodyModel:
         return centre, vel, radius, np.maximum(per_joint[a], per_joint[b])
 
 
-def arm_quaternions(proximal: np.ndarray, distal: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(..., 4)`` turning a body's local −z onto ``distal − proximal`` (arm bodies' frames).
+#: Maps a direction d to (d_z, −d_y, d_x, 0) (:func:`arm_quaternions`).
+_QUAT_MAP = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
+_QUAT_W = np.array([1.0, 0.0, 0.0, 0.0])
+#: Added before normalising: picks the half-turn about x where the quaternion vanishes.
+_QUAT_TIE = np.array([0.0, 1e-12, 0.0, 0.0])
 
-    The shortest rotation taking +z to t = −(distal − proximal)/‖·‖ is ∝ (1 + t_z, −t_y, t_x, 0);
-    at t = −z (a segment pointing straight up) any half-turn about a horizontal axis serves.
+
+def arm_quaternions(segment: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` turning a body's local −z onto the segment direction (arm bodies' frames).
+
+    ``segment`` ``(..., 3)``: proximal − distal joint, i.e. the direction t of the body's local +z.
+    The shortest rotation taking +z to t is ∝ (1 + t_z, −t_y, t_x, 0) ∝ (‖d‖ + d_z, −d_y, d_x, 0).
+    It vanishes at t = −z (a segment pointing straight up), where any half-turn about a horizontal
+    axis serves: the 1e-12 added to x picks the one about x there and moves no other rotation.
     """
-    d = proximal - distal
-    t = d / np.sqrt((d * d).sum(axis=-1, keepdims=True))
-    q = np.zeros(t.shape[:-1] + (4,))
-    q[..., 0] = 1.0 + t[..., 2]
-    q[..., 1] = -t[..., 1]
-    q[..., 2] = t[..., 0]
-    norm = np.sqrt((q * q).sum(axis=-1, keepdims=True))
-    up = norm[..., 0] <= 1e-9
-    q /= np.maximum(norm, 1e-12)
-    q[up] = (0.0, 1.0, 0.0, 0.0)
-    return q
+    norm = np.sqrt((segment * segment).sum(axis=-1, keepdims=True))
+    q = segment @ _QUAT_MAP + norm * _QUAT_W + _QUAT_TIE
+    return q / np.sqrt((q * q).sum(axis=-1, keepdims=True))

@@ -212,6 +212,7 @@ class World:
             if np.any(np.diff(ids) != 1):
                 raise ValueError("the arm mocap bodies must be consecutive in the scene")
             self._arm_mocap = slice(ids[0], ids[-1] + 1)
+            self._forearm_mocap = slice(ids[2], ids[-1] + 1)
             # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
             spheres = [f"human/{name}" for name, _ in SPHERES]
             limbs = [f"human/{name}" for name, *_ in LIMBS]
@@ -381,39 +382,34 @@ class World:
         if self._carrier >= 0:
             d.mocap_pos[self._carrier] = p[0] + TARGET_OFFSET
         if self.body is not None and position is None:
-            pos, quat = self._arm_frames(self.body, p, self._elbows)
-            d.mocap_pos[self._arm_mocap] = pos
-            d.mocap_quat[self._arm_mocap] = quat
+            d.mocap_pos[self._forearm_mocap] = self._elbows
+            d.mocap_quat[self._arm_mocap] = self._arm_quaternions(self.body, p, self._elbows)
 
     def _body_poses(self, body: BodyModel, hands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mocap positions ``(chunks, nmocap, 3)``, arm quaternions ``(chunks, 4, 4)`` for hands ``(chunks, 2, 3)``.
 
         The IK runs once, at the period's end (where the hands are exact); the elbows move along
         the chord from the last period's, as the hands do, so the segment lengths are exact at
-        both ends of the period and off by the chord's sag in between.
+        both ends of the period and off by the chord's sag in between. The upper arms' bodies
+        stay at the shoulders, the forearms' follow the elbows.
         """
         e0 = self._elbows
         self._elbow_state = body.ik.elbow_state(hands[-1], self.hands.velocity)
         self._elbows = e1 = self._elbow_state[0]
-        arm_pos, arm_quat = self._arm_frames(body, hands, e0 + self._fractions * (e1 - e0))
+        elbows = e0 + self._fractions * (e1 - e0)
         mocap = self.data.mocap_pos
         pos = np.empty((len(hands),) + mocap.shape)
-        pos[:] = mocap  # the fixed torso
+        pos[:] = mocap  # the torso and the shoulders
         pos[:, self._mocap_slice] = hands
         if self._carrier >= 0:
             pos[:, self._carrier] = hands[:, 0] + TARGET_OFFSET
-        pos[:, self._arm_mocap] = arm_pos
-        return pos, arm_quat
+        pos[:, self._forearm_mocap] = elbows
+        return pos, self._arm_quaternions(body, hands, elbows)
 
     @staticmethod
-    def _arm_frames(body: BodyModel, hands: np.ndarray, elbows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Positions and quaternions of (left, right upper arm, left, right forearm) bodies."""
-        proximal = np.empty(elbows.shape[:-2] + (4, 3))
-        distal = np.empty_like(proximal)
-        proximal[..., :2, :] = body.ik.shoulder
-        proximal[..., 2:, :] = distal[..., :2, :] = elbows
-        distal[..., 2:, :] = hands
-        return proximal, arm_quaternions(proximal, distal)
+    def _arm_quaternions(body: BodyModel, hands: np.ndarray, elbows: np.ndarray) -> np.ndarray:
+        """Quaternions ``(..., 4, 4)`` of the (left, right upper arm, left, right forearm) bodies."""
+        return arm_quaternions(np.concatenate([body.ik.shoulder - elbows, elbows - hands], axis=-2))
 
     def skeleton(self) -> tuple[np.ndarray, np.ndarray]:
         """True positions and velocities of the human's tracked points: the hands, or the body's joints.

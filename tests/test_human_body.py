@@ -67,9 +67,13 @@ def test_ik_reaches_reachable_targets_exactly(world):
     for target in targets[:40]:  # reachable by construction: the world puts the hand at it
         world.reset(world.robot.neutral, target)
         np.testing.assert_allclose(hands.position, target, atol=1e-6)
+        elbows = ik.elbows(target)
         for i, arm in enumerate(("left", "right")):  # the MJCF's hand site of the posed forearm
             site = world.data.site_xpos[world.model.site(f"human/{arm}_forearm/hand").id]
             np.testing.assert_allclose(site, target[i], atol=1e-6)
+            g = world.model.geom(f"human/{arm}_upper_arm")  # the posed upper arm ends at the elbow
+            end = world.data.geom_xpos[g.id] - world.data.geom_xmat[g.id].reshape(3, 3)[:, 2] * g.size[1]
+            np.testing.assert_allclose(end, elbows[i], atol=1e-6)
     elbows = ik.elbows(targets)
     np.testing.assert_allclose(np.linalg.norm(elbows - ik.shoulder, axis=-1), ik.upper, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(targets - elbows, axis=-1), ik.lower, atol=1e-9)
@@ -395,3 +399,15 @@ def test_body_env_copy_steps_as_the_original(how):
         np.testing.assert_array_equal(obs_c, obs)
         assert r_c == r and info_c == info
     np.testing.assert_array_equal(clone.unwrapped.core.world.data.mocap_pos, env.unwrapped.core.world.data.mocap_pos)
+
+
+def test_arm_quaternions_point_the_bodies_along_their_segments():
+    from rsis_gym.human_body import arm_quaternions
+
+    rng = np.random.default_rng(11)
+    segments = np.vstack([rng.normal(size=(50, 3)), [[0, 0, -1.0], [0, 0, 1.0], [1e-9, 0, -0.3]]])
+    for segment, q in zip(segments, arm_quaternions(segments)):
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, q)
+        np.testing.assert_allclose(np.linalg.norm(q), 1.0)
+        np.testing.assert_allclose(rot.reshape(3, 3)[:, 2], segment / np.linalg.norm(segment), atol=1e-8)
