@@ -14,10 +14,9 @@ feasible iterates falls below ``cost_tolerance`` relative to the cost,
 ``|J(θ^(k)) − J(θ^(k+1))| ≤ cost_tolerance · |J(θ^(k+1))|``. Near a local optimum CFS converges
 linearly (each QP slides the iterate along the curved constraint surface by a fraction of the
 remaining way), so stopping at a relative descent ``ε`` leaves the cost about ``ε r/(1 − r)``
-above the converged one for a rate ``r``; with the default ``ε = 10⁻³`` the bench scenarios
-(``scripts/bench_planners.py``, h = 6 and 20) end within 0.15 % of the fully converged cost.
-Gradients are analytic (:meth:`planners.TrajectoryProblem.linearize`), not numerical — the paper
-spent 98.1 % of CFS time on numerical derivatives.
+above the converged one for a rate ``r`` (``scripts/bench_planners.py`` prints the gap on its
+scenarios). Gradients are analytic (:meth:`planners.TrajectoryProblem.linearize`), not numerical:
+the paper reports most of its CFS time spent on numerical derivatives.
 
 ``F(θ^(k))`` is an inner approximation of the feasible set only where ``g`` is convex in ``θ``
 (the paper's Fig. 7 example); for capsules on a 6-DOF arm the distance is not convex in joint
@@ -46,10 +45,9 @@ from planners.errors import ProblemError
 from planners.problem import TrajectoryProblem
 from planners.results import PlanResult
 
-#: ``qp_solver="auto"`` takes DAQP up to this many free variables, OSQP above. Measured per QP on
-#: the bench problems (``scripts/bench_planners.py``, 6-DOF arm, h = 6…50): DAQP is 4.6× faster at
-#: 36 free variables, 2.1× at 120, 1.4× at 180 and within 15 % of OSQP from 240 to 300, where its
-#: dense ``O(rows · n²)`` work per QP catches up with OSQP's sparse factorisation.
+#: ``qp_solver="auto"`` takes DAQP up to this many free variables, OSQP above: DAQP's dense
+#: ``O(rows · n²)`` work per QP catches up with OSQP's sparse factorisation at about 250 on the
+#: bench problems (``scripts/bench_planners.py --solvers cfs``, docs/benchmarks.md).
 AUTO_DENSE_MAX_VARIABLES = 200
 _QP_SOLVERS = ("auto", "daqp", "osqp")
 

@@ -26,17 +26,15 @@ def settings(eps: float, well_scaled: bool) -> dict:
     settings = dict(eps_abs=eps, eps_rel=eps, polishing=True, verbose=False, warm_starting=True, max_iter=4000,
                     adaptive_rho=True, check_termination=1)
     if well_scaled:
-        # Measured on the active states of scripts/bench_shield.py (unit rows, Q ~ I): rho = 0.3
-        # without Ruiz scaling halves the iterations of OSQP's defaults.
+        # Unit rows and Q ~ I need no Ruiz scaling; rho = 0.3 halves the iterations of OSQP's
+        # defaults on the bench's states (scripts/bench_shield.py).
         settings.update(rho=0.3, scaling=0)
     else:
         # The least-violation QP (an LP with a small quadratic term) needs OSQP's Ruiz scaling,
-        # which every update of A recomputes: 4 passes instead of the default 10 cut the update
-        # from ~16 to ~6 µs, and from a zero start (no Newton start) ADMM converged on all the
-        # benchmark's fallback states with either (median 152 vs 162 iterations, same
-        # violations); 2 passes did not. Its start is its minimiser (the penalty form is the same
-        # objective), so polishing finds nothing to improve (measured: the same violations on
-        # those states) and is skipped; it took a third of the fallback's time.
+        # which every update of A recomputes: 4 passes (not the default 10) are the fewest with
+        # which ADMM still converged on the bench's fallback states, at a third of the update
+        # time. Its start is its minimiser (the penalty form is the same objective), so
+        # polishing finds nothing to improve and is skipped.
         settings.update(polishing=False, scaling=4)
     return settings
 

@@ -2,82 +2,21 @@
 
     u* = argmin_u ‖u − u_ref‖²_Q   s.t.  G u ≤ h  (U_S, eq. 12),   lo ≤ u ≤ hi  (Ω ∩ Γ-interval).
 
-The OSQP workspace is set up once with a *fixed* sparsity pattern: ``max_rows`` dense rows for
-``G`` (unused rows get ``G = 0, h = +∞``) stacked on the identity for the box; a call that needs
-OSQP does one update of ``q``, the values of ``A`` and the bounds, and a warm-started solve
-(:class:`shields._osqp.Workspace`).
+Every solve starts from the minimiser of the penalty form ``½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²``
+over the box (projected Newton, :mod:`shields._penalty`). Where the KKT conditions prove a
+candidate optimal (:mod:`shields._certificates`: the clipped reference, the equality QP on the
+start's active set, the fallback's penalty minimiser) it is returned without OSQP; otherwise
+OSQP solves the QP warm-started from there in a workspace of fixed sparsity
+(:class:`shields._osqp.Workspace`). :attr:`ProjectionResult.path` says which.
 
-Warm start. ADMM's iteration count depends on its starting point: from the previous step's
-solution OSQP needs ~45 iterations on the primary QP and 100–400 on the fallback's (whose
-weights 1 and ``w`` differ by 10⁹). Every solve therefore starts from the minimiser of the
-*penalty form* ``½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, found by a few steps of a
-projected Newton method (:func:`shields._penalty.penalty_newton`; Bertsekas, "Projected Newton methods for
-optimization problems with simple constraints", 1982), with the multipliers it implies
-(``y = w (G u − h)⁺`` for the rows, ``−∇`` for the box). For the fallback the penalty form *is*
-its QP (eliminate the slacks), so the start is its solution; for the primary (unit rows,
-``w = 10⁹``) it is within ``y/w`` of the optimum and violates the rows with positive multipliers.
+Status: ``"solved"`` (certified, or OSQP solved and the rows hold within ``tolerance``) or
+``"fallback"``: the slack-relaxed QP ``min ‖u − u_ref‖²_Q + w ‖s‖²`` s.t. ``G u − s ≤ h, s ≥ 0``,
+``lo ≤ u ≤ hi`` (always feasible; with ``w = slack_weight · max(Q)`` it minimises the violation
+of ``U_S`` in the box first), and if OSQP does not deliver that either, whichever of its last
+iterate and maximal braking violates the rows less: never worse than braking, always finite.
 
-Certified solutions. Where a candidate can be *proved* optimal by the KKT conditions of its QP —
-sufficient for these convex problems — it is returned without calling OSQP; where the proof
-fails, OSQP solves the QP from the start above as before. :attr:`ProjectionResult.path` says
-which path produced ``u``. The tests are those by which OSQP itself declares "solved" (primal
-feasibility, and a dual residual ``e``: the stationarity residual with the box multipliers
-chosen optimally, i.e. ``∇_j`` except at a bound its gradient pushes against), but with
-``‖e‖∞ ≤ 10⁻¹² (1 + σ)``, ``σ`` the largest magnitude the gradient is summed from (so that
-``10⁻¹⁶ σ`` bounds the rounding of the computed ``e``; measured ``≤ 2.5·10⁻¹⁶ σ``), where OSQP
-stops at ``eps (1 + ‖Aᵀy‖∞)`` with ``eps = 10⁻⁶`` (primary) and ``10⁻⁵`` (fallback). With
-multipliers of the right signs, ``u`` then exactly minimises the QP's cost minus ``eᵀu`` over its
-feasible set, and strong monotonicity gives ``‖u − u*‖₂ ≤ ‖e‖₂ / λ_min(Q)``.
-
-* Box projection: when ``Q`` is diagonal and the clipped ``u_ref`` already satisfies
-  ``G u ≤ h`` (``u_ref`` left only the joint-limit box, about a quarter of the active steps),
-  that clipped input is the exact solution (the box projection is separable in a diagonal norm,
-  and optimal on the superset).
-* Active set (primary, :func:`shields._certificates.active_set_solution`): the penalty start's violated rows ``A``
-  and held joints ``B`` are taken as the active set; the equality-constrained QP on it gives
-  ``u`` and row multipliers ``λ``, accepted when ``λ ≥ 0``, ``u`` lies in the box and satisfies
-  every row within ``tolerance`` (the test OSQP's solutions must pass), and ``e`` is as small
-  as above. Complementarity holds by construction (``λ = 0`` off ``A``, the rows of ``A`` are
-  equalities, up to a rounding residual — measured ``≤ 1.5·10⁻¹⁴`` — by which ``h`` is shifted
-  for ``u`` to be optimal). Measured on the states of two benchmark runs that need a QP: 445
-  of 465 certified, within 7·10⁻¹⁴ of OSQP at ``eps = 10⁻¹⁰`` with polishing; OSQP solves the
-  rest.
-* Slack certificate (fallback, :func:`shields._certificates.kkt_certified`): with the slacks eliminated
-  (``s = (G u − h)⁺`` is optimal for any ``u``) the slack QP of item 2 below is
-  ``min F(u) = ½‖u − u_ref‖²_Q + ½ w ‖(G u − h)⁺‖²`` over the box, which the Newton point
-  minimises; ``z = [u; (G u − h)⁺]`` with the start's multipliers (``w s`` for the rows, 0 for
-  ``s ≥ 0``, ``−(∇F − e)`` for the box) is primal feasible, complementary and of the right
-  signs exactly, and its stationarity residual is ``e``. Measured on the fallback states of two
-  benchmark runs (1025): certified on all, ``σ ≤ 3·10⁶`` (so ``‖u − u*‖₂ ≤ 10⁻⁵`` rad/s²
-  guaranteed), within 7·10⁻¹¹ of OSQP at ``eps = 10⁻¹⁰`` with polishing; on one of them the
-  fallback workspace's single OSQP iteration from this start had returned a point 1.3 rad/s²
-  away with a higher cost.
-
-Status handling (a shield that returns an unsolved iterate is a safety bug):
-
-1. ``"solved"``: a certified box projection or active-set solution (above), or OSQP reports
-   solved and the solution satisfies the constraints within ``tolerance``; it is clipped into
-   the box.
-2. ``"fallback"`` otherwise (``U_S`` and the box do not intersect, or OSQP did not deliver): the
-   slack-relaxed QP, one slack per row,
-
-       min_{u, s}  ‖u − u_ref‖²_Q + w ‖s‖²   s.t.  G u − s ≤ h,  s ≥ 0,  lo ≤ u ≤ hi,
-
-   which is always feasible. With ``w = slack_weight · max(Q)`` large it minimises the violation
-   of ``U_S`` inside the box — for the sampled rows the predicted φ overshoot of every pair, in
-   m² — and then stays close to ``u_ref``. Its certified minimiser is returned (above); else it
-   is solved in its own persistent workspace (OSQP's scaling on: the weights 1 and ``w`` need
-   it; ``10·eps``), and OSQP's solution, clipped into the box, is returned when OSQP reports it
-   solved. ADMM can stall on such lexicographic weights (OSQP stops at ``max_iter`` on badly
-   scaled instances); then the returned input is whichever of OSQP's last iterate (clipped) and
-   maximal braking ``clip(−θ̇/t_s, lo, hi)`` has the smaller violation ``‖(G u − h)⁺‖²``,
-   evaluated exactly: never worse than braking, and always finite.
-   (Preferring braking over a *solved* slack solution whenever it violates the linearised rows
-   less let the hand reach the arm in a closed-loop stress run: the rows are a one-period
-   model, and braking gives up the evasive motion the slack solution keeps. One slack shared by
-   all rows, minimising only the worst pair's overshoot, solves about twice as fast but let a
-   cornered arm be reached in the closed-loop safety tests, where per-row slacks push every pair
-   apart.)
+The derivation (warm start, the certificates' tolerances, why per-row slacks) is in
+``docs/projection.md``.
 """
 
 from __future__ import annotations
