@@ -411,3 +411,12 @@ def test_arm_quaternions_point_the_bodies_along_their_segments():
         mujoco.mju_quat2Mat(rot, q)
         np.testing.assert_allclose(np.linalg.norm(q), 1.0)
         np.testing.assert_allclose(rot.reshape(3, 3)[:, 2], segment / np.linalg.norm(segment), atol=1e-8)
+
+
+def test_the_shield_refuses_the_body_until_it_models_its_parts():
+    """Its rows bound every part by the hand bounds, which the body's elbows exceed: refuse, don't mislead."""
+    from shields import SafeSetShield
+    from shields.exceptions import ShieldInputError
+
+    with pytest.raises(ShieldInputError, match="human_model='body'"):
+        SafeSetShield(gym.make("rsis/NeutralHold-v0", human_model="body"))
