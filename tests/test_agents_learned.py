@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import warnings
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -25,8 +23,6 @@ from agents.learned import (  # noqa: E402
     robot_policy,
     sidecar_path,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -140,10 +136,8 @@ def test_training_adapters_validate_their_names():
     assert np.isfinite(r)
 
 
-def test_train_human_script_smoke(tmp_path):
-    spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_train_human_script_smoke(tmp_path, script):
+    module = script("train_human")
     out = tmp_path / "adv"
     summary = module.main(["--task", "planar_reach", "--robot", "zero", "--timesteps", "256", "--n-steps", "128",
                            "--batch-size", "64", "--bc-steps", "100", "--bc-epochs", "1", "--eval-episodes", "2",
@@ -160,15 +154,13 @@ def test_train_human_script_smoke(tmp_path):
 
 
 @pytest.mark.slow
-def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_moving(tmp_path):
+def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_moving(tmp_path, script):
     """The README's red-team numbers in small: ~6 min of CPU.
 
     Unshielded, the learned human touches the moving arm; under the SSA with its certified stop it
     still reaches the arm (which a stop allows) but only at standstill or while pushing it.
     """
-    spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = script("train_human")
     common = ["--task", "neutral_hold", "--robot", "expert", "--timesteps", "20000", "--bc-steps", "6000",
               "--eval-episodes", "50", "--no-progress"]
     free = module.main(common + ["--shield", "none", "--out", str(tmp_path / "none")])
@@ -188,11 +180,9 @@ def test_loading_a_model_file_warns_once_that_it_can_run_code(planar_model, monk
         LearnedHuman(model=PPO.load(str(planar_model), device="cpu"))  # an object: no file loaded here
 
 
-def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch):
+def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch, script):
     for name, load in (("evaluate", "load_sb3"), ("red_team", "_load_ppo")):
-        spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        module = script(name)
         monkeypatch.setattr(agents.learned, "_warned_model_trust", False)
         with pytest.warns(UntrustedModelWarning, match=str(planar_model)):
             getattr(module, load)(str(planar_model))

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import threading
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -16,14 +14,6 @@ from agents.teleop import KEY_CODES, KeyboardTeleop, TeleopHuman, TeleopKeyError
 
 UP, DOWN, LEFT, RIGHT = KEY_CODES["UP"], KEY_CODES["DOWN"], KEY_CODES["LEFT"], KEY_CODES["RIGHT"]
 START = np.array([[1.0, 0.5, 0.6], [1.0, -0.5, 0.6]])
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 # --- the key state machine ------------------------------------------------------------------------
@@ -168,8 +158,8 @@ def test_teleop_agent_option_errors():
 
 
 # --- the script, headless -------------------------------------------------------------------------
-def test_teleop_script_headless_session_records_a_replayable_trajectory(tmp_path):
-    teleop = _script("teleop")
+def test_teleop_script_headless_session_records_a_replayable_trajectory(tmp_path, script):
+    teleop = script("teleop")
     assert teleop.parse_keys("UP*2,_,HOME") == [UP, UP, None, KEY_CODES["HOME"]]
     out = tmp_path / "session.npz"
     summary = teleop.main(["--no-viewer", "--keys", "UP*6,HOME,LEFT*6,_*20,RIGHT*6", "--steps", "80",

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import importlib.util
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +13,6 @@ import pytest
 # Not importorskip: CI installs the ray extra (Makefile), so a missing Ray is a failure of this module.
 import ray
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV = "rsis/PlanarReach-v0"
 GRID = dict(policies=["random", "zero"], shields=["none", "ssa"], humans=["waypoints"], episodes=3, seed=5)
 ENV_KWARGS = {"max_episode_steps": 60}
@@ -23,16 +20,9 @@ ARGS = ["--env", ENV, "--policies", "random,zero", "--shields", "none,ssa", "--h
         "--episodes", "3", "--seed", "5", "--max-episode-steps", "60", "--no-progress", "--no-plot"]
 
 
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def evaluate():
-    return _script("evaluate")
+def evaluate(script):
+    return script("evaluate")
 
 
 def _untimed(mapping, timing):

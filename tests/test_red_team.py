@@ -6,7 +6,6 @@ being rewritten, and the test that the robot never touches a human while moving 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -23,20 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ENVS = ["rsis/PlanarReach-v0", "rsis/NeutralHold-v0", "rsis/PickPlace-v0"]
 
 
-def _load_script():
-    name = "red_team"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / "red_team.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # NamedTuples and dataclasses resolve their module
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def red_team():
-    return _load_script()
+def red_team(script):
+    return script("red_team")
 
 
 def _rollout(env_id, name, steps, seed=0, **options):

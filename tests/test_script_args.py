@@ -8,7 +8,6 @@ reproduce_neutral_hold.py are checked elsewhere.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -20,16 +19,6 @@ from rsis_gym.cli import HelpFormatter, finite_float, nonnegative_int, positive_
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ("bench_distance", "bench_env", "bench_planners", "bench_shield", "evaluate", "feasibility_sweep",
            "plot_training", "record_human", "red_team", "stress_shield", "teleop", "train", "train_human")
-_loaded: dict[str, object] = {}
-
-
-def script(name: str):
-    if name not in _loaded:
-        spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "scripts" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        _loaded[name] = module
-    return _loaded[name]
 
 
 BAD = [
@@ -76,7 +65,7 @@ BAD = [
 
 
 @pytest.mark.parametrize(("name", "argv", "option", "message"), BAD, ids=[f"{b[0]}{b[1]}" for b in BAD])
-def test_bad_arguments_exit_2_naming_the_option(name, argv, option, message, capsys):
+def test_bad_arguments_exit_2_naming_the_option(name, argv, option, message, capsys, script):
     with pytest.raises(SystemExit) as exc:
         script(name).main(argv)
     assert exc.value.code == 2
@@ -97,7 +86,7 @@ class _Parser(Exception):
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
-def test_every_option_has_help_and_the_defaults_are_shown(name, monkeypatch, capsys):
+def test_every_option_has_help_and_the_defaults_are_shown(name, monkeypatch, capsys, script):
     def capture(self, args=None, namespace=None):
         raise _Parser(self)
 

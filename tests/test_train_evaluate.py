@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -17,25 +15,17 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 import rsis_gym  # noqa: E402,F401
 from shields import SafeSetShield  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV = "rsis/PlanarReach-v0"
 
 
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def train(script):
+    return script("train")
 
 
 @pytest.fixture(scope="module")
-def train():
-    return _script("train")
-
-
-@pytest.fixture(scope="module")
-def evaluate():
-    return _script("evaluate")
+def evaluate(script):
+    return script("evaluate")
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -23,15 +21,6 @@ from agents.learned import (  # noqa: E402
     read_sidecar,
     shaped_reward,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _planar_obs(spec, q, dq, hands, hand_velocity):
@@ -183,9 +172,9 @@ def test_curriculum_knobs():
         RedTeamEnv(make_human_env("neutral_hold"), reward="kind")
 
 
-def test_pipeline_trains_saves_and_the_model_loads_as_a_learned_human(tmp_path):
+def test_pipeline_trains_saves_and_the_model_loads_as_a_learned_human(tmp_path, script):
     """A few hundred steps of cloning + staged PPO; the saved model drives a robot env via make_human."""
-    module = _script()
+    module = script("train_human")
     out = tmp_path / "red"
     summary = module.main(["--task", "neutral_hold", "--robot", "random", "--shield", "none", "--timesteps", "256",
                            "--n-steps", "128", "--batch-size", "64", "--bc-steps", "200", "--bc-epochs", "2",
@@ -211,8 +200,8 @@ def test_pipeline_trains_saves_and_the_model_loads_as_a_learned_human(tmp_path):
     assert env.unwrapped.human_action_space.contains(a)
 
 
-def test_legacy_setup_observes_the_raw_observation(tmp_path):
-    module = _script()
+def test_legacy_setup_observes_the_raw_observation(tmp_path, script):
+    module = script("train_human")
     out = tmp_path / "legacy"
     module.main(["--task", "neutral_hold", "--robot", "zero", "--legacy", "--timesteps", "128", "--n-steps", "128",
                  "--batch-size", "64", "--eval-episodes", "1", "--eval-max-steps", "5", "--out", str(out),
@@ -223,8 +212,8 @@ def test_legacy_setup_observes_the_raw_observation(tmp_path):
     gym.make("rsis/NeutralHold-v0", human=human).reset(seed=0)
 
 
-def test_human_specs_parse():
-    module = _script()
+def test_human_specs_parse(script):
+    module = script("train_human")
     assert module.split_humans("adversary-tool:hand=both,approach") == ["adversary-tool:hand=both", "approach"]
     assert module.parse_human("adversary-lunge:hand=both;lurk_time=0.5") == (
         "adversary-lunge", {"hand": "both", "lurk_time": 0.5})
