@@ -18,6 +18,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from rsis_gym.rendering import RSISRenderError, choose_gl_backend
+
+choose_gl_backend()  # MuJoCo reads MUJOCO_GL once, when first imported: before rsis_gym.core imports it
+
 from rsis_gym.core import HumanSpec, RSISActionError, RSISOptionError, RSISParallelEnv
 from rsis_gym.envs import HumanAgentError, HumanEnv, RobotEnv
 from rsis_gym.perception import PerceptionConfig
@@ -70,5 +74,6 @@ _register()
 __all__ = [
     "ENV_IDS", "ControllerView", "HumanAgentError", "HumanBounds", "HumanEnv", "HumanEstimate", "HumanSpec",
     "JointLimits", "Payload", "PerceptionConfig", "RSISActionError", "RSISOptionError", "RSISParallelEnv",
-    "RobotEnv", "RobotModel", "RobotModelError", "SafetyGymStep", "SafetyStatistics", "Workcell", "parallel_env",
+    "RSISRenderError", "RobotEnv", "RobotModel", "RobotModelError", "SafetyGymStep", "SafetyStatistics", "Workcell",
+    "parallel_env",
 ]

@@ -39,7 +39,8 @@ def real_number(x: Any, name: str, error: type[Exception] = ValueError, *, minim
     Bools (``True`` is not 1 s), strings and other non-numbers are refused.
     """
     relation = ">" if strict else "≥"
-    expected = f"{name} must be a finite real number {relation} {minimum}{unit}"
+    bound = f" {relation} {minimum}{unit}" if minimum > -math.inf else ""
+    expected = f"{name} must be a finite real number{bound}"
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, Real):
         raise error(f"{expected}, got {x!r} ({type(x).__name__})")
     value = float(x)
@@ -48,14 +49,16 @@ def real_number(x: Any, name: str, error: type[Exception] = ValueError, *, minim
     return value
 
 
-def integer(x: Any, name: str, error: type[Exception] = ValueError, *, minimum: int = 0) -> int:
-    """``x`` as an int ≥ ``minimum``, or ``error`` naming ``name`` (bools and floats such as 5.0 are refused)."""
-    expected = f"{name} must be an integer ≥ {minimum}"
+def integer(x: Any, name: str, error: type[Exception] = ValueError, *, minimum: int = 0,
+            maximum: int | None = None) -> int:
+    """``x`` as an int in [``minimum``, ``maximum``], or ``error`` naming ``name`` (no bools, no floats such as 5.0)."""
+    expected = f"{name} must be an integer ≥ {minimum}" + ("" if maximum is None else f" and ≤ {maximum}")
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, Integral):
         raise error(f"{expected}, got {x!r} ({type(x).__name__})")
-    if x < minimum:
+    value = int(x)
+    if value < minimum or (maximum is not None and value > maximum):
         raise error(f"{expected}, got {x!r}")
-    return int(x)
+    return value
 
 
 def flag(x: Any, name: str, error: type[Exception] = ValueError) -> bool:

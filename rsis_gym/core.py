@@ -56,6 +56,7 @@ from rsis_gym.options import (  # noqa: F401 - re-exported
     read_options,
 )
 from rsis_gym.perception import Perception
+from rsis_gym.rendering import frame_renderer, view_camera
 from rsis_gym.spaces import Interval, observation_bounds
 from rsis_gym.state import ControllerView, HumanBounds, HumanEstimate, Payload
 from rsis_gym.tasks import TASKS, Task
@@ -106,7 +107,11 @@ class RSISParallelEnv(ParallelEnv):
         terminate_on_collision: end the episode on a robot–human contact.
         human_substeps: hand-pose refreshes (and contact checks) per control period (default 5).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
-        render_width, render_height: ``"rgb_array"`` frame size in pixels (default 640 × 480).
+        width, height: ``"rgb_array"`` frame size in pixels (default 640 × 480), as Gymnasium v5's.
+        camera_id, camera_name, default_camera_config: the view of ``"rgb_array"`` frames, as
+            Gymnasium v5's ``MujocoEnv`` means them (:func:`rsis_gym.rendering.view_camera`): a camera
+            of the model by id or name, or the free camera (default: an overview of the task) with
+            some of its fields set.
 
     Every option is checked once (:func:`rsis_gym.options.read_options`): a value of the wrong
     type or out of range raises :class:`RSISOptionError` naming the option; nothing is coerced.
@@ -132,7 +137,6 @@ class RSISParallelEnv(ParallelEnv):
         self.max_episode_steps = opts.max_episode_steps
         self.terminate_on_collision = opts.terminate_on_collision
         self.render_mode = opts.render_mode
-        self._render_size = (opts.render_height, opts.render_width)
 
         self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
                            human_substeps=opts.human_substeps, obstacles=cfg.obstacles)
@@ -140,6 +144,7 @@ class RSISParallelEnv(ParallelEnv):
         self.bounds = bounds
         self.control_dt = self.world.control_dt
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
+        self._view_camera()  # an unknown camera fails here, not at the first frame
         self.perception = Perception(perception, HAND_NAMES, self.world.hand_radius, bounds, self.control_dt)
         self.action_scale = self.robot.limits.acceleration.copy()
         self.has_suction = cfg.suction
@@ -272,12 +277,9 @@ class RSISParallelEnv(ParallelEnv):
     def render(self):
         """``"rgb_array"``: an (H, W, 3) uint8 frame; ``"human"``: sync MuJoCo's passive viewer."""
         if self.render_mode == "rgb_array":
-            import mujoco
-
             if self._renderer is None:
-                h, w = self._render_size
-                self._renderer = mujoco.Renderer(self.world.model, height=h, width=w)
-                self._camera = _default_camera(self.task.config.planar)
+                self._renderer = frame_renderer(self.world.model, self.options.width, self.options.height)
+                self._camera = self._view_camera()
             self._renderer.update_scene(self.world.data, camera=self._camera)
             return self._renderer.render()
         if self.render_mode == "human":
@@ -289,6 +291,12 @@ class RSISParallelEnv(ParallelEnv):
             return None
         gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
         return None
+
+    def _view_camera(self):
+        """The camera of ``"rgb_array"`` frames (a fresh one: MuJoCo's cameras do not pickle)."""
+        o = self.options
+        return view_camera(self.world.model, o.camera_id, o.camera_name, o.default_camera_config,
+                           _default_camera(self.task.config.planar), RSISOptionError)
 
     def close(self):
         """Release the renderer / viewer."""

@@ -47,6 +47,8 @@ class _CoreView:
     core: RSISParallelEnv
     robot = property(lambda self: self.core.robot)
     control_dt = property(lambda self: self.core.control_dt)
+    #: Seconds per ``step()`` (the control period), as Gymnasium's ``MujocoEnv.dt``.
+    dt = property(lambda self: self.core.control_dt)
     d_min = property(lambda self: self.core.d_min)
     action_scale = property(lambda self: self.core.action_scale)
     model = property(lambda self: self.core.model)

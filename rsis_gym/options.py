@@ -3,7 +3,9 @@
 A wrong value raises :class:`RSISOptionError` naming the option and what it takes; nothing is
 coerced (``True`` is not 1 s, ``"0.1"`` is not 0.1 m, ``"no"`` is not a flag) and nothing falsy
 silently means "default": only an absent option or ``None`` (for ``human_bounds``,
-``perception``, ``render_mode``) does.
+``perception``, ``render_mode`` and the camera options) does. The render options are Gymnasium
+v5 ``MujocoEnv``'s (``width``, ``height``, ``camera_id``, ``camera_name``, ``default_camera_config``);
+the camera's are checked against the model by :func:`rsis_gym.rendering.view_camera`.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING, Any
 
-from rsis_gym import checks
+from rsis_gym import checks, rendering
 from rsis_gym.perception import PerceptionConfig
 from rsis_gym.state import HumanBounds
 
@@ -20,6 +22,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 HUMAN_REWARDS = ("cooperative", "indifferent", "adversarial")
 RENDER_MODES = ("rgb_array", "human")
+#: Largest frame side in pixels (OpenGL's usual bound on an offscreen framebuffer).
+MAX_FRAME_SIZE = 16384
 
 
 class RSISOptionError(ValueError):
@@ -41,7 +45,11 @@ class EnvOptions:
         terminate_on_collision: end the episode on a robot–human contact.
         human_substeps: hand-pose refreshes per control period, ≥ 1.
         render_mode: ``None`` or one of :data:`RENDER_MODES`.
-        render_width, render_height: frame size in pixels, ≥ 1.
+        width, height: ``"rgb_array"`` frame size in pixels, in [1, :data:`MAX_FRAME_SIZE`].
+        camera_id: ``None``, -1 (the free camera) or the id of a camera of the model.
+        camera_name: ``None`` or the name of a camera of the model (not with ``camera_id``).
+        default_camera_config: ``None`` or fields of the free camera to set
+            (:data:`rsis_gym.rendering.CAMERA_FIELDS`), not with a model camera.
     """
 
     control_dt: float
@@ -53,8 +61,11 @@ class EnvOptions:
     terminate_on_collision: bool
     human_substeps: int
     render_mode: str | None
-    render_width: int
-    render_height: int
+    width: int
+    height: int
+    camera_id: int | None
+    camera_name: str | None
+    default_camera_config: dict[str, Any] | None
 
 
 #: Every option name an rsis env accepts.
@@ -98,9 +109,43 @@ def read_options(options: dict[str, Any], config: TaskConfig) -> EnvOptions:
         terminate_on_collision=checks.flag(get("terminate_on_collision", False), "terminate_on_collision", err),
         human_substeps=checks.integer(get("human_substeps", 5), "human_substeps", err, minimum=1),
         render_mode=render_mode,
-        render_width=checks.integer(get("render_width", 640), "render_width", err, minimum=1),
-        render_height=checks.integer(get("render_height", 480), "render_height", err, minimum=1),
+        width=checks.integer(get("width", 640), "width", err, minimum=1, maximum=MAX_FRAME_SIZE),
+        height=checks.integer(get("height", 480), "height", err, minimum=1, maximum=MAX_FRAME_SIZE),
+        **_camera_options(get("camera_id", None), get("camera_name", None), get("default_camera_config", None)),
     )
+
+
+def _camera_options(camera_id: Any, camera_name: Any, config: Any) -> dict[str, Any]:
+    """The checked camera options (their types; the model's cameras and bodies are checked on build)."""
+    err = RSISOptionError
+    if camera_id is not None:
+        camera_id = checks.integer(camera_id, "camera_id", err, minimum=-1)
+    if camera_name is not None and not isinstance(camera_name, str):
+        raise err(f"camera_name must be None or a camera's name (str), got {camera_name!r} "
+                  f"({type(camera_name).__name__})")
+    if camera_name is not None and camera_id is not None:
+        raise err(f"give camera_name or camera_id, not both (got {camera_name!r} and {camera_id})")
+    if config is None:
+        return {"camera_id": camera_id, "camera_name": camera_name, "default_camera_config": None}
+    if not isinstance(config, dict):
+        raise err(f"default_camera_config must be None or a dict, got {config!r} ({type(config).__name__})")
+    fields_ = rendering.CAMERA_FIELDS
+    unknown = sorted(set(config) - set(fields_), key=str)
+    if unknown:
+        raise err(f"default_camera_config: unknown field(s) {unknown}; expected any of {list(fields_)}")
+    if camera_name is not None or (camera_id is not None and camera_id >= 0):
+        raise err("default_camera_config sets the free camera; it has no effect with camera_name or a camera_id ≥ 0")
+    checked: dict[str, Any] = {}
+    for key, value in config.items():
+        name, kind = f"default_camera_config[{key!r}]", fields_[key]
+        if kind == "vector":
+            checked[key] = tuple(checks.finite_array(value, (3,), name, err))
+        elif kind == "body":
+            checked[key] = checks.integer(value, name, err, minimum=-1)
+        else:
+            checked[key] = (checks.real_number(value, name, err, minimum=0.0, strict=True, unit=" m")
+                            if kind == "positive" else checks.real_number(value, name, err))
+    return {"camera_id": camera_id, "camera_name": camera_name, "default_camera_config": checked}
 
 
 def _value_object(name: str, value: Any, default: Any) -> Any:

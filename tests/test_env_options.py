@@ -34,8 +34,8 @@ BAD_OPTIONS = [
     ("human_substeps", True, "human_substeps must be an integer ≥ 1"),
     ("max_episode_steps", 0, "max_episode_steps must be an integer ≥ 1"),
     ("max_episode_steps", 10.0, "max_episode_steps must be an integer ≥ 1"),
-    ("render_width", 0, "render_width must be an integer ≥ 1"),
-    ("render_height", "480", "render_height must be an integer ≥ 1"),
+    ("width", 0, "width must be an integer ≥ 1"),
+    ("height", "480", "height must be an integer ≥ 1"),
     ("terminate_on_collision", 1, "terminate_on_collision must be a bool"),
     ("terminate_on_collision", None, "terminate_on_collision must be a bool"),
     ("human_bounds", [], "human_bounds must be None, a HumanBounds or a dict"),
@@ -107,7 +107,7 @@ def test_valid_values_construct_and_step():
     env = rsis_gym.parallel_env(
         "planar_reach", control_dt=np.float64(0.1), d_min=0, human_bounds={"max_speed": 1}, human_substeps=np.int64(2),
         perception={"noise_std": np.float64(0.01), "delay_steps": np.int64(1)}, terminate_on_collision=np.True_,
-        max_episode_steps=3, human_reward="cooperative", render_width=32, render_height=24,
+        max_episode_steps=3, human_reward="cooperative", width=32, height=24,
     )
     assert env.control_dt == 0.1 and env.d_min == 0.0 and env.bounds.max_speed == 1.0
     assert env.terminate_on_collision is True and env.options.human_substeps == 2

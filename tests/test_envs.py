@@ -89,7 +89,7 @@ def test_info_keys(env_id):
 
 
 def test_render_rgb_array():
-    env = gym.make("rsis/PickPlace-v0", render_mode="rgb_array", render_width=160, render_height=120)
+    env = gym.make("rsis/PickPlace-v0", render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8

@@ -13,6 +13,7 @@
   </default>
   <worldbody>
     <light pos="0.5 0 3" dir="0 0 -1"/>
+    <camera name="top" pos="0.5 0 2.6"/>  <!-- camera_name="top": straight down (the default view is free) -->
     <geom name="cell/table" type="box" size="0.8 0.9 0.02" pos="0.4 0 -0.021" rgba="0.6 0.5 0.4 1" class="object"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.8" rgba="0.85 0.85 0.85 1" contype="0" conaffinity="0"/>
     <body name="workpiece" pos="0.45 -0.3 0.025">
