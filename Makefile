@@ -12,7 +12,7 @@ endif
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.rsis-installed
 
-.PHONY: install demo test test-slow lint bench clean
+.PHONY: install demo test test-slow lint bench check-wheel clean
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 install: $(STAMP)
 
 demo: $(STAMP)
-	MUJOCO_GL=$${MUJOCO_GL:-egl} MPLBACKEND=Agg $(PY) scripts/demo.py
+	MPLBACKEND=Agg $(PY) scripts/demo.py
 
 test: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} MPLBACKEND=Agg $(PY) -m pytest -q
@@ -39,6 +39,11 @@ bench: $(STAMP)
 	$(PY) scripts/bench_env.py
 	$(PY) scripts/bench_shield.py
 	$(PY) scripts/bench_planners.py
+
+# A wheel of this checkout in a fresh venv (not editable), read-only, HOME unset, from an empty
+# directory: every command's --help, rsis-demo and the README's examples (scripts/check_wheel.py).
+check-wheel: $(STAMP)
+	$(PY) scripts/check_wheel.py
 
 clean:
 	rm -rf .venv results .pytest_cache build *.egg-info

@@ -15,14 +15,18 @@ at the arm as fast as its bounds allow), over the same seeded episodes:
   radius is three RMS prediction errors), within the bounds: less conservative while the
   prediction is confident, and only as safe as its set is right.
 
-Prints the comparison table and writes under ``--out`` (default ``results/demo``):
+First a warm-up runs every mode until its code paths have run once, so numba compiles the shield
+and planner kernels (or loads them from its cache) before any episode is timed; its duration is
+printed as the time to first step. Then it prints the comparison table and writes under ``--out``
+(default ``results/demo`` in the current directory):
 
 * ``table.csv`` / ``summary.json`` — the numbers printed;
 * ``distance.png`` — minimum robot–hand distance over time in the episode with the closest approach, every mode;
 * ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above), each panel
   labelled with its mode and clock.
 
-    python scripts/demo.py [--episodes 5] [--human waypoints|approach|...] [--policy rsis|expert] [--no-video]
+    rsis-demo [--episodes 5] [--human waypoints|approach|...] [--policy rsis|expert] [--no-video]
+    python scripts/demo.py ...   # the same, from a checkout
 """
 
 from __future__ import annotations
@@ -31,10 +35,10 @@ import argparse
 import csv
 import json
 import os
+import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("MPLBACKEND", "Agg")  # plots are only saved; MUJOCO_GL is rsis_gym's (rendering.py)
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
@@ -60,11 +64,43 @@ def make_policy(name: str, env: gym.Env):
 #: Mode → its shield (:data:`planners.shielding.SHIELDS`).
 MODES = {"unshielded": "none", "ssa": "ssa", "ssa-predicted": "ssa-predicted"}
 
+#: The warm-up's longest run per mode [steps], and the shield outcomes whose code paths it waits for.
+WARM_UP_STEPS = 300
+WARM_UP_PATHS = {"solved", "fallback", "stop"}
+
+
+def warm_up(args) -> float:
+    """Run every mode until its code paths have run once; returns the seconds it took (time to first step).
+
+    The first runs of the shield and the planner compile their numba kernels (or load them from
+    numba's cache), about a minute on a fresh machine; the projection's kernels compile only when
+    the shield first intervenes. So each mode steps against the ``approach`` human (a hand that
+    lunges at the arm) until the shield has solved, fallen back and stopped (a few steps without a
+    shield), and no timed episode's compute time or progress bar includes a compile.
+    """
+    start = time.perf_counter()
+    for mode in tqdm(MODES, desc="warm-up (compiles the kernels on a first run)", leave=False):
+        env = shield_env(gym.make("rsis/PickPlace-v0", human="approach"), MODES[mode])
+        policy = make_policy(args.policy, env)
+        obs, _ = env.reset(seed=args.seed)
+        if callable(getattr(policy, "reset", None)):
+            policy.reset()
+        seen: set[str] = set()
+        state = None
+        for k in range(WARM_UP_STEPS):
+            action, state = policy.predict(obs, state=state, episode_start=np.array([k == 0]), deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            seen.add(info.get("shield_status", "none"))
+            if terminated or truncated or WARM_UP_PATHS <= seen or (MODES[mode] == "none" and k >= 2):
+                break
+        env.close()
+    return time.perf_counter() - start
+
 
 def run(mode: str, args, render_first: bool):
     """All episodes of one mode (a key of :data:`MODES`)."""
     env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
-                   render_width=400, render_height=320)
+                   width=400, height=320)
     env = shield_env(env, MODES[mode])
     policy = make_policy(args.policy, env)
     travel = None
@@ -139,6 +175,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
 
+    first_step = warm_up(args)
+    print(f"time to first step: {first_step:.1f} s (envs built, kernels compiled or loaded; not in the table)")
     runs = {mode: run(mode, args, render_first=not args.no_video) for mode in MODES}
     summary = {mode: summarize(r) for mode, r in runs.items()}
     base = summary["unshielded"]["mean_time_to_success"]
@@ -156,7 +194,8 @@ def main(argv=None) -> None:
         writer.writerow(["mode", *COLUMNS])
         for mode, s in summary.items():
             writer.writerow([mode, *(s[c] for c in COLUMNS)])
-    payload = {"policy": args.policy, "human": args.human, "seed": args.seed, **summary}
+    payload = {"policy": args.policy, "human": args.human, "seed": args.seed, "time_to_first_step": first_step,
+               **summary}
     (args.out / "summary.json").write_text(json.dumps(payload, indent=2))
     if args.json:
         args.json.write_text(json.dumps(payload, indent=2))
