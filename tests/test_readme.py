@@ -14,6 +14,6 @@ def test_readme_has_examples():
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_example_runs(index, monkeypatch):
-    monkeypatch.chdir(README.parent)  # examples use repository-relative paths (agents/data/...)
+def test_readme_example_runs(index, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)  # from any directory: shipped data is found through importlib.resources
     exec(compile(BLOCKS[index], f"README.md example {index + 1}", "exec"), {"__name__": "__readme__"})
