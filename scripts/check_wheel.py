@@ -6,7 +6,8 @@
 3. makes the installed packages read-only and checks that they are;
 4. with ``HOME``, ``MUJOCO_GL``, ``PYTHONPATH`` and any display unset, in an empty directory (as
    root, without the capabilities that let root write past permission bits), runs ``--help`` of
-   every console command, ``rsis-demo`` (one episode per mode, with its video) and every Python
+   every console command, ``rsis-demo`` (one episode per mode, with its video; a first numba
+   compile, as the user cache directory is a fresh one under the work directory) and every Python
    example of README.md (extracted by ``tests/test_readme.py``);
 5. installs the checkout editable (``pip install -e``, as ``make install``) into a second venv and
    checks that the scripts package resolves to the checkout's ``scripts/``.
@@ -104,7 +105,9 @@ def main(argv=None) -> int:
 
         anywhere = work / "anywhere"
         anywhere.mkdir()
-        env = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "LANG": "C.UTF-8"}  # no HOME, MUJOCO_GL, DISPLAY
+        # No HOME, MUJOCO_GL, DISPLAY. The user's cache directory (numba's, with HOME unset found through
+        # the password database) goes under the work directory: every run compiles afresh, as on a new machine.
+        env = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "LANG": "C.UTF-8", "XDG_CACHE_HOME": str(work / "cache")}
         kw: dict[str, Any] = dict(cwd=anywhere, env=env, confined=True)
         probe = ("import pathlib, rsis_gym\ntry:\n"
                  "    (pathlib.Path(rsis_gym.__file__).parent / 'probe').write_text('')\n"
