@@ -133,14 +133,12 @@ def view_camera(model: mujoco.MjModel, camera_id: int | None, camera_name: str |
     """The camera frames are rendered from, as Gymnasium v5's ``MujocoEnv`` means its arguments.
 
     ``camera_name`` or ``camera_id`` ≥ 0 select a camera of the model (a fixed view); otherwise the
-    free camera ``default``, with the fields of ``default_camera_config`` set on it. The options'
+    free camera ``default``, with the fields of ``default_camera_config`` set on it (in place). The options'
     types are checked by :func:`rsis_gym.options.read_options`; here, against the model.
 
     Raises:
         error: an unknown camera name, a camera id out of range, or a ``trackbodyid`` that is no body.
     """
-    import mujoco
-
     names = [model.camera(i).name for i in range(model.ncam)]
     if camera_name is not None:
         if camera_name not in names:
@@ -151,16 +149,12 @@ def view_camera(model: mujoco.MjModel, camera_id: int | None, camera_name: str |
             raise error(f"camera_id must be -1 (the free camera) or in [0, {model.ncam}) (cameras {names}), "
                         f"got {camera_id}")
         return camera_id
-    cam = mujoco.MjvCamera()
-    cam.type, cam.fixedcamid, cam.trackbodyid = default.type, default.fixedcamid, default.trackbodyid
-    cam.lookat[:] = default.lookat
-    cam.distance, cam.azimuth, cam.elevation = default.distance, default.azimuth, default.elevation
     for key, value in (default_camera_config or {}).items():
         if key == "trackbodyid" and not -1 <= value < model.nbody:
             raise error(f"default_camera_config['trackbodyid'] must be -1 or a body id in [0, {model.nbody}), "
                         f"got {value}")
         if key == "lookat":
-            cam.lookat[:] = value
+            default.lookat[:] = value
         else:
-            setattr(cam, key, value)
-    return cam
+            setattr(default, key, value)
+    return default
