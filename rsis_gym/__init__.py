@@ -21,6 +21,9 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from rsis_gym.registration import ENV_IDS, register_when_imported
+from rsis_gym.rendering import RSISRenderError, choose_gl_backend
+
+choose_gl_backend()  # MuJoCo reads MUJOCO_GL once, when first imported: before any rsis module imports it
 
 if TYPE_CHECKING:
     from rsis_gym.core import HumanSpec, RSISActionError, RSISOptionError, RSISParallelEnv
@@ -82,5 +85,6 @@ register_when_imported()
 __all__ = [
     "ENV_IDS", "ControllerView", "HumanAgentError", "HumanBounds", "HumanEnv", "HumanEstimate", "HumanSpec",
     "JointLimits", "Payload", "PerceptionConfig", "RSISActionError", "RSISOptionError", "RSISParallelEnv",
-    "RobotEnv", "RobotModel", "RobotModelError", "SafetyGymStep", "SafetyStatistics", "Workcell", "parallel_env",
+    "RSISRenderError", "RobotEnv", "RobotModel", "RobotModelError", "SafetyGymStep", "SafetyStatistics", "Workcell",
+    "parallel_env",
 ]

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import warnings
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -23,8 +21,6 @@ from agents.learned import (  # noqa: E402
 )
 from planners.human_training import make_human_env  # noqa: E402
 from planners.policies import PolicySpecError, load_sb3, make_robot_policy  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -138,10 +134,8 @@ def test_training_adapters_validate_their_names():
     assert np.isfinite(r)
 
 
-def test_train_human_script_smoke(tmp_path):
-    spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_train_human_script_smoke(tmp_path, script):
+    module = script("train_human")
     out = tmp_path / "adv"
     summary = module.main(["--task", "planar_reach", "--robot", "zero", "--timesteps", "256", "--n-steps", "128",
                            "--batch-size", "64", "--bc-steps", "100", "--bc-epochs", "1", "--eval-episodes", "2",
@@ -158,15 +152,13 @@ def test_train_human_script_smoke(tmp_path):
 
 
 @pytest.mark.slow
-def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_moving(tmp_path):
+def test_red_team_adversary_finds_contacts_without_the_shield_and_none_with_it_moving(tmp_path, script):
     """The README's red-team numbers in small: ~6 min of CPU.
 
     Unshielded, the learned human touches the moving arm; under the SSA with its certified stop it
     still reaches the arm (which a stop allows) but only at standstill or while pushing it.
     """
-    spec = importlib.util.spec_from_file_location("train_human", ROOT / "scripts" / "train_human.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = script("train_human")
     common = ["--task", "neutral_hold", "--robot", "expert", "--timesteps", "20000", "--bc-steps", "6000",
               "--eval-episodes", "50", "--no-progress"]
     free = module.main(common + ["--shield", "none", "--out", str(tmp_path / "none")])
@@ -186,11 +178,8 @@ def test_loading_a_model_file_warns_once_that_it_can_run_code(planar_model, monk
         LearnedHuman(model=PPO.load(str(planar_model), device="cpu"))  # an object: no file loaded here
 
 
-def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch):
-    spec = importlib.util.spec_from_file_location("red_team", ROOT / "scripts" / "red_team.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    for load in (load_sb3, module._load_ppo):  # the policy registry's loader, and the red team's PPO cache
+def test_every_script_loader_of_sb3_models_warns(planar_model, monkeypatch, script):
+    for load in (load_sb3, script("red_team")._load_ppo):  # the policy registry's loader, and the red team's PPO cache
         monkeypatch.setattr(agents.learned, "_warned_model_trust", False)
         with pytest.warns(UntrustedModelWarning, match=str(planar_model)):
             load(str(planar_model))

@@ -310,8 +310,8 @@ def test_same_seed_same_episode_with_the_body():
 
 
 def test_the_body_is_drawn_from_the_default_camera():
-    env = gym.make("rsis/NeutralHold-v0", human_model="body", render_mode="rgb_array", render_width=160,
-                   render_height=120)
+    env = gym.make("rsis/NeutralHold-v0", human_model="body", render_mode="rgb_array", width=160,
+                   height=120)
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (120, 160, 3)
