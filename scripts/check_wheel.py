@@ -9,7 +9,9 @@
    every console command, ``rsis-demo`` (one episode per mode, with its video; a first numba
    compile, as the user cache directory is a fresh one under the work directory) and every Python
    example of README.md (extracted by ``tests/test_readme.py``);
-5. installs the checkout editable (``pip install -e``, as ``make install``) into a second venv and
+5. installs the floor MuJoCo of ``pyproject.toml`` (``mujoco>=X`` → ``mujoco==X``) into that venv
+   and makes, steps and renders every registered env with it;
+6. installs the checkout editable (``pip install -e``, as ``make install``) into a second venv and
    checks that the scripts package resolves to the checkout's ``scripts/``.
 
 A command of an optional extra (``rsis-train`` needs ``rl``) may fail only by a missing module of
@@ -46,6 +48,9 @@ def _run(cmd: list[str], *, cwd: Path, env: dict | None = None, confined: bool =
          check: bool = True) -> subprocess.CompletedProcess:
     print(("(confined) $ " if confined else "$ ") + " ".join(cmd), flush=True)
     if confined and os.geteuid() == 0:
+        if shutil.which("setpriv") is None:
+            raise SystemExit("running as root, the check needs setpriv (util-linux) to drop the capabilities "
+                             "that let root write to the read-only install; install it or run as a user")
         cmd = ["setpriv", "--bounding-set", OVERRIDES, "--", *cmd]
     proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
     if check and proc.returncode != 0:
@@ -67,6 +72,38 @@ def _make_read_only(path: Path) -> None:
             p.chmod(p.stat().st_mode & ~0o222)
         d = Path(directory)
         d.chmod(d.stat().st_mode & ~0o222)
+
+
+#: Makes, steps and renders every registered env (run with the floor MuJoCo installed).
+FLOOR_CHECK = """
+import sys
+import gymnasium as gym
+import mujoco
+import numpy as np
+import rsis_gym
+
+assert mujoco.__version__ == sys.argv[1], (mujoco.__version__, sys.argv[1])
+for env_id in [*rsis_gym.ENV_IDS, *(i.replace("-v0", "Human-v0") for i in rsis_gym.ENV_IDS)]:
+    env = gym.make(env_id, render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.shape == (48, 64, 3) and frame.std() > 0, (env_id, frame.shape)
+    env.close()
+print("mujoco", mujoco.__version__, "makes, steps and renders every env")
+"""
+
+
+def mujoco_floor(pyproject: Path) -> str:
+    """The lowest MuJoCo version the project declares (``"mujoco>=X"`` in ``pyproject.toml``)."""
+    import re
+
+    match = re.search(r'"mujoco>=([0-9][0-9.]*)"', pyproject.read_text())
+    if match is None:
+        raise SystemExit(f"{pyproject} declares no 'mujoco>=X' floor")
+    return match[1]
 
 
 def main(argv=None) -> int:
@@ -143,6 +180,15 @@ def main(argv=None) -> int:
             _run([str(py), str(example)], **kw)
         times["readme_examples"] = round(time.perf_counter() - start, 1)
 
+        floor = mujoco_floor(src / "pyproject.toml")
+        step("mujoco_floor_install", str(py), "-m", "pip", "install", f"mujoco=={floor}", cwd=work)
+        floor_check = anywhere / "mujoco_floor.py"
+        floor_check.write_text(FLOOR_CHECK)
+        floor_check.chmod(0o644)
+        start = time.perf_counter()
+        print(_run([str(py), str(floor_check), floor], **kw).stdout.strip())
+        times["mujoco_floor_envs"] = round(time.perf_counter() - start, 1)
+
         editable = work / "venv-editable"
         step("editable_venv", sys.executable, "-m", "venv", str(editable), cwd=work)
         step("editable_install", str(editable / "bin" / "python"), "-m", "pip", "install", "--no-deps", "-e", str(src),
@@ -155,7 +201,7 @@ def main(argv=None) -> int:
         if args.work is None:
             subprocess.run(["chmod", "-R", "u+w", str(work)], check=False)
             shutil.rmtree(work, ignore_errors=True)
-    summary = {"seconds": times, "wheel_packages": sorted(top), "readme_examples": len(BLOCKS),
+    summary = {"seconds": times, "wheel_packages": sorted(top), "readme_examples": len(BLOCKS), "mujoco_floor": floor,
                "commands": scripts, "commands_needing_an_extra": optional}
     print(json.dumps(summary, indent=2))
     if args.json:
