@@ -158,6 +158,23 @@ def write_video(out: Path, runs: dict, fps: int, dt: float) -> Path:
     return path
 
 
+def report(payload: dict) -> str:
+    """The Markdown table of a saved ``--json`` summary (docs/results.md)."""
+
+    def num(value, fmt: str) -> str:
+        return "–" if value is None or value != value else format(value, fmt)
+
+    rows = ["| mode | success | time to success [s] | × unshielded | min distance [m] | episodes with contact "
+            "| onsets moving | steps inside d_min | shield active |", "|---|---|---|---|---|---|---|---|---|"]
+    for mode in MODES:
+        s = payload[mode]
+        rows.append(f"| {mode} | {num(s['success_rate'], '.2f')} | {num(s['mean_time_to_success'], '.2f')} "
+                    f"| {num(s['time_vs_unshielded'], '.2f')} | {num(s['min_distance'], '+.3f')} "
+                    f"| {s['episodes_with_contact']} | {s['contact_onsets_moving']} | {s['violation_steps']} "
+                    f"| {num(s['shield_activity'], '.2f')} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> None:
     import agents
 
@@ -172,7 +189,12 @@ def main(argv=None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    parser.add_argument("--report", type=Path, default=None, metavar="JSON",
+                        help="print the table of a saved --json summary instead of running")
     args = parser.parse_args(argv)
+    if args.report is not None:
+        print(report(json.loads(args.report.read_text())))
+        return
     args.out.mkdir(parents=True, exist_ok=True)
 
     first_step = warm_up(args)
