@@ -9,9 +9,9 @@
    every console command, ``rsis-demo`` (one episode per mode, with its video; a first numba
    compile, as the user cache directory is a fresh one under the work directory) and every Python
    example of README.md (extracted by ``tests/test_readme.py``);
-5. installs the floor MuJoCo of ``pyproject.toml`` (``mujoco>=X`` → ``mujoco==X``) into that venv
-   and makes, steps and renders every registered env with it;
-6. installs the checkout editable (``pip install -e``, as ``make install``) into a second venv and
+5. installs the wheel with the floor MuJoCo of ``pyproject.toml`` (``mujoco>=X`` → ``mujoco==X``)
+   into a second venv and makes, steps and renders every registered env with it;
+6. installs the checkout editable (``pip install -e``, as ``make install``) into a third venv and
    checks that the scripts package resolves to the checkout's ``scripts/``.
 
 A command of an optional extra (``rsis-train`` needs ``rl``) may fail only by a missing module of
@@ -180,13 +180,19 @@ def main(argv=None) -> int:
             _run([str(py), str(example)], **kw)
         times["readme_examples"] = round(time.perf_counter() - start, 1)
 
+        # A fresh venv: installing the older MuJoCo over the newer one leaves the newer one's plugins behind.
         floor = mujoco_floor(src / "pyproject.toml")
-        step("mujoco_floor_install", str(py), "-m", "pip", "install", f"mujoco=={floor}", cwd=work)
+        floor_venv = work / "venv-floor"
+        step("floor_venv", sys.executable, "-m", "venv", str(floor_venv), cwd=work)
+        floor_py = floor_venv / "bin" / "python"
+        step("floor_install", str(floor_py), "-m", "pip", "install", "-c", str(ROOT / "constraints" / "cpu-torch.txt"),
+             str(wheel), f"mujoco=={floor}", cwd=work)
         floor_check = anywhere / "mujoco_floor.py"
         floor_check.write_text(FLOOR_CHECK)
         floor_check.chmod(0o644)
+        floor_env = {**env, "PATH": f"{floor_venv / 'bin'}:/usr/bin:/bin"}
         start = time.perf_counter()
-        print(_run([str(py), str(floor_check), floor], **kw).stdout.strip())
+        print(_run([str(floor_py), str(floor_check), floor], cwd=anywhere, env=floor_env, confined=True).stdout.strip())
         times["mujoco_floor_envs"] = round(time.perf_counter() - start, 1)
 
         editable = work / "venv-editable"

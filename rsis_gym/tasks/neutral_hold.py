@@ -11,6 +11,8 @@ changed in place, so results of 0.1.0 and 0.2.0 are not comparable one to one):
 * v0, rsis-gym 0.2.0: observations clipped to finite bounds (the spaces are no longer
   unbounded); ``info["cost"]`` and ``info["cost_d_min"]``; options checked strictly (a wrong
   type is an error instead of a coerced value); non-numeric actions refused.
+* v0, rsis-gym 0.3.0: render options as Gymnasium v5 (``width``/``height``, were
+  ``render_width``/``render_height``; ``camera_name``…); ``human_model="body"`` (opt-in); episodes unchanged.
 """
 
 from __future__ import annotations

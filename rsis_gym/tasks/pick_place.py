@@ -29,6 +29,8 @@ changed in place, so results of 0.1.0 and 0.2.0 are not comparable one to one):
   type is an error instead of a coerced value); non-numeric actions refused.
 * v0, rsis-gym 0.2.0: the suction cup seals only on a tool tip slower than 0.1 m/s
   (``rsis_gym.world.GRASP_SPEED``); before, it also sealed on a tool sweeping past.
+* v0, rsis-gym 0.3.0: render options as Gymnasium v5 (``width``/``height``, were
+  ``render_width``/``render_height``; ``camera_name``…); ``human_model="body"`` (opt-in); episodes unchanged.
 """
 
 from __future__ import annotations
