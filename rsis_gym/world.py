@@ -114,6 +114,23 @@ class World:
         self._add_servos(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
+        self._set_timing(control_dt, human_substeps)
+        self._index_robot_joints()
+        self._classify_geoms(obstacles, human_model)
+        self._index_capsules_and_hands()
+        #: The articulated body (``human_model="body"``), else ``None``.
+        self.body = BodyModel.from_model(self.model) if human_model == "body" else None
+        self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None,
+                                  reach=None if self.body is None else self.body.ik)
+        self.bounds = bounds
+        self._elbows = np.zeros((2, 3))
+        self._elbow_state: tuple[np.ndarray, np.ndarray] | None = None
+        if self.body is not None:
+            self._index_body_parts()
+        self._index_task_objects()
+
+    def _set_timing(self, control_dt: float, human_substeps: int) -> None:
+        """Physics substeps per control period, and the chunks at which hands and contacts are refreshed."""
         m = self.model
         timestep = m.opt.timestep
         n_sub = round(control_dt / timestep)
@@ -130,7 +147,10 @@ class World:
         self._chunks = chunks
         self._chunk_steps = n_sub // chunks
         self._fractions = (np.arange(1, chunks + 1) / chunks)[:, None, None]
-        # Robot joints: same names in MuJoCo and Pinocchio.
+
+    def _index_robot_joints(self) -> None:
+        """Addresses of the robot's joints (same names in MuJoCo and Pinocchio) and servos."""
+        m = self.model
         nq = self.robot.nq
         self._qadr = np.array([m.joint(n).qposadr[0] for n in self.robot.joint_names])
         self._dadr = np.array([m.joint(n).dofadr[0] for n in self.robot.joint_names])
@@ -139,7 +159,11 @@ class World:
         self._qs = slice(int(self._qadr[0]), int(self._qadr[0]) + nq)
         self._ds = slice(int(self._dadr[0]), int(self._dadr[0]) + nq)
         self._act = slice(0, nq)  # the servos are the scene's first actuators
-        # Geoms by prefix (docs/design.md naming).
+
+    def _classify_geoms(self, obstacles: tuple[int, ...], human_model: str) -> None:
+        """Each geom's kind (robot, obstacle, other human part, scene) and the contact-code table."""
+        m = self.model
+        # By prefix (docs/design.md naming).
         names = [m.geom(i).name for i in range(m.ngeom)]
         self.robot_geoms = np.array([i for i, n in enumerate(names) if n.startswith("robot/")])
         self.human_geoms = np.array([i for i, n in enumerate(names) if n.startswith("human/")])
@@ -182,7 +206,10 @@ class World:
         touch = (is_robot[:, None] & by_human[None, :]) | (by_human[:, None] & is_robot[None, :])
         self._contact_code = (robot_obstacle * 1 + robot_env * 2 + robot_human * 4 + unsafe * 8 + touch * 16).astype(
             np.uint8).ravel()
-        # Capsules (distance measurement) and hands.
+
+    def _index_capsules_and_hands(self) -> None:
+        """The robot's capsules and the hands, for distances and mocap poses."""
+        m = self.model
         caps = [m.geom(n).id for n in self.robot.capsule_names]
         if np.any(np.diff(caps) != 1):
             raise ValueError("the robot's capsule geoms must be consecutive in the scene")
@@ -199,33 +226,32 @@ class World:
         self._hand_geoms = np.array([m.geom(n).id for n in HAND_NAMES])
         self.hand_radius = m.geom_size[self._hand_geoms, 0].copy()
         self._pair_radius = self._cap_radius[:, None] + self.hand_radius[None, :]
-        #: The articulated body (``human_model="body"``), else ``None``.
-        self.body = BodyModel.from_model(m) if human_model == "body" else None
-        self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None,
-                                  reach=None if self.body is None else self.body.ik)
-        self.bounds = bounds
-        self._elbows = np.zeros((2, 3))
-        self._elbow_state: tuple[np.ndarray, np.ndarray] | None = None
-        if self.body is not None:
-            arms = ("human/left_upper_arm", "human/right_upper_arm", "human/left_forearm", "human/right_forearm")
-            ids = [int(m.body_mocapid[m.body(n).id]) for n in arms]
-            if np.any(np.diff(ids) != 1):
-                raise ValueError("the arm mocap bodies must be consecutive in the scene")
-            self._arm_mocap = slice(ids[0], ids[-1] + 1)
-            self._forearm_mocap = slice(ids[2], ids[-1] + 1)
-            # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
-            spheres = [f"human/{name}" for name, _ in SPHERES]
-            limbs = [f"human/{name}" for name, *_ in LIMBS]
-            self.part_names = tuple(spheres + limbs)
-            self._part_geoms = np.array([m.geom(n).id for n in self.part_names])
-            self._part_len = np.array([2.0 * m.geom_size[g, 1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
-                                       else 0.0 for g in self._part_geoms])
-            self._part_len2 = np.maximum(self._part_len**2, 1e-12)
-            self._cap_len2 = np.maximum(4.0 * self._cap_half**2, 1e-12)
-            radius = m.geom_size[self._part_geoms, 0]
-            self._part_pair_radius = self._cap_radius[:, None] + radius[None, :]
-            self._part_obstacle = np.array([kind[m.geom(n).id] == 2 for n in self.part_names])
-        # Optional task objects.
+
+    def _index_body_parts(self) -> None:
+        """The body's arm mocap bodies and its parts (spheres, limb capsules) for distances."""
+        m = self.model
+        arms = ("human/left_upper_arm", "human/right_upper_arm", "human/left_forearm", "human/right_forearm")
+        ids = [int(m.body_mocapid[m.body(n).id]) for n in arms]
+        if np.any(np.diff(ids) != 1):
+            raise ValueError("the arm mocap bodies must be consecutive in the scene")
+        self._arm_mocap = slice(ids[0], ids[-1] + 1)
+        self._forearm_mocap = slice(ids[2], ids[-1] + 1)
+        # Body parts for distances: limb capsules and spheres (hands first, as in hand_distances).
+        spheres = [f"human/{name}" for name, _ in SPHERES]
+        limbs = [f"human/{name}" for name, *_ in LIMBS]
+        self.part_names = tuple(spheres + limbs)
+        self._part_geoms = np.array([m.geom(n).id for n in self.part_names])
+        self._part_len = np.array([2.0 * m.geom_size[g, 1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+                                   else 0.0 for g in self._part_geoms])
+        self._part_len2 = np.maximum(self._part_len**2, 1e-12)
+        self._cap_len2 = np.maximum(4.0 * self._cap_half**2, 1e-12)
+        radius = m.geom_size[self._part_geoms, 0]
+        self._part_pair_radius = self._cap_radius[:, None] + radius[None, :]
+        self._part_obstacle = np.array([self._geom_kind[m.geom(n).id] == 2 for n in self.part_names])
+
+    def _index_task_objects(self) -> None:
+        """Optional task objects, the contact flags of the last step, and the workcell."""
+        m = self.model
         self.workpiece = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "workpiece")
         self.target = _maybe_id(m, mujoco.mjtObj.mjOBJ_BODY, "target")
         self.suction = _maybe_id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "suction")
