@@ -157,9 +157,21 @@ class RSISParallelEnv(ParallelEnv):
         self.action_scale = self.robot.limits.acceleration.copy()
         self.has_suction = cfg.suction
 
-        n, k = self.robot.nq, self.robot.n_capsules
         self.possible_agents = ["robot", "human"]
         self.agents = list(self.possible_agents)
+        layout = self._build_spaces(task)
+        self.human_spec = HumanSpec(task, bounds, cfg.hand_regions, self.control_dt, layout, cfg.planar)
+        self.np_random, _ = seeding.np_random(None)
+        self._estimate: HumanEstimate | None = None
+        self._steps = 0
+        self._renderer = None
+        self._viewer = None
+        self._payload = _payload_capsule(self.world) if self.has_suction else None
+        self._build_view_index(cfg.obstacles)
+
+    def _build_spaces(self, task: str) -> dict[str, slice]:
+        """Observation and action spaces of both agents (finite bounds, rsis_gym.spaces); the human's layout."""
+        n, k = self.robot.nq, self.robot.n_capsules
         robot_obs = 2 * n + 3 + 12 + self.task.obs_size
         names = [("hand_position", 6), ("hand_velocity", 6), ("q", n), ("dq", n), ("capsule_a", 3 * k),
                  ("capsule_b", 3 * k), ("tcp", 3), ("task", self.task.obs_size)]
@@ -194,16 +206,13 @@ class RSISParallelEnv(ParallelEnv):
         self.observation_spaces = dict(self._obs_spaces)
         self.action_spaces = dict(self._act_spaces)
         self.state_space = self._obs_spaces["robot"]
-        self.human_spec = HumanSpec(task, bounds, cfg.hand_regions, self.control_dt, layout, cfg.planar)
-        self.np_random, _ = seeding.np_random(None)
-        self._estimate: HumanEstimate | None = None
-        self._steps = 0
-        self._renderer = None
-        self._viewer = None
-        self._payload = _payload_capsule(self.world) if self.has_suction else None
-        # controller_view() index arrays, built once: obstacle parts (→ human), the others (→ others):
-        # the hands the task does not avoid (with the body, every other part is an obstacle).
-        free = {HAND_NAMES[i] for i in range(len(HAND_NAMES)) if i not in cfg.obstacles}
+        return layout
+
+    def _build_view_index(self, obstacles_of_task: tuple[int, ...]) -> None:
+        """controller_view()'s index arrays, built once: obstacle parts (→ human), the others (→ others)."""
+        body = self.world.body
+        # The hands the task does not avoid (with the body, every other part is an obstacle).
+        free = {HAND_NAMES[i] for i in range(len(HAND_NAMES)) if i not in obstacles_of_task}
         entries = self.perception.names
         part = entries if body is None else body.entry_part
         obstacles = [i for i, p in enumerate(part) if p not in free]
