@@ -78,9 +78,9 @@ def _make_read_only(path: Path) -> None:
 FLOOR_CHECK = """
 import sys
 import gymnasium as gym
-import mujoco
 import numpy as np
-import rsis_gym
+import rsis_gym  # before MuJoCo: it chooses MUJOCO_GL for a machine without a display
+import mujoco
 
 assert mujoco.__version__ == sys.argv[1], (mujoco.__version__, sys.argv[1])
 for env_id in [*rsis_gym.ENV_IDS, *(i.replace("-v0", "Human-v0") for i in rsis_gym.ENV_IDS)]:
