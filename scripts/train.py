@@ -52,6 +52,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -59,6 +60,7 @@ from tqdm import tqdm
 
 import agents
 import rsis_gym  # noqa: F401  (registers the envs)
+from planners.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_LAGRANGIAN_INIT, DEFAULT_LAGRANGIAN_LR
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
 from planners.shielding import SHIELDS, shield_env
 from rsis_gym.cli import (
@@ -69,14 +71,54 @@ from rsis_gym.cli import (
     positive_float,
     positive_int,
 )
+from rsis_gym.evaluation import ContactOnsets, EpisodeOnsets, shield_in
 from rsis_gym.local_ray import init_local_ray
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "ppo-lag", "sac")
+#: The algorithms built on SB3's PPO (their PPO flags apply).
+PPO_ALGOS = ("ppo", "ppo-lag")
 RESIDUALS = ("none", *BASES)
 #: Step-info keys that the safety callback counts, and the names it logs them under.
 COUNTED = {"collision": "contact_steps", "violation": "violation_steps", "shield_active": "shield_interventions"}
 #: A joint this close to a limit [rad] counts as pinned there (contact onsets in ``contacts.csv``).
 LIMIT_TOLERANCE = 0.02
+#: Kinds of contact onset (:class:`rsis_gym.evaluation.ContactOnsets`), counted per episode and in total.
+ONSET_KINDS = ContactOnsets.KINDS
+ONSET_COLUMNS = tuple(f"onsets_{kind}" for kind in ONSET_KINDS)
+
+
+class OnsetKinds(gym.Wrapper):
+    """Puts the kind of every contact onset (moving / pushed / standstill) into ``info["contact_onset"]``.
+
+    The classifier is :class:`rsis_gym.evaluation.EpisodeOnsets`, which needs the world's joint
+    velocity before the step, so it runs inside the env (the training envs may live in
+    subprocesses). Its travel bound is the shield's in the chain, or a
+    :class:`shields.SafeSetAlgorithm` of the robot without a shield; the key holds ``None`` on
+    steps that start no onset.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        travel = None
+        if shield_in(env) is None:
+            from shields import SafeSetAlgorithm
+
+            base: Any = env.unwrapped
+            travel = SafeSetAlgorithm(base.robot, d_min=base.d_min)
+        self.onsets = EpisodeOnsets(env, travel)
+
+    def reset(self, **kwargs):
+        """Reset the env and the classifier's state."""
+        if self.onsets.onsets is not None:
+            self.onsets.onsets.reset()
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        """Step the env and classify the step."""
+        self.onsets.before_step()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["contact_onset"] = self.onsets.after_step(action, info)
+        return obs, reward, terminated, truncated, info
 
 
 def make_env(env_id: str, shield: str = "none", human: str | None = None, residual: str = "none",
@@ -93,7 +135,7 @@ def make_env(env_id: str, shield: str = "none", human: str | None = None, residu
         raise ValueError(f"unknown residual base {residual!r}; expected one of {RESIDUALS}")
     if human is not None:
         env_kwargs["human"] = human
-    env = shield_env(gym.make(env_id, **env_kwargs), shield)
+    env = OnsetKinds(shield_env(gym.make(env_id, **env_kwargs), shield))
     if residual != "none":
         env = ResidualAction(env, residual, residual_scale)
     if reward_offset:
@@ -162,7 +204,7 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
         def _on_training_start(self) -> None:
             self.counts = dict.fromkeys(COUNTED.values(), 0)
             self.counts.update(episodes=0, contact_episodes=0, successes=0, steps=0, contact_onsets=0,
-                               contact_onsets_at_joint_limit=0)
+                               contact_onsets_at_joint_limit=0, **dict.fromkeys(ONSET_COLUMNS, 0))
             n = self.training_env.num_envs
             self._episode = [self._fresh() for _ in range(n)]
             self._in_contact = [False] * n
@@ -171,12 +213,13 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
 
         @staticmethod
         def _fresh() -> dict:
-            return {"return": 0.0, "length": 0, **dict.fromkeys(COUNTED.values(), 0)}
+            return {"return": 0.0, "length": 0, "cost": 0.0, **dict.fromkeys(COUNTED.values(), 0),
+                    **dict.fromkeys(ONSET_COLUMNS, 0)}
 
         def _onset(self, i: int, info: dict) -> None:
             obs = info.get("terminal_observation", self.locals["new_obs"][i])
             row = {"step": self.counts["steps"], "env": i, "episode_step": self._episode[i]["length"],
-                   "episode": self.counts["episodes"]}
+                   "episode": self.counts["episodes"], "kind": info.get("contact_onset") or ""}
             if limits is not None:
                 q = np.asarray(obs, dtype=float)[: len(limits[0])]
                 pinned = (q <= limits[0] + LIMIT_TOLERANCE) | (q >= limits[1] - LIMIT_TOLERANCE)
@@ -193,10 +236,15 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
                 episode = self._episode[i]
                 episode["return"] += float(reward)
                 episode["length"] += 1
+                episode["cost"] += float(info.get("cost", 0.0))
                 for key, name in COUNTED.items():
                     hit = bool(info.get(key, False))
                     self.counts[name] += hit
                     episode[name] += hit
+                kind = info.get("contact_onset")
+                if kind is not None:
+                    self.counts[f"onsets_{kind}"] += 1
+                    episode[f"onsets_{kind}"] += 1
                 contact = bool(info.get("collision", False))
                 if contact and not self._in_contact[i]:
                     self._onset(i, info)
@@ -208,7 +256,9 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
                     self.counts["episodes"] += 1
                     self.counts["contact_episodes"] += episode["contact_steps"] > 0
                     self.counts["successes"] += success
-                    self.episodes.append({"step": self.counts["steps"], "env": i, **episode, "success": success})
+                    lagrange = getattr(self.model, "lagrange", None)  # PPO-Lagrangian's λ in effect
+                    self.episodes.append({"step": self.counts["steps"], "env": i, **episode, "success": success,
+                                          "lambda": "" if lagrange is None else lagrange.value})
                     self._episode[i] = self._fresh()
             for name, value in self.counts.items():
                 self.logger.record(f"safety/{name}", value)
@@ -226,7 +276,15 @@ def _callbacks(total: int, progress: bool, checkpoint_dir: Path | None, checkpoi
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
-    ap.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    ap.add_argument("--algo", choices=ALGOS, default="ppo",
+                    help="SB3 PPO or SAC, or ppo-lag: PPO-Lagrangian on info['cost'] (planners.lagrangian)")
+    ap.add_argument("--cost-limit", type=nonnegative_float, default=None,
+                    help=f"ppo-lag: cost limit d, the expected contact steps per episode "
+                         f"(default {DEFAULT_COST_LIMIT})")
+    ap.add_argument("--lagrangian-lr", type=positive_float, default=None,
+                    help=f"ppo-lag: dual step size of the multiplier λ per rollout (default {DEFAULT_LAGRANGIAN_LR})")
+    ap.add_argument("--lagrangian-init", type=nonnegative_float, default=None,
+                    help=f"ppo-lag: initial multiplier λ₀ (default {DEFAULT_LAGRANGIAN_INIT})")
     ap.add_argument("--env", default="rsis/PlanarReach-v0", help="a registered rsis robot env id")
     ap.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
                     help="human agent name (agents.HUMANS)")
@@ -285,8 +343,11 @@ def main(argv=None) -> dict:
         ap.error(f"--net-arch must be positive layer sizes separated by commas, got {args.net_arch!r}")
     if args.gamma > 1.0:
         ap.error(f"argument --gamma: expected a discount factor in (0, 1], got {args.gamma}")
-    if args.log_std_init is not None and args.algo != "ppo":
+    if args.log_std_init is not None and args.algo not in PPO_ALGOS:
         ap.error("--log-std-init applies to PPO only")
+    for flag in ("cost_limit", "lagrangian_lr", "lagrangian_init"):
+        if getattr(args, flag) is not None and args.algo != "ppo-lag":
+            ap.error(f"--{flag.replace('_', '-')} applies to --algo ppo-lag only")
 
     import torch
     from stable_baselines3 import PPO, SAC
@@ -319,12 +380,21 @@ def main(argv=None) -> dict:
                   tensorboard_log=tb)
     policy_kwargs: dict = {"net_arch": net_arch}
     model: PPO | SAC
-    if args.algo == "ppo":
+    if args.algo in PPO_ALGOS:
         ent_coef = 0.0 if args.ent_coef is None else args.ent_coef
         if args.log_std_init is not None:
             policy_kwargs["log_std_init"] = args.log_std_init
-        model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size or 64, n_epochs=args.n_epochs,
-                    ent_coef=ent_coef, policy_kwargs=policy_kwargs, **common)
+        ppo_kwargs = dict(n_steps=args.n_steps, batch_size=args.batch_size or 64, n_epochs=args.n_epochs,
+                          ent_coef=ent_coef, policy_kwargs=policy_kwargs, **common)
+        if args.algo == "ppo-lag":
+            from planners.lagrangian import PPOLagrangian
+
+            model = PPOLagrangian("MlpPolicy", env, cost_limit=_default(args.cost_limit, DEFAULT_COST_LIMIT),
+                                  lagrangian_lr=_default(args.lagrangian_lr, DEFAULT_LAGRANGIAN_LR),
+                                  lagrangian_init=_default(args.lagrangian_init, DEFAULT_LAGRANGIAN_INIT),
+                                  **ppo_kwargs)
+        else:
+            model = PPO("MlpPolicy", env, **ppo_kwargs)
     else:
         sac_ent = "auto" if args.ent_coef is None else args.ent_coef
         model = SAC("MlpPolicy", env, batch_size=args.batch_size or 256, ent_coef=sac_ent, policy_kwargs=policy_kwargs,
@@ -340,14 +410,14 @@ def main(argv=None) -> dict:
     if args.ray is not None:
         ray.shutdown()
     _write_csv(out / "episodes.csv", safety.episodes,
-               ["step", "env", "return", "length", "success", *COUNTED.values()])
+               ["step", "env", "return", "length", "success", "cost", *COUNTED.values(), *ONSET_COLUMNS, "lambda"])
     _write_csv(out / "contacts.csv", safety.onsets,
-               ["step", "env", "episode", "episode_step", *[f"q{j}" for j in range(robot.nq)], "pinned_joints"])
+               ["step", "env", "episode", "episode_step", "kind", *[f"q{j}" for j in range(robot.nq)], "pinned_joints"])
 
     counts = safety.counts
     hyper = {"learning_rate": args.learning_rate, "gamma": args.gamma, "batch_size": model.batch_size,
              "net_arch": net_arch, "ent_coef": args.ent_coef}
-    if args.algo == "ppo":
+    if args.algo in PPO_ALGOS:
         hyper.update(n_steps=args.n_steps, n_epochs=args.n_epochs, log_std_init=args.log_std_init)
     summary = {
         "algo": args.algo, "env": args.env, "human": args.human, "shield": args.shield,
@@ -357,6 +427,7 @@ def main(argv=None) -> dict:
         "seed": args.seed, "hyperparameters": hyper,
         "train_time_s": train_time, "steps_per_s": model.num_timesteps / train_time,
         "training": {**counts, "success_rate": counts["successes"] / max(counts["episodes"], 1)},
+        "lagrangian": _lagrangian_summary(model),
         "model": str(out / "model.zip"), "monitor_dir": str(out / "monitor"), "episodes_csv": str(out / "episodes.csv"),
         "contacts_csv": str(out / "contacts.csv"), "tensorboard": tb,
     }
@@ -370,9 +441,25 @@ def main(argv=None) -> dict:
     print(f"during training: {counts['episodes']} episodes, {counts['successes']} successes, "
           f"{counts['contact_steps']} contact steps in {counts['contact_episodes']} episodes, "
           f"{counts['violation_steps']} d_min violation steps, {counts['shield_interventions']} shield interventions")
-    print(f"contact onsets: {counts['contact_onsets']}, {counts['contact_onsets_at_joint_limit']} of them with a "
-          f"joint within {LIMIT_TOLERANCE} rad of its limit")
+    kinds = ", ".join(f"{counts[c]} {k}" for k, c in zip(ONSET_KINDS, ONSET_COLUMNS, strict=True))
+    print(f"contact onsets: {counts['contact_onsets']} ({kinds}), {counts['contact_onsets_at_joint_limit']} of them "
+          f"with a joint within {LIMIT_TOLERANCE} rad of its limit")
+    if summary["lagrangian"] is not None:
+        print(f"PPO-Lagrangian: final λ {model.lagrange.value:.3f} (cost limit {model.lagrange.cost_limit})")
     return summary
+
+
+def _lagrangian_summary(model) -> dict | None:
+    """PPO-Lagrangian's limit, step size, final λ and the per-rollout history of λ and the episode cost."""
+    lagrange = getattr(model, "lagrange", None)
+    if lagrange is None:
+        return None
+    return {"cost_limit": lagrange.cost_limit, "lr": lagrange.lr, "final_lambda": lagrange.value,
+            "history": lagrange.history}
+
+
+def _default(value, default):
+    return default if value is None else value
 
 
 def _write_csv(path: Path, rows: list[dict], fields: list[str]) -> None:
