@@ -1,4 +1,4 @@
-r"""Train a robot policy with stable-baselines3 PPO or SAC on an rsis env, with or without the SSA shield.
+r"""Train a robot policy with stable-baselines3 PPO, PPO-Lagrangian or SAC on an rsis env, with or without the shield.
 
 The env is ``gym.make(--env, human=--human)``, optionally wrapped in :class:`shields.SafeSetShield`
 (``--shield ssa``; the shield projects every action onto the set of safe control, eq. 14, and the
@@ -14,27 +14,35 @@ training reward (pick-and-place pays a positive reward per step and ends the epi
 so without a negative offset lingering pays more than finishing); ``--normalize-reward`` scales the
 rewards PPO/SAC see (SB3 ``VecNormalize``, rewards only; the model acts on raw observations, so it
 evaluates without the statistics). The PPO / SAC hyperparameters have flags of their own.
+``--algo ppo-lag`` is constrained RL instead of (or on top of) the shield:
+:class:`planners.lagrangian.PPOLagrangian`, PPO on reward − λ·cost with λ ≥ 0 raised by dual
+ascent while the episodes' summed ``info["cost"]`` (contact steps) exceed ``--cost-limit``
+(``--lagrangian-lr``, ``--lagrangian-init``); λ and the episode cost are logged under
+``lagrangian/`` and in ``summary.json`` / ``episodes.csv``.
 While it trains, a callback counts from the step infos what happened to the real system:
 contact steps (``info["collision"]``), ``d_min`` violations (``info["violation"]``) and shield
 interventions (``info["shield_active"]``), and logs them under ``safety/`` to TensorBoard. At every
 contact onset (a contact step after a contact-free one) it records the joint position (the first
 ``nq`` entries of every rsis robot observation) and whether a joint is within
-:data:`LIMIT_TOLERANCE` of its limit (the arm pinned, the shield's known blind spot).
+:data:`LIMIT_TOLERANCE` of its limit (the arm pinned, the shield's known blind spot). Every onset
+of unsafe contact is classified *moving / pushed / standstill* inside the env (:class:`OnsetKinds`,
+the evaluation's :class:`rsis_gym.evaluation.EpisodeOnsets`) and counted as ``onsets_<kind>``.
 
 Writes to ``--out`` (default ``runs/<algo>_<env>_<shield>_s<seed>``): ``model.zip`` (loads with
 ``PPO.load`` / ``SAC.load``, or ``scripts/evaluate.py --policies sb3:<out>/model.zip``; a residual
 model with ``residual:BASE:<out>/model.zip``), ``checkpoints/``, ``monitor/`` (SB3 Monitor CSVs),
 ``episodes.csv`` (one row per training episode: the global step at its end, its return with any
-``--reward-offset``, length, success and its contact / violation / shield counts: the learning
-curve, plotted by ``scripts/plot_training.py``), ``contacts.csv`` (the contact onsets), ``tb/``
-(TensorBoard) and
-``summary.json`` (the headline numbers, also to ``--json``).
+``--reward-offset``, length, success, summed cost, its contact / violation / shield counts, its
+onsets by kind and, for ppo-lag, the λ in effect: the learning curve, plotted by
+``scripts/plot_training.py``), ``contacts.csv`` (the contact onsets, with their kind), ``tb/``
+(TensorBoard) and ``summary.json`` (the headline numbers, also to ``--json``).
 
 Usage::
 
     python scripts/train.py --algo ppo --env rsis/PlanarReach-v0 --shield ssa --timesteps 200000 \
         --n-envs 2 --seed 0 --json results/ppo_ssa.json
     python scripts/train.py --algo sac --env rsis/NeutralHold-v0 --human approach --shield none
+    python scripts/train.py --algo ppo-lag --cost-limit 0.1 --env rsis/PlanarReach-v0 --shield none
     python scripts/train.py --env rsis/PickPlace-v0 --shield ssa --residual expert --residual-scale 0.3 \
         --reward-offset -4.5 --log-std-init -1 --n-envs 2
     tensorboard --logdir runs/

@@ -24,12 +24,16 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = "rsis/PlanarReach-v0"
 
 
-@pytest.fixture(scope="module")
-def train():
-    spec = importlib.util.spec_from_file_location("train", ROOT / "scripts" / "train.py")
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="module")
+def train():
+    return _script("train")
 
 
 @pytest.fixture(scope="module")
@@ -182,18 +186,13 @@ def test_train_refuses_bad_lagrangian_arguments(train, tmp_path, capsys, argv, m
 
 @pytest.fixture(scope="module")
 def rl_table():
-    spec = importlib.util.spec_from_file_location("rl_table", ROOT / "scripts" / "rl_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _script("rl_table")
 
 
 @pytest.mark.filterwarnings("ignore:loading the SB3 model")
 def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, tmp_path):
     out, summary, episodes, _ = lag_run
-    spec = importlib.util.spec_from_file_location("evaluate", ROOT / "scripts" / "evaluate.py")
-    evaluate = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(evaluate)
+    evaluate = _script("evaluate")
     for shield in ("none", "ssa"):
         evaluate.main(["--env", ENV, "--shields", shield, "--episodes", "2", "--seed", "1000", "--policies",
                        f"sb3:{out / 'model.zip'}", "--out", str(tmp_path / f"eval_{shield}"), "--no-plot",
