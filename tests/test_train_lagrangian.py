@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -14,21 +12,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402
+from test_train_evaluate import ENV, ROOT, _script  # noqa: E402
 
 import rsis_gym  # noqa: E402,F401
 from planners.lagrangian import LagrangeMultiplier, PPOLagrangian, cost_gae, dual_ascent  # noqa: E402
 from rsis_gym.evaluation import RandomPolicy, run_episode  # noqa: E402
 from shields import SafeSetAlgorithm  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-ENV = "rsis/PlanarReach-v0"
-
-
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
