@@ -42,3 +42,20 @@ def shield_env(env: gym.Env, shield: str, **params) -> gym.Env:
         base = env.unwrapped
         predictor = ConstantVelocityPredictor(base.control_dt, base.core.bounds)  # type: ignore[attr-defined]
     return SafeSetShield(env, predictor=predictor, **params)
+
+
+def travel_bound(env: gym.Env):
+    """The travel bound that classifies contact onsets (:class:`rsis_gym.evaluation.EpisodeOnsets`) in ``env``.
+
+    The algorithm of the shield in ``env``'s wrapper chain; without a shield, a
+    :class:`shields.SafeSetAlgorithm` of the robot, so unshielded contacts are classified by the
+    same bound (it only measures how far the arm moves, it filters nothing).
+    """
+    from rsis_gym.evaluation import shield_in
+    from shields import SafeSetAlgorithm
+
+    shield = shield_in(env)
+    if shield is not None:
+        return shield.algorithm
+    base = env.unwrapped
+    return SafeSetAlgorithm(base.robot, d_min=base.d_min)  # type: ignore[attr-defined]

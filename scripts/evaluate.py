@@ -65,7 +65,7 @@ from tqdm import tqdm
 import rsis_gym  # noqa: F401  (registers the envs)
 from agents.learned import warn_model_trust
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction, make_base_policy
-from planners.shielding import SHIELDS, shield_env
+from planners.shielding import SHIELDS, shield_env, travel_bound
 from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_float, positive_int
 from rsis_gym.evaluation import EpisodeResult, RandomPolicy, run_episode, summarize
 from rsis_gym.local_ray import init_local_ray
@@ -261,7 +261,7 @@ def run_configured_episode(config: EpisodeConfig, models: dict | None = None) ->
     try:
         policy = make_policy(config.policy, env, _PROCESS_MODELS if models is None else models)
         try:
-            return run_episode(env, policy, config.seed)
+            return run_episode(env, policy, config.seed, travel=travel_bound(env))  # unshielded onsets too
         finally:
             if callable(getattr(policy, "close", None)):
                 policy.close()

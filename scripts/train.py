@@ -60,7 +60,6 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,7 +69,7 @@ import agents
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_LAGRANGIAN_INIT, DEFAULT_LAGRANGIAN_LR
 from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
-from planners.shielding import SHIELDS, shield_env
+from planners.shielding import SHIELDS, shield_env, travel_bound
 from rsis_gym.cli import (
     HelpFormatter,
     finite_float,
@@ -79,7 +78,7 @@ from rsis_gym.cli import (
     positive_float,
     positive_int,
 )
-from rsis_gym.evaluation import ContactOnsets, EpisodeOnsets, shield_in
+from rsis_gym.evaluation import ContactOnsets, EpisodeOnsets
 from rsis_gym.local_ray import init_local_ray
 
 ALGOS = ("ppo", "ppo-lag", "sac")
@@ -100,20 +99,13 @@ class OnsetKinds(gym.Wrapper):
 
     The classifier is :class:`rsis_gym.evaluation.EpisodeOnsets`, which needs the world's joint
     velocity before the step, so it runs inside the env (the training envs may live in
-    subprocesses). Its travel bound is the shield's in the chain, or a
-    :class:`shields.SafeSetAlgorithm` of the robot without a shield; the key holds ``None`` on
-    steps that start no onset.
+    subprocesses), with :func:`planners.shielding.travel_bound` (also without a shield); the key
+    holds ``None`` on steps that start no onset.
     """
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
-        travel = None
-        if shield_in(env) is None:
-            from shields import SafeSetAlgorithm
-
-            base: Any = env.unwrapped
-            travel = SafeSetAlgorithm(base.robot, d_min=base.d_min)
-        self.onsets = EpisodeOnsets(env, travel)
+        self.onsets = EpisodeOnsets(env, travel_bound(env))
 
     def reset(self, **kwargs):
         """Reset the env and the classifier's state."""

@@ -204,9 +204,10 @@ def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, tmp_path):
     t = rec["training"]
     kinds = f"{t['onsets_moving']} / {t['onsets_pushed']} / {t['onsets_standstill']}"
     assert f"| PPO-Lagrangian (d = 0.5) | none | 0.768k | 1 | {t['episodes']} | {kinds} | {t['contact_steps']} |" in lines[3]
-    unshielded = rl_table.record(out, tmp_path / "eval_none", "", "")
-    assert unshielded["evaluation"]["onsets_moving"] is None  # evaluate.py classifies onsets under a shield only
-    assert rl_table.safe_rl_table([unshielded]).splitlines()[2].count("| – |") == 1
+    unshielded = rl_table.record(out, tmp_path / "eval_none", "", "")["evaluation"]
+    assert all(unshielded[f"onsets_{k}"] is not None for k in ("moving", "pushed", "standstill"))  # classified too
+    unclassified = {**rec, "evaluation": {**unshielded, "onsets_moving": None}}  # records from before classification
+    assert rl_table.safe_rl_table([unclassified]).splitlines()[2].count("| – |") == 1
 
 
 def test_rl_table_refuses_an_evaluation_of_several_policies(lag_run, rl_table, tmp_path):
