@@ -191,6 +191,9 @@ def test_table_equals_an_independent_count_of_the_raw_episodes(trained, evaluate
     # Not a vacuous check: unshielded runs made contact, and the shield acted.
     assert sum(r["contact_steps"] for r in summary["rows"] if r["shield"] == "none") > 0
     assert all(r["shield_activity"] > 0 for r in summary["rows"] if r["shield"] == "ssa")
+    # Contact onsets are classified with and without a shield (planners.shielding.travel_bound).
+    unshielded = [r for r in summary["rows"] if r["shield"] == "none"]
+    assert sum(r[f"contact_onsets_{k}"] for r in unshielded for k in ("moving", "pushed", "standstill")) > 0
 
 
 def test_evaluate_rejects_bad_specs(evaluate, tmp_path):
