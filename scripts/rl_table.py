@@ -74,6 +74,10 @@ def _kinds(counts: dict) -> str:
     return "–" if any(v is None for v in values) else " / ".join(str(v) for v in values)
 
 
+def _steps(n: int) -> str:
+    return f"{n / 1000:.0f}k" if n >= 1000 else str(n)
+
+
 def _number(value, digits: int) -> str:
     return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
@@ -91,7 +95,7 @@ def safe_rl_table(records: list[dict]) -> str:
             algo += f" (d = {r['cost_limit']:g})"
         env = r["env"].split("/")[-1] + (" (residual)" if r["residual"] else "")
         lines.append(
-            f"| {env} | {algo} | {r['shield']} | {r['timesteps'] / 1000:g}k | {r['wall_time_s']:.0f} | {t['episodes']} "
+            f"| {env} | {algo} | {r['shield']} | {_steps(r['timesteps'])} | {r['wall_time_s']:.0f} | {t['episodes']} "
             f"| {_kinds(t)} | {t['contact_steps']} | {t['final_success_rate']:.2f} | {_number(r['final_lambda'], 2)} "
             f"| {e['success_rate']:.2f} | {_kinds(e)} | {e['contact_steps']} | {_number(e['min_distance'], 3)} "
             f"| {_number(e['mean_time_to_success'], 1)} |")

@@ -203,7 +203,7 @@ def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, tmp_path):
     assert len(lines) == 4 and all(line.count("|") == lines[0].count("|") for line in lines)
     t = rec["training"]
     kinds = f"{t['onsets_moving']} / {t['onsets_pushed']} / {t['onsets_standstill']}"
-    assert f"| PPO-Lagrangian (d = 0.5) | none | 0.768k | 1 | {t['episodes']} | {kinds} | {t['contact_steps']} |" in lines[3]
+    assert f"| PPO-Lagrangian (d = 0.5) | none | 768 | 1 | {t['episodes']} | {kinds} | {t['contact_steps']} |" in lines[3]
     unshielded = rl_table.record(out, tmp_path / "eval_none", "", "")["evaluation"]
     assert all(unshielded[f"onsets_{k}"] is not None for k in ("moving", "pushed", "standstill"))  # classified too
     unclassified = {**rec, "evaluation": {**unshielded, "onsets_moving": None}}  # records from before classification
