@@ -228,3 +228,24 @@ def test_ppo_lag_refuses_an_env_without_a_cost():
     model = PPOLagrangian("MlpPolicy", "Pendulum-v1", n_steps=32, batch_size=32, device="cpu", seed=0)
     with pytest.raises(KeyError, match=r"PPO-Lagrangian needs info\['cost'\] at every step"):
         model.learn(32)
+
+
+def test_policy_step_uses_the_reward_advantage_minus_lambda_times_the_cost_advantage(train):
+    env = train.make_training_env(ENV, "none", None, 1, seed=7, monitor_dir=None)
+    model = PPOLagrangian("MlpPolicy", env, n_steps=256, batch_size=64, seed=7, device="cpu", cost_limit=0.0,
+                          lagrangian_lr=0.5, lagrangian_init=0.2)
+    _, callback = model._setup_learn(256, callback=None)
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 256)
+    buf = model.rollout_buffer
+    costs = np.asarray(model._cost_recorder.costs)
+    assert costs.sum() > 0  # seed 7's fresh policy touches the hand
+    history = model.lagrange.history  # one entry if an episode ended in the rollout
+    lam = model.lagrange.value
+    assert lam == (0.2 if not history else pytest.approx(dual_ascent(0.2, history[0]["episode_cost"], 0.0, 0.5)))
+    assert lam > 0
+    adv_r = buf.returns - buf.values  # SB3's returns are its advantages plus the values
+    adv_r = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
+    adv_c = model._cost_returns - model.predict_cost_values(buf.observations.reshape(256, -1)).reshape(256, 1)
+    expected = (adv_r - lam * (adv_c - adv_c.mean())) / (1 + lam)
+    assert np.allclose(buf.advantages, expected, atol=1e-5)
+    env.close()
