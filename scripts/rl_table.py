@@ -10,7 +10,7 @@ Usage::
     python scripts/rl_table.py docs/results/rl/safe_rl.json --add RUN EVAL "TRAIN CMD" "EVAL CMD"
 
 ``--add`` builds the record of the run directory ``RUN`` and the evaluation directory ``EVAL``
-and adds it to the file (replacing a record of the same env, algorithm and shield).
+and adds it to the file (replacing a record of the same env, algorithm, shield and seed).
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def _number(value, digits: int) -> str:
 
 def safe_rl_table(records: list[dict]) -> str:
     """The markdown table of ``records`` (:func:`record`), in their order."""
-    head = ("| env | algorithm | shield | steps | wall time [s] | training: episodes | contact onsets moving / "
+    head = ("| env | algorithm | shield | seed | steps | wall time [s] | training: episodes | contact onsets moving / "
             "pushed / standstill | contact steps | final success | final λ | evaluation: success | contact onsets "
             "moving / pushed / standstill | contact steps | min distance [m] | time to success [s] |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
@@ -94,11 +94,11 @@ def safe_rl_table(records: list[dict]) -> str:
         if r["cost_limit"] is not None:
             algo += f" (d = {r['cost_limit']:g})"
         env = r["env"].split("/")[-1] + (" (residual)" if r["residual"] else "")
-        lines.append(
-            f"| {env} | {algo} | {r['shield']} | {_steps(r['timesteps'])} | {r['wall_time_s']:.0f} | {t['episodes']} "
-            f"| {_kinds(t)} | {t['contact_steps']} | {t['final_success_rate']:.2f} | {_number(r['final_lambda'], 2)} "
-            f"| {e['success_rate']:.2f} | {_kinds(e)} | {e['contact_steps']} | {_number(e['min_distance'], 3)} "
-            f"| {_number(e['mean_time_to_success'], 1)} |")
+        cells = [env, algo, r["shield"], r["seed"], _steps(r["timesteps"]), f"{r['wall_time_s']:.0f}",
+                 t["episodes"], _kinds(t), t["contact_steps"], f"{t['final_success_rate']:.2f}",
+                 _number(r["final_lambda"], 2), f"{e['success_rate']:.2f}", _kinds(e), e["contact_steps"],
+                 _number(e["min_distance"], 3), _number(e["mean_time_to_success"], 1)]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -107,11 +107,14 @@ def render(path: Path) -> str:
     return safe_rl_table(json.loads(Path(path).read_text()))
 
 
+def _key(r: dict) -> tuple:
+    return r["env"], r["algo"], r["shield"], r["seed"]
+
+
 def add(path: Path, new: dict) -> list[dict]:
-    """Add ``new`` to the records in ``path`` (replacing one of the same env, algorithm and shield); returns them."""
+    """Add ``new`` to the records in ``path``, replacing one with the same env, algorithm, shield and seed."""
     records = json.loads(path.read_text()) if path.exists() else []
-    key = (new["env"], new["algo"], new["shield"])
-    records = [r for r in records if (r["env"], r["algo"], r["shield"]) != key] + [new]
+    records = [r for r in records if _key(r) != _key(new)] + [new]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(records, indent=2, allow_nan=False) + "\n")
     return records

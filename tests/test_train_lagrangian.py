@@ -196,14 +196,16 @@ def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, tmp_path):
     assert rec["evaluation"]["onsets_moving"] is not None  # classified under the shield
     rl_table.add(path, rec)
     rl_table.add(path, {**rec, "shield": "ssa-predicted"})
-    records = rl_table.add(path, {**rec, "wall_time_s": 1.0})  # the same env, algorithm and shield: replaced
-    assert [(r["shield"], r["wall_time_s"]) for r in records] == [("ssa-predicted", rec["wall_time_s"]), ("none", 1.0)]
+    rl_table.add(path, {**rec, "seed": 1})
+    records = rl_table.add(path, {**rec, "wall_time_s": 1.0})  # the same env, algorithm, shield and seed: replaced
+    assert [(r["shield"], r["seed"], r["wall_time_s"]) for r in records] == [
+        ("ssa-predicted", 0, rec["wall_time_s"]), ("none", 1, rec["wall_time_s"]), ("none", 0, 1.0)]
     table = rl_table.render(path)
     lines = table.splitlines()
-    assert len(lines) == 4 and all(line.count("|") == lines[0].count("|") for line in lines)
+    assert len(lines) == 5 and all(line.count("|") == lines[0].count("|") for line in lines)
     t = rec["training"]
     kinds = f"{t['onsets_moving']} / {t['onsets_pushed']} / {t['onsets_standstill']}"
-    assert f"| PPO-Lagrangian (d = 0.5) | none | 768 | 1 | {t['episodes']} | {kinds} | {t['contact_steps']} |" in lines[3]
+    assert f"| PPO-Lagrangian (d = 0.5) | none | 0 | 768 | 1 | {t['episodes']} | {kinds} | {t['contact_steps']} |" in lines[4]
     unshielded = rl_table.record(out, tmp_path / "eval_none", "", "")["evaluation"]
     assert all(unshielded[f"onsets_{k}"] is not None for k in ("moving", "pushed", "standstill"))  # classified too
     unclassified = {**rec, "evaluation": {**unshielded, "onsets_moving": None}}  # records from before classification
