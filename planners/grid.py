@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from planners.policies import make_robot_policy, parse_residual
 from planners.residual import DEFAULT_SCALE, ResidualAction
-from planners.shielding import SHIELDS, shield_env
+from planners.shielding import SHIELDS, shield_env, travel_bound
 from rsis_gym.evaluation import EpisodeResult, run_episode, summarize
 from rsis_gym.local_ray import init_local_ray
 
@@ -138,7 +138,7 @@ def run_configured_episode(config: EpisodeConfig, models: dict | None = None) ->
     try:
         policy = make_robot_policy(config.policy, env, _PROCESS_MODELS if models is None else models)
         try:
-            return run_episode(env, policy, config.seed)
+            return run_episode(env, policy, config.seed, travel=travel_bound(env))  # unshielded onsets too
         finally:
             if callable(getattr(policy, "close", None)):
                 policy.close()
