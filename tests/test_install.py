@@ -21,7 +21,8 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 #: Scripts without a console command: maintainer tools that need a checkout or a package outside the extras.
 CHECKOUT_ONLY = {"record_human": "rewrites agents/data/ of the checkout", "check_wheel": "installs the checkout",
                  "bench_distance": "needs coal, which no extra installs",
-                 "docs_tables": "rewrites docs/ of the checkout"}
+                 "docs_tables": "rewrites docs/ of the checkout",
+                 "rl_table": "keeps the records behind docs/rl.md"}
 
 
 def test_every_package_directory_is_in_the_wheel():

@@ -5,24 +5,26 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3 import PPO
+from test_train_evaluate import ENV
 
-pytest.importorskip("stable_baselines3")
-from stable_baselines3 import PPO  # noqa: E402
-from test_train_evaluate import ENV, ROOT, _script  # noqa: E402
+import rsis_gym  # noqa: F401
+from planners.lagrangian import LagrangeMultiplier, PPOLagrangian, cost_gae, dual_ascent
+from planners.policies import RandomPolicy
+from rsis_gym.evaluation import run_episode
+from shields import SafeSetAlgorithm
 
-import rsis_gym  # noqa: E402,F401
-from planners.lagrangian import LagrangeMultiplier, PPOLagrangian, cost_gae, dual_ascent  # noqa: E402
-from rsis_gym.evaluation import RandomPolicy, run_episode  # noqa: E402
-from shields import SafeSetAlgorithm  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def train():
-    return _script("train")
+def train(script):
+    return script("train")
 
 
 @pytest.fixture(scope="module")
@@ -174,14 +176,14 @@ def test_train_refuses_bad_lagrangian_arguments(train, tmp_path, capsys, argv, m
 
 
 @pytest.fixture(scope="module")
-def rl_table():
-    return _script("rl_table")
+def rl_table(script):
+    return script("rl_table")
 
 
 @pytest.mark.filterwarnings("ignore:loading the SB3 model")
-def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, tmp_path):
+def test_rl_table_records_a_run_and_its_evaluation(lag_run, rl_table, script, tmp_path):
     out, summary, episodes, _ = lag_run
-    evaluate = _script("evaluate")
+    evaluate = script("evaluate")
     for shield in ("none", "ssa"):
         evaluate.main(["--env", ENV, "--shields", shield, "--episodes", "2", "--seed", "1000", "--policies",
                        f"sb3:{out / 'model.zip'}", "--out", str(tmp_path / f"eval_{shield}"), "--no-plot",
