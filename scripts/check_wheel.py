@@ -106,13 +106,41 @@ def mujoco_floor(pyproject: Path) -> str:
     return match[1]
 
 
+STEP_LABELS = {
+    "build_wheel": "build the wheel",
+    "create_venv": "create the venv",
+    "install_wheel": "install the wheel and its dependencies",
+    "demo": "`rsis-demo --episodes 1` (a first numba compile included)",
+    "readme_examples": "the README's examples",
+    "floor_venv": "create the floor-MuJoCo venv",
+    "floor_install": "install the wheel with the floor MuJoCo",
+    "mujoco_floor_envs": "make, step and render every env with the floor MuJoCo",
+    "editable_venv": "create the editable venv",
+    "editable_install": "editable install (`pip install -e --no-deps`)",
+}
+
+
+def report(summary: dict) -> str:
+    """The Markdown table of a saved ``--json`` summary (docs/install.md)."""
+    rows = ["| step | s |", "|---|---|"]
+    rows += [f"| {STEP_LABELS.get(k, k)} | {v:.1f} |" for k, v in summary["seconds"].items()]
+    rows += ["", f"MuJoCo floor {summary['mujoco_floor']}; {len(summary['commands'])} console commands; "
+             f"{summary['readme_examples']} README examples; packages: {', '.join(summary['wheel_packages'])}."]
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a fresh temporary one, "
                     "removed afterwards)")
     ap.add_argument("--json", type=Path, default=None, help="write the steps' durations [s] here")
+    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
+                    help="print the table of a saved --json summary instead of running")
     args = ap.parse_args(argv)
+    if args.report is not None:
+        print(report(json.loads(args.report.read_text())))
+        return 0
     work = Path(tempfile.mkdtemp(prefix="rsis-wheel-")) if args.work is None else args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
