@@ -77,18 +77,25 @@ def resolve_residual_scale(spec: str, scale: float | None = None) -> float:
     return float(recorded["scale"]) if recorded and "scale" in recorded else DEFAULT_SCALE
 
 
-def make_env(env_id: str, shield: str, human: str, residual: str | None = None, residual_scale: float = DEFAULT_SCALE,
+def make_env(env_id: str, shield: str, human: str | None, residual: str | None = None,
+             residual_scale: float = DEFAULT_SCALE, around_shield: Callable[[gym.Env], gym.Env] | None = None,
              **env_kwargs) -> gym.Env:
     """``gym.make(env_id, human=human, **env_kwargs)`` in the shield named ``shield``.
 
-    ``shield`` is a member of :data:`planners.shielding.SHIELDS`.
+    ``shield`` is a member of :data:`planners.shielding.SHIELDS`; ``human=None`` keeps the env's
+    default human. ``around_shield`` wraps the shielded env before the residual does (training's
+    onset classifier, ``scripts/train.py``).
 
     With ``residual`` (a base policy name), the result is wrapped in
     :class:`planners.residual.ResidualAction`, outside the shield: the shield filters base + residual.
     """
     if shield not in SHIELDS:  # before building anything
         raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
-    env = shield_env(gym.make(env_id, human=human, **env_kwargs), shield)
+    if human is not None:
+        env_kwargs["human"] = human
+    env = shield_env(gym.make(env_id, **env_kwargs), shield)
+    if around_shield is not None:
+        env = around_shield(env)
     if residual is not None:
         env = ResidualAction(env, residual, residual_scale)
     return env

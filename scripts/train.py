@@ -67,9 +67,10 @@ from tqdm import tqdm
 
 import agents
 import rsis_gym  # noqa: F401  (registers the envs)
+from planners import grid
 from planners.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_LAGRANGIAN_INIT, DEFAULT_LAGRANGIAN_LR
-from planners.residual import BASES, DEFAULT_SCALE, ResidualAction
-from planners.shielding import SHIELDS, shield_env, travel_bound
+from planners.residual import BASES, DEFAULT_SCALE
+from planners.shielding import SHIELDS, travel_bound
 from rsis_gym.cli import (
     HelpFormatter,
     finite_float,
@@ -129,15 +130,10 @@ def make_env(env_id: str, shield: str = "none", human: str | None = None, residu
     wrapped in :class:`planners.residual.ResidualAction`, so the shield filters base + residual.
     A non-zero ``reward_offset`` is added to every step's reward (outermost wrapper).
     """
-    if shield not in SHIELDS:  # before building anything
-        raise ValueError(f"unknown shield {shield!r}; expected one of {SHIELDS}")
     if residual not in RESIDUALS:
         raise ValueError(f"unknown residual base {residual!r}; expected one of {RESIDUALS}")
-    if human is not None:
-        env_kwargs["human"] = human
-    env = OnsetKinds(shield_env(gym.make(env_id, **env_kwargs), shield))
-    if residual != "none":
-        env = ResidualAction(env, residual, residual_scale)
+    env = grid.make_env(env_id, shield, human, None if residual == "none" else residual, residual_scale,
+                        around_shield=OnsetKinds, **env_kwargs)
     if reward_offset:
         env = gym.wrappers.TransformReward(env, lambda r: r + reward_offset)
     return env

@@ -16,6 +16,7 @@ from test_train_evaluate import ENV
 import rsis_gym  # noqa: F401
 from planners.lagrangian import LagrangeMultiplier, PPOLagrangian, cost_gae, dual_ascent
 from planners.policies import RandomPolicy
+from planners.shielding import shield_env
 from rsis_gym.evaluation import run_episode
 from shields import SafeSetAlgorithm
 
@@ -150,7 +151,7 @@ def test_onset_wrapper_equals_the_evaluation_classifier(train, shield):
             kinds[info["contact_onset"]] += 1
         if term or trunc:
             break
-    fresh = train.shield_env(gym.make(ENV), shield)
+    fresh = shield_env(gym.make(ENV), shield)
     base = fresh.unwrapped
     travel = SafeSetAlgorithm(base.robot, d_min=base.d_min) if shield == "none" else None
     result = run_episode(fresh, RandomPolicy(fresh), seed, travel=travel)
