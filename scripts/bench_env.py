@@ -18,6 +18,7 @@ import copy
 import json
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -67,6 +68,22 @@ def time_raw_physics(env: gym.Env, steps: int, seed: int) -> float:
     return float(np.mean(per))
 
 
+def report(rows: dict) -> str:
+    """The Markdown table of a saved ``--json`` result (docs/benchmarks.md)."""
+    base = rows["Reacher-v5"]["steps_per_s"]
+    out = ["| env | steps/s | step [µs] | raw physics [µs] | step / physics | × Reacher-v5 | body / hands |",
+           "|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        if name == "Reacher-v5":
+            out.append(f"| {name} | {r['steps_per_s']:.0f} | | | | 1.00 | |")
+            continue
+        hands = rows.get(name.removesuffix(" [body]"), {}).get("steps_per_s")
+        ratio = f"{r['steps_per_s'] / hands:.2f}" if name.endswith(" [body]") and hands else ""
+        out.append(f"| {name} | {r['steps_per_s']:.0f} | {r['step_us']:.0f} | {r['raw_physics_us']:.0f} "
+                   f"| {r['overhead_ratio']:.2f} | {r['steps_per_s'] / base:.2f} | {ratio} |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--steps", type=positive_int, default=2000, help="steps per timing run")
@@ -78,7 +95,12 @@ def main(argv: list[str] | None = None) -> None:
                              "planar task has no body and is timed with the hands)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first timing run (then +1, …)")
     parser.add_argument("--json", default=None, help="write the headline numbers to this file")
+    parser.add_argument("--report", type=Path, default=None, metavar="JSON",
+                        help="print the table of a saved --json result instead of running")
     args = parser.parse_args(argv)
+    if args.report is not None:
+        print(report(json.loads(args.report.read_text())))
+        return
 
     rows = {}
     reacher = gym.make("Reacher-v5")

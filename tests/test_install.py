@@ -22,7 +22,8 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 CHECKOUT_ONLY = {"record_human": "rewrites agents/data/ of the checkout", "check_wheel": "installs the checkout",
                  "bench_distance": "needs coal, which no extra installs",
                  "docs_tables": "rewrites docs/ of the checkout",
-                 "rl_table": "keeps the records behind docs/rl.md"}
+                 "rl_table": "keeps the records behind docs/rl.md",
+                 "bench_import": "measures the checkout's packages as they import (no command needed)"}
 
 
 def test_every_package_directory_is_in_the_wheel():
