@@ -8,7 +8,10 @@ script does any work.
 from __future__ import annotations
 
 import argparse
+import json
 import math
+from pathlib import Path
+from typing import Any
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -75,3 +78,24 @@ def finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return value
+
+
+def json_file(text: str) -> Any:
+    """A readable JSON file, parsed (``--report`` of the scripts)."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"expected a saved --json file, got {text!r}: no such file")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise argparse.ArgumentTypeError(f"expected a saved --json file, {text!r} is not JSON: {err}") from None
+
+
+def add_report_option(parser: argparse.ArgumentParser, what: str = "a saved --json result",
+                      many: bool = False) -> None:
+    """``--report JSON`` (``many``: ``JSON...``): print the table of saved results instead of running.
+
+    ``args.report`` is the parsed document (a list of them with ``many``), or ``None``.
+    """
+    parser.add_argument("--report", type=json_file, nargs="+" if many else None, default=None, metavar="JSON",
+                        help=f"print the table of {what} instead of running")

@@ -18,7 +18,6 @@ import copy
 import json
 import statistics
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -26,7 +25,7 @@ import numpy as np
 
 import agents
 import rsis_gym
-from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
+from rsis_gym.cli import HelpFormatter, add_report_option, nonnegative_int, positive_int
 
 
 def time_env(env: gym.Env, steps: int, seed: int) -> tuple[float, list]:
@@ -95,11 +94,10 @@ def main(argv: list[str] | None = None) -> None:
                              "planar task has no body and is timed with the hands)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first timing run (then +1, …)")
     parser.add_argument("--json", default=None, help="write the headline numbers to this file")
-    parser.add_argument("--report", type=Path, default=None, metavar="JSON",
-                        help="print the table of a saved --json result instead of running")
+    add_report_option(parser)
     args = parser.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return
 
     rows = {}

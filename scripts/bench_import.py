@@ -18,7 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rsis_gym.cli import HelpFormatter, positive_int
+from rsis_gym.cli import HelpFormatter, add_report_option, positive_int
 
 PACKAGES = ("rsis_gym", "shields", "planners", "agents")
 #: Third-party packages whose modules are counted.
@@ -60,11 +60,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
     ap.add_argument("--repeats", type=positive_int, default=5, help="fresh interpreters per package")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers here")
-    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
-                    help="print the table of a saved --json result instead of running")
+    add_report_option(ap)
     args = ap.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return 0
     doc = {"repeats": args.repeats, "packages": {p: measure(p, args.repeats) for p in PACKAGES}}
     print(report(doc))

@@ -54,7 +54,7 @@ from tqdm import tqdm  # noqa: E402
 
 from planners import CFS, IPOPT, SLSQP, HumanPrediction, TrajectoryProblem  # noqa: E402
 from planners.ik import solve_ik  # noqa: E402
-from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int  # noqa: E402
+from rsis_gym.cli import HelpFormatter, add_report_option, nonnegative_int, positive_int  # noqa: E402
 from rsis_gym.robot import RobotModel  # noqa: E402
 
 DURATION = 2.0  # T [s]
@@ -178,11 +178,10 @@ def main(argv=None) -> int:
     ap.add_argument("--slow-trials", type=nonnegative_int, default=2,
                     help="for h > 20, scenarios on which slsqp and ipopt (L-BFGS) run (they take 5-30 s per solve)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers here")
-    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
-                    help="print the table of a saved --json result instead of running")
+    add_report_option(ap)
     args = ap.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return 0
     if "cfs" not in args.solvers:
         args.solvers = ["cfs", *args.solvers]

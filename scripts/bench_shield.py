@@ -30,7 +30,7 @@ from scipy.optimize import minimize
 from tqdm import tqdm
 
 import rsis_gym  # noqa: F401 - registers the envs
-from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
+from rsis_gym.cli import HelpFormatter, add_report_option, nonnegative_int, positive_int
 from shields import SafeSetShield
 from shields.joint_limits import joint_limit_interval
 from shields.projection import SafeProjection
@@ -181,11 +181,10 @@ def main(argv=None):
     ap.add_argument("--env-steps", type=nonnegative_int, default=300,
                     help="steps for the env steps/s comparison (0: skip)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers to this JSON file")
-    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
-                    help="print the table of a saved --json result instead of running")
+    add_report_option(ap)
     args = ap.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return
     states, shield = _active_states(args.steps, args.seed)
     robot = shield.robot

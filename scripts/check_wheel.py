@@ -34,6 +34,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from rsis_gym.cli import add_report_option
+
 ROOT = Path(__file__).resolve().parents[1]
 #: Modules the optional extras bring (pyproject's rl, bench, ray); a command may miss only these.
 EXTRA_MODULES = ("stable_baselines3", "torch", "tensorboard", "scipy", "casadi", "ray")
@@ -135,11 +137,10 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a fresh temporary one, "
                     "removed afterwards)")
     ap.add_argument("--json", type=Path, default=None, help="write the steps' durations [s] here")
-    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
-                    help="print the table of a saved --json summary instead of running")
+    add_report_option(ap, "a saved --json summary")
     args = ap.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return 0
     work = Path(tempfile.mkdtemp(prefix="rsis-wheel-")) if args.work is None else args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)

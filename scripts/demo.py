@@ -47,7 +47,7 @@ from tqdm import tqdm  # noqa: E402
 import rsis_gym  # noqa: E402, F401 - registers the envs
 from planners.policies import make_robot_policy  # noqa: E402
 from planners.shielding import shield_env  # noqa: E402
-from rsis_gym.cli import positive_int  # noqa: E402
+from rsis_gym.cli import add_report_option, positive_int  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
 
 COLUMNS = ["success_rate", "mean_time_to_success", "time_vs_unshielded", "min_distance", "episodes_with_contact",
@@ -189,11 +189,10 @@ def main(argv=None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    parser.add_argument("--report", type=Path, default=None, metavar="JSON",
-                        help="print the table of a saved --json summary instead of running")
+    add_report_option(parser, "a saved --json summary")
     args = parser.parse_args(argv)
     if args.report is not None:
-        print(report(json.loads(args.report.read_text())))
+        print(report(args.report))
         return
     args.out.mkdir(parents=True, exist_ok=True)
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rsis_gym.cli import HelpFormatter, positive_float, positive_int
+from rsis_gym.cli import HelpFormatter, add_report_option, positive_float, positive_int
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -200,11 +200,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-paper", action="store_true", help="skip the paper's discretisation")
     ap.add_argument("--out", type=Path, default=Path("results"), help="directory of the PNG")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers here")
-    ap.add_argument("--report", type=Path, nargs="+", default=None, metavar="JSON",
-                    help="print the table of saved --json summaries instead of running")
+    add_report_option(ap, "saved --json summaries", many=True)
     args = ap.parse_args(argv)
     if args.report:
-        print(fig10_table([json.loads(p.read_text()) for p in args.report]))
+        print(fig10_table(args.report))
         return 0
 
     modes = ["unshielded", "ssa"] + ([] if args.no_paper else ["paper"])
