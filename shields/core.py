@@ -269,6 +269,7 @@ class SafeSetAlgorithm:
             others = None if view.others is None or not len(view.others.radius) else self._hand_args(view.others)
         except _BadEstimate as err:
             return self._braked(q, dq, u_ref, dt, t0, f"bad human estimate: {err}")
+        _check_part_bounds(view)
         n_parts = len(view.human.radius)
         if n_parts > self.params.max_parts:
             raise ShieldInputError(
@@ -618,3 +619,24 @@ def _check_vector(name: str, x, n: int) -> np.ndarray:
     if not _finite(arr):
         raise ShieldInputError(f"{name} must be finite, got {arr}")
     return arr
+
+
+def _check_part_bounds(view: ControllerView) -> None:
+    """Refuse parts whose own bounds exceed ``view.bounds``: every row assumes the hands' bounds.
+
+    ``HumanEstimate.max_speed`` / ``max_acceleration`` are empty for the paper's hands; the
+    articulated body (``human_model="body"``) sets them per part, and its elbows exceed the hands'.
+    """
+    b = view.bounds
+    for estimate in (view.human, view.others):
+        if estimate is None or not len(estimate.max_speed):
+            continue
+        fast = (estimate.max_speed > b.max_speed * (1 + 1e-12)) | (
+            estimate.max_acceleration > b.max_acceleration * (1 + 1e-12))
+        if fast.any():
+            names = [n for n, f in zip(estimate.names, fast, strict=True) if f]
+            raise ShieldInputError(
+                f"human parts {names[:3]}{' …' if len(names) > 3 else ''} move faster than the bounds the "
+                f"shield assumes for every part ({b.max_speed} m/s, {b.max_acceleration} m/s²); the shield "
+                "does not model per-part bounds yet (human_model='hands')"
+            )

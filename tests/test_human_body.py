@@ -420,3 +420,22 @@ def test_the_shield_refuses_the_body_until_it_models_its_parts():
 
     with pytest.raises(ShieldInputError, match="human_model='body'"):
         SafeSetShield(gym.make("rsis/NeutralHold-v0", human_model="body"))
+
+
+def test_the_algorithm_refuses_parts_faster_than_its_bounds():
+    """The same refusal where the rows are built: a body view reaching SafeSetAlgorithm directly."""
+    from shields import SafeSetAlgorithm
+    from shields.exceptions import ShieldInputError
+
+    env = gym.make("rsis/NeutralHold-v0", human_model="body")
+    env.reset(seed=0)
+    core = env.unwrapped.core
+    algorithm = SafeSetAlgorithm(core.robot, d_min=core.d_min, max_parts=64)
+    with pytest.raises(ShieldInputError, match=r"move faster than the bounds the shield assumes"):
+        algorithm.filter(core.controller_view(), np.zeros(core.robot.nq))
+    hands = gym.make("rsis/NeutralHold-v0")
+    hands.reset(seed=0)
+    hands_core = hands.unwrapped.core
+    u, _ = SafeSetAlgorithm(hands_core.robot, d_min=hands_core.d_min).filter(hands_core.controller_view(),
+                                                                            np.zeros(hands_core.robot.nq))
+    assert np.all(np.isfinite(u))
