@@ -25,7 +25,12 @@ printed as the time to first step. Then it prints the comparison table and write
 * ``demo.mp4`` — the first episode of every mode rendered side by side (in the order above), each panel
   labelled with its mode and clock.
 
-    rsis-demo [--episodes 5] [--human waypoints|approach|...] [--policy rsis|expert] [--no-video]
+``--human-model body`` replaces the two hand spheres by the articulated person
+(:mod:`rsis_gym.human_body`: torso, head, arms following the hands), in every mode, the warm-up
+included; every body part counts for the distances and contacts.
+
+    rsis-demo [--episodes 5] [--human waypoints|approach|...] [--human-model hands|body] [--policy rsis|expert]
+              [--no-video]
     python scripts/demo.py ...   # the same, from a checkout
 """
 
@@ -49,6 +54,7 @@ from planners.policies import make_robot_policy  # noqa: E402
 from planners.shielding import shield_env  # noqa: E402
 from rsis_gym.cli import add_report_option, positive_int  # noqa: E402
 from rsis_gym.evaluation import run_episode, summarize  # noqa: E402
+from rsis_gym.options import HUMAN_MODELS  # noqa: E402
 
 COLUMNS = ["success_rate", "mean_time_to_success", "time_vs_unshielded", "min_distance", "episodes_with_contact",
            "contact_onsets_moving", "violation_steps", "shield_activity", "compute_ms_per_step"]
@@ -80,7 +86,7 @@ def warm_up(args) -> float:
     """
     start = time.perf_counter()
     for mode in tqdm(MODES, desc="warm-up (compiles the kernels on a first run)", leave=False):
-        env = shield_env(gym.make("rsis/PickPlace-v0", human="approach"), MODES[mode])
+        env = shield_env(gym.make("rsis/PickPlace-v0", human="approach", human_model=args.human_model), MODES[mode])
         policy = make_policy(args.policy, env)
         obs, _ = env.reset(seed=args.seed)
         if callable(getattr(policy, "reset", None)):
@@ -99,8 +105,8 @@ def warm_up(args) -> float:
 
 def run(mode: str, args, render_first: bool):
     """All episodes of one mode (a key of :data:`MODES`)."""
-    env = gym.make("rsis/PickPlace-v0", human=args.human, render_mode="rgb_array" if render_first else None,
-                   width=400, height=320)
+    env = gym.make("rsis/PickPlace-v0", human=args.human, human_model=args.human_model,
+                   render_mode="rgb_array" if render_first else None, width=400, height=320)
     env = shield_env(env, MODES[mode])
     policy = make_policy(args.policy, env)
     travel = None
@@ -115,7 +121,7 @@ def run(mode: str, args, render_first: bool):
     return results
 
 
-def plot(out: Path, runs: dict, d_min: float, dt: float) -> None:
+def plot(out: Path, runs: dict, d_min: float, dt: float, human_model: str = "hands") -> None:
     """Distance over time of the episode with the closest approach (over every mode), every mode."""
     import matplotlib.pyplot as plt
 
@@ -128,8 +134,9 @@ def plot(out: Path, runs: dict, d_min: float, dt: float) -> None:
     ax.axhline(d_min, color="r", lw=0.8, label="d_min")
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("min distance robot–right hand [m]")
-    ax.set_title(f"rsis/PickPlace-v0, the episode with the closest approach (seed {runs['unshielded'][index].seed})")
+    ax.set_ylabel("min distance robot–right hand [m]" if human_model == "hands" else "min distance robot–body [m]")
+    ax.set_title(f"rsis/PickPlace-v0 ({human_model}), the episode with the closest approach "
+                 f"(seed {runs['unshielded'][index].seed})")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out / "distance.png", dpi=120)
@@ -164,11 +171,12 @@ def report(payload: dict) -> str:
     def num(value, fmt: str) -> str:
         return "–" if value is None or value != value else format(value, fmt)
 
-    rows = ["| mode | success | time to success [s] | × unshielded | min distance [m] | episodes with contact "
-            "| onsets moving | steps inside d_min | shield active |", "|---|---|---|---|---|---|---|---|---|"]
+    model = payload.get("human_model") or "hands"  # summaries of releases before the option: the hands
+    rows = ["| mode | human | success | time to success [s] | × unshielded | min distance [m] | episodes with contact "
+            "| onsets moving | steps inside d_min | shield active |", "|---|---|---|---|---|---|---|---|---|---|"]
     for mode in MODES:
         s = payload[mode]
-        rows.append(f"| {mode} | {num(s['success_rate'], '.2f')} | {num(s['mean_time_to_success'], '.2f')} "
+        rows.append(f"| {mode} | {model} | {num(s['success_rate'], '.2f')} | {num(s['mean_time_to_success'], '.2f')} "
                     f"| {num(s['time_vs_unshielded'], '.2f')} | {num(s['min_distance'], '+.3f')} "
                     f"| {s['episodes_with_contact']} | {s['contact_onsets_moving']} | {s['violation_steps']} "
                     f"| {num(s['shield_activity'], '.2f')} |")
@@ -183,6 +191,8 @@ def main(argv=None) -> None:
     parser.add_argument("--episodes", type=positive_int, default=5, help="seeded episodes per mode")
     parser.add_argument("--human", default="waypoints", choices=sorted(agents.HUMANS), metavar="HUMAN",
                         help="registered human agent (waypoints, approach, reach, ...)")
+    parser.add_argument("--human-model", default="hands", choices=HUMAN_MODELS,
+                        help="the env's human: the two hand spheres, or the articulated body")
     parser.add_argument("--policy", default="rsis", choices=["rsis", "expert"],
                         help="controller: rsis (CFS planner + tracking) or expert")
     parser.add_argument("--seed", type=int, default=0, help="first episode seed (episodes use seed, seed+1, …)")
@@ -204,7 +214,8 @@ def main(argv=None) -> None:
     for s in summary.values():
         s["time_vs_unshielded"] = s["mean_time_to_success"] / base if base == base and base > 0 else float("nan")
 
-    print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} · {args.episodes} episodes (seeds "
+    print(f"\nrsis/PickPlace-v0 · policy {args.policy} · human {args.human} ({args.human_model}) · "
+          f"{args.episodes} episodes (seeds "
           f"{args.seed}–{args.seed + args.episodes - 1})")
     print(f"{'':14s}" + "".join(f"{c:>22s}" for c in COLUMNS))
     for mode, s in summary.items():
@@ -215,14 +226,14 @@ def main(argv=None) -> None:
         writer.writerow(["mode", *COLUMNS])
         for mode, s in summary.items():
             writer.writerow([mode, *(s[c] for c in COLUMNS)])
-    payload = {"policy": args.policy, "human": args.human, "seed": args.seed, "time_to_first_step": first_step,
-               **summary}
+    payload = {"policy": args.policy, "human": args.human, "human_model": args.human_model, "seed": args.seed,
+               "time_to_first_step": first_step, **summary}
     (args.out / "summary.json").write_text(json.dumps(payload, indent=2))
     if args.json:
         args.json.write_text(json.dumps(payload, indent=2))
     probe = gym.make("rsis/PickPlace-v0").unwrapped
     d_min, dt = probe.d_min, probe.control_dt
-    plot(args.out, runs, d_min, dt)
+    plot(args.out, runs, d_min, dt, args.human_model)
     written = [args.out / "table.csv", args.out / "summary.json", args.out / "distance.png"]
     if not args.no_video:
         written.append(write_video(args.out, runs, fps=20, dt=dt))

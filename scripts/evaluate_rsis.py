@@ -14,6 +14,10 @@ as onsets by kind (:class:`rsis_gym.evaluation.ContactOnsets`: at standstill, pu
 the efficiency table of ``docs/permissive_shield.md`` (success, task time, its ratio to the
 unshielded planner's, min distance, contacts, onsets with the robot moving, shield activity).
 
+``--human-model body`` runs the articulated person (:mod:`rsis_gym.human_body`) instead of the two
+hand spheres; every body part counts for the distances and contacts. The JSON's ``config`` and every
+run record it, and the efficiency table has a ``human model`` column.
+
 Usage: ``python scripts/evaluate_rsis.py --episodes 20 --seed 0 --human waypoints --json results/rsis.json``
 or ``python scripts/evaluate_rsis.py --compare --humans waypoints approach --episodes 100 --json results/rsis.json``
 """
@@ -32,6 +36,7 @@ from tqdm import tqdm
 
 import rsis_gym  # noqa: F401  (registers the envs)
 from rsis_gym.cli import HelpFormatter, positive_float, positive_int
+from rsis_gym.options import HUMAN_MODELS
 
 
 def make_policy(name: str, env, args):
@@ -155,7 +160,7 @@ def evaluate(human: str, shielded: bool, args, shield_params: dict, progress: st
     import shields
 
     kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
-    env = gym.make("rsis/PickPlace-v0", human=human, **kwargs)
+    env = gym.make("rsis/PickPlace-v0", human=human, human_model=args.human_model, **kwargs)
     travel = None
     if shielded:
         env = shields.SafeSetShield(env, **shield_params)
@@ -174,22 +179,28 @@ def evaluate(human: str, shielded: bool, args, shield_params: dict, progress: st
             "episodes": episodes}
 
 
-def efficiency_table(results: dict) -> str:
-    """Markdown table of :func:`evaluate` results keyed ``(human, "ssa" | "none" | label)``."""
-    rows = ["| human | shield | success | task time mean [s] | × unshielded | median [s] | min distance [m] | "
-            "episodes with contact | onsets moving / pushed / standstill | steps inside d_min | shield active |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for (human, shield), res in results.items():
+def efficiency_table(results: dict, human_model: str = "hands") -> str:
+    """Markdown table of :func:`evaluate` results keyed ``(human, "ssa" | "none" | label[, human model])``.
+
+    A key without a human model is of ``human_model``; the ratio is to the unshielded run of the same
+    human and human model.
+    """
+    rows = ["| human | shield | human model | success | task time mean [s] | × unshielded | median [s] | "
+            "min distance [m] | episodes with contact | onsets moving / pushed / standstill | steps inside d_min | "
+            "shield active |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    keyed = {(key + (human_model,))[:3]: res for key, res in results.items()}
+    for (human, shield, model), res in keyed.items():
         h = res["summary"]
-        base = results.get((human, "none"), {}).get("summary", {}).get("task_time_mean_s")
+        base = keyed.get((human, "none", model), {}).get("summary", {}).get("task_time_mean_s")
         mean = h["task_time_mean_s"]
         ratio = f"{mean / base:.2f}" if mean and base else "–"
         onsets = " / ".join(str(h[f"contact_onsets_{k}"]) for k in ("moving", "pushed", "standstill"))
         rows.append(
-            f"| {human} | {shield} | {h['success_rate']:.2f} | {mean:.2f} | {ratio} | {h['task_time_median_s']:.2f} | "
+            f"| {human} | {shield} | {model} | {h['success_rate']:.2f} | {mean:.2f} | {ratio} | "
+            f"{h['task_time_median_s']:.2f} | "
             f"{h['min_distance']:+.3f} | {h['episodes_with_contact']} | {onsets} | {h['violation_steps']} | "
             f"{h['shield_active_fraction']:.2f} |" if mean is not None else
-            f"| {human} | {shield} | {h['success_rate']:.2f} | – | – | – | {h['min_distance']:+.3f} | "
+            f"| {human} | {shield} | {model} | {h['success_rate']:.2f} | – | – | – | {h['min_distance']:+.3f} | "
             f"{h['episodes_with_contact']} | {onsets} | {h['violation_steps']} | {h['shield_active_fraction']:.2f} |")
     return "\n".join(rows)
 
@@ -200,6 +211,7 @@ def report(paths: list[Path]) -> str:
     for path in paths:
         data = json.loads(Path(path).read_text())
         params = data["config"].get("shield_param") or {}
+        model = data["config"].get("human_model") or "hands"  # JSON of releases before the option: the hands
         runs = data.get("runs") or [{"human": data["config"].get("human") or "waypoints",
                                      "shield": "none" if data["config"].get("no_shield") else "ssa",
                                      "summary": data["summary"]}]
@@ -207,7 +219,7 @@ def report(paths: list[Path]) -> str:
             label = run["shield"]
             if label == "ssa" and params:
                 label = "ssa " + ", ".join(f"{k}={v:g}" for k, v in params.items())
-            results[(run["human"], label)] = {"summary": run["summary"]}
+            results[(run["human"], label, run.get("human_model") or model)] = {"summary": run["summary"]}
     return efficiency_table(results)
 
 
@@ -222,6 +234,8 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", action="store_true",
                     help="run every human with and without the shield on the same seeds; print the efficiency table")
     ap.add_argument("--policy", choices=["rsis", "expert"], default="rsis", help="controller")
+    ap.add_argument("--human-model", choices=HUMAN_MODELS, default="hands",
+                    help="the env's human: the two hand spheres, or the articulated body (every part an obstacle)")
     ap.add_argument("--no-shield", action="store_true", help="run without SafeSetShield")
     ap.add_argument("--shield-param", type=_shield_param, action="append", default=[], metavar="NAME=VALUE",
                     help="override a shield parameter (repeatable), e.g. k_phi=0.3; the feasibility check still runs")
@@ -263,19 +277,21 @@ def main(argv=None) -> int:
         results[(human, mode)] = evaluate(human, mode == "ssa", args, shield_params, progress=f"{human}, {mode}")
         head = results[(human, mode)]["summary"]
         shield = "no shield" if mode == "none" else "SafeSetShield"
-        print(f"\n{args.policy} + {shield}, human={human}, {args.episodes} episodes from seed {args.seed}")
+        print(f"\n{args.policy} + {shield}, human={human} ({args.human_model}), {args.episodes} episodes from seed "
+              f"{args.seed}")
         for key, value in head.items():
             if isinstance(value, dict):
                 value = {k: round(v, 3) if isinstance(v, float) else v for k, v in value.items()}
             print(f"  {key:>30}: {value:.4g}" if isinstance(value, float) else f"  {key:>30}: {value}")
     if args.compare:
-        print("\n" + efficiency_table(results))
+        print("\n" + efficiency_table(results, args.human_model))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
         config["shield_param"] = shield_params
         out = {"config": config,
-               "runs": [{"human": h, "shield": m, **results[(h, m)]} for h, m in configs]}
+               "runs": [{"human": h, "shield": m, "human_model": args.human_model, **results[(h, m)]}
+                        for h, m in configs]}
         if len(configs) == 1:  # the single-run layout of earlier releases
             out.update(summary=results[configs[0]]["summary"], episodes=results[configs[0]]["episodes"])
         args.json.write_text(json.dumps(out, indent=2, default=float))

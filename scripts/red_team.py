@@ -10,6 +10,12 @@ Adversaries (``--adversaries``; :mod:`agents.adversarial`): ``nearest``, ``elbow
 e.g. ``approach``, for comparison). Each one's lurking / staging distance is the standoff of the
 default shield on that env (:class:`planners.coordination.ShieldStandoff`, ``d_s(0, 0)``) + 3 cm.
 
+Human model (``--human-model``): ``hands`` (the paper's two hand spheres, the default) or ``body``
+(the articulated person of :mod:`rsis_gym.human_body`: torso, head and arms following the hands;
+every part counts for ``min_distance``, ``collision`` and ``unsafe_contact``), passed to every env;
+``body`` needs a 3-D task, so planar reach is left out of its default ``--envs`` (and refused if
+named). The JSON's ``config`` records it and every table has a ``human`` column.
+
 Policies (``--policies``): ``random`` (uniform actions), ``greedy`` (accelerates the tool towards
 the nearest obstacle hand: a task-space velocity servo at 2 m/s through damped least squares),
 ``expert`` (:mod:`planners.policies` ``"expert"``: neutral hold and pick-and-place),
@@ -59,8 +65,9 @@ Definitions (what the table counts, per control step):
   contact steps, where the world provides it.
 
 Output: Markdown tables on stdout (per cell, per env, adversary × env), the first few contact
-episodes of each cell (seed, step, shield status, φ) to trace them, and with ``--json PATH`` all of
-it as JSON; ``--report PATH`` prints the tables of a saved JSON again without running.
+episodes of each cell (seed, step, shield status, φ) to trace them, every onset while moving
+(seed, step, the closest human part and robot capsule, the shield's status, path and stop pair),
+and with ``--json PATH`` all of it as JSON; ``--report PATH`` prints the tables of a saved JSON again without running.
 
 Usage::
 
@@ -69,6 +76,7 @@ Usage::
         --episodes 5 --shield ssa none
     python scripts/red_team.py --policies random greedy expert --workers 2     # leave RSIS out, two processes
     python scripts/red_team.py --report results/red_team.json                  # the tables of a saved run
+    python scripts/red_team.py --human-model body --envs rsis/NeutralHold-v0 rsis/PickPlace-v0 --episodes 10
 """
 
 from __future__ import annotations
@@ -90,8 +98,12 @@ import agents
 import rsis_gym
 from planners.policies import load_sb3, make_robot_policy
 from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
+from rsis_gym.options import HUMAN_MODELS
+from rsis_gym.world import HAND_NAMES
 
 ENVS = tuple(rsis_gym.ENV_IDS)
+#: The envs whose task is planar (they refuse ``human_model="body"``).
+PLANAR_ENVS = tuple(e for e in ENVS if rsis_gym.ENV_IDS[e] == "planar_reach")
 MODES = agents.ADVERSARY_MODES
 POLICIES = ("random", "greedy", "expert", "rsis", "ppo", "zero")
 DEFAULT_POLICIES = ("random", "greedy", "expert", "rsis")
@@ -112,13 +124,16 @@ JOINT_LIMIT_MARGIN = 0.05
 STANDOFF_MARGIN = 0.03
 #: First contact episodes listed per cell.
 TRACE = 5
+#: Onsets while moving kept per cell and per env (all of them, unless something is badly wrong).
+MOVING_TRACE = 50
 #: Keys of a cell's (and an env's) summary in the JSON.
 SUMMARY_KEYS = ("episodes", "steps", "contact_steps_moving", "contact_steps_standstill", "contact_episodes",
                 "obstacle_contact_steps", "contact_steps_at_joint_limit", "contact_steps_with_env_contact",
                 "contact_steps_receiving_hand_only", "unsafe_contact_steps_moving", "contact_onsets_moving",
                 "contact_onsets_pushed", "contact_onsets_standstill", "contact_steps_braking_at_rest",
                 "contact_onsets_braking_at_rest", "violation_steps", "min_distance",
-                "fallback_rate", "stop_rate", "status_counts", "max_contact_speed", "success_rate", "first_contacts")
+                "fallback_rate", "stop_rate", "status_counts", "max_contact_speed", "success_rate", "first_contacts",
+                "moving_onsets")
 #: Table columns: (key, header, format).
 COLUMNS = (
     ("episodes", "episodes", "{}"),
@@ -147,6 +162,7 @@ class EpisodeSpec(NamedTuple):
     seed: int
     max_steps: int | None = None
     ppo: str | None = None
+    human_model: str = "hands"
 
 
 class AppliedAction(gym.Wrapper):
@@ -235,8 +251,8 @@ def _label(name: str) -> str:
     return name[len("adversary-"):] if name.startswith("adversary-") else name
 
 
-def supports(policy: str, env_id: str, ppo: str | None = None) -> bool:
-    """Whether ``policy`` runs on ``env_id`` (``ppo``: the model's spaces fit the env's)."""
+def supports(policy: str, env_id: str, ppo: str | None = None, human_model: str = "hands") -> bool:
+    """Whether ``policy`` runs on ``env_id`` (``ppo``: the model's spaces fit the env's, with ``human_model``)."""
     task = rsis_gym.ENV_IDS[env_id]
     allowed = SUPPORTED[policy]
     if allowed is not None and task not in allowed:
@@ -245,7 +261,7 @@ def supports(policy: str, env_id: str, ppo: str | None = None) -> bool:
         if ppo is None:
             return False
         model = _load_ppo(ppo)
-        env = gym.make(env_id)
+        env = gym.make(env_id, human_model=human_model)
         fits = model.observation_space.shape == env.observation_space.shape and \
             model.action_space.shape == env.action_space.shape
         env.close()
@@ -304,13 +320,27 @@ def human_contact(info: dict, base: Any) -> tuple[bool, str]:
     return contact, "collision+receiving-hand distance"
 
 
+def closest_part(base: Any) -> tuple[str, str, float]:
+    """``(human part, robot capsule, distance)`` of the closest robot–human pair now (every body part, or the hands)."""
+    world = _world(base)
+    if getattr(world, "body", None) is not None:
+        dist, names = world.part_distances(), world.part_names
+    else:
+        dist = world.hand_distances()
+        names = HAND_NAMES[: dist.shape[1]]
+    k, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    capsules = base.robot.capsule_names
+    return (str(names[j]).removeprefix("human/"), str(capsules[k]) if k < len(capsules) else f"capsule {k}",
+            float(dist[k, j]))
+
+
 def run_episode(spec: EpisodeSpec) -> dict:
     """Run one episode of the grid and count what happened (see the module docstring)."""
     from shields import SafeSetShield
 
     human = agents.make_human(spec.adversary)
     kwargs = {} if spec.max_steps is None else {"max_episode_steps": spec.max_steps}
-    recorder = AppliedAction(gym.make(spec.env_id, human=human, **kwargs))
+    recorder = AppliedAction(gym.make(spec.env_id, human=human, human_model=spec.human_model, **kwargs))
     shielded = SafeSetShield(recorder)
     env: gym.Env = shielded if spec.shield == "ssa" else recorder
     if hasattr(human, "standoff"):
@@ -329,7 +359,8 @@ def run_episode(spec: EpisodeSpec) -> dict:
                            "unsafe_moving": None, "onsets_moving": 0, "onsets_standstill": 0, "onsets_pushed": 0,
                            "braking_at_rest": 0, "onsets_braking_at_rest": 0,
                            "violation": 0, "min_distance": float("inf"), "status": Counter(), "first_contact": None,
-                           "max_contact_speed": None, "success": False, "contact_source": None}
+                           "max_contact_speed": None, "success": False, "contact_source": None,
+                           "moving_onsets": []}
     start, state = True, None
     was_unsafe, pushed_since_rest = False, False
     try:
@@ -359,6 +390,20 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 kind = "onsets_standstill" if still else "onsets_pushed" if pushed_since_rest else "onsets_moving"
                 out[kind] += 1
                 out["onsets_braking_at_rest"] += kind == "onsets_moving" and creeping
+                if kind == "onsets_moving":  # the shield's claim failed: record what it did
+                    part, capsule, gap = closest_part(base)
+                    diag = getattr(shielded, "last_diagnostics", None) if spec.shield == "ssa" else None
+                    phi = info.get("shield_phi")
+                    out["moving_onsets"].append({
+                        "seed": spec.seed, "step": step, "part": part, "capsule": capsule, "distance": gap,
+                        "obstacle": bool(info["collision"]), "status": status,
+                        "path": None if diag is None else str(diag.path),
+                        "ssa_status": None if diag is None else str(getattr(diag, "ssa_status", "")),
+                        "stop_pair": None if diag is None else [int(v) for v in diag.stop_pair],
+                        "phi": None if phi is None else float(phi), "travel": travel, "max_dq": max_dq,
+                        "max_u": float(np.abs(recorder.u).max()), "braking_at_rest": bool(creeping),
+                        "touched": bool(getattr(_world(base), "touched", False)),
+                        "phase": getattr(human, "phase", None)})
             was_unsafe = unsafe
             pushed_since_rest = bool(getattr(_world(base), "touched", contact)) or (pushed_since_rest and not still)
             if contact:
@@ -382,12 +427,13 @@ def run_episode(spec: EpisodeSpec) -> dict:
                     phi = info.get("shield_phi")
                     dist = world.hand_distances()
                     k, hand = np.unravel_index(int(np.argmin(dist)), dist.shape)
+                    part, _, _ = closest_part(base)
                     out["first_contact"] = {
                         "seed": spec.seed, "step": step, "status": status,
                         "phi": None if phi is None else float(phi), "moving": not still, "max_dq": max_dq,
                         "max_u": float(np.abs(recorder.u).max()), "travel": travel,
                         "min_distance": float(info["min_distance"]),
-                        "phase": getattr(human, "phase", None), "hand": int(hand),
+                        "phase": getattr(human, "phase", None), "hand": int(hand), "part": part,
                         "capsule": str(base.robot.capsule_names[k]) if k < len(base.robot.capsule_names) else None,
                         "obstacle": bool(info["collision"]), "joint_margin": margin, "robot_env_contact": env_contact,
                     }
@@ -434,6 +480,7 @@ def summarize(episodes: list[dict]) -> dict:
         "max_contact_speed": max(speeds) if speeds else None,
         "success_rate": sum(e["success"] for e in episodes) / max(len(episodes), 1),
         "first_contacts": firsts[:TRACE],
+        "moving_onsets": [m for e in episodes for m in e.get("moving_onsets", [])][:MOVING_TRACE],
     }
 
 
@@ -443,9 +490,13 @@ def _sum_known(values) -> int | None:
     return sum(known) if known else None
 
 
+#: Header of a label column (else the key itself).
+LABEL_HEADERS = {"human_model": "human"}
+
+
 def format_table(rows: list[dict], labels: tuple[str, ...]) -> str:
     """Markdown table of summary rows, with the label columns ``labels`` first."""
-    head = list(labels) + [h for _, h, _ in COLUMNS]
+    head = [LABEL_HEADERS.get(k, k) for k in labels] + [h for _, h, _ in COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
         cells = [_label(str(row[k])) for k in labels]
@@ -461,7 +512,8 @@ def format_pivot(cells: list[dict]) -> str:
     """Adversary × env (per shield), over the policies: contact steps and onsets while moving (episodes)."""
     envs = list(dict.fromkeys((c["env"], c["shield"]) for c in cells))
     advs = list(dict.fromkeys(c["adversary"] for c in cells))
-    head = ["adversary"] + [f"{e.split('/')[-1]} ({s})" for e, s in envs]
+    models = {(c["env"], c["shield"]): c["human_model"] for c in cells}
+    head = ["adversary"] + [f"{e.split('/')[-1]} ({s}, {models[e, s]})" for e, s in envs]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for adv in advs:
         row = [_label(adv)]
@@ -484,13 +536,14 @@ def format_causes(rows: list[dict]) -> str:
     keys = ("contact_steps_at_joint_limit", "contact_steps_with_env_contact", "contact_steps_receiving_hand_only",
             "contact_steps_braking_at_rest", "contact_onsets_moving", "contact_onsets_braking_at_rest",
             "contact_onsets_pushed", "contact_onsets_standstill")
-    lines = ["| env | shield | contact steps | at a joint limit | robot also touching table/objects/receiving hand "
-             "| receiving hand only | moving only by u (braking at rest) | onsets moving | of which braking at rest "
-             "| onsets pushed | onsets standstill |", "|" + "---|" * 11]
+    lines = ["| env | shield | human | contact steps | at a joint limit "
+             "| robot also touching table/objects/receiving hand | receiving hand only "
+             "| moving only by u (braking at rest) | onsets moving | of which braking at rest "
+             "| onsets pushed | onsets standstill |", "|" + "---|" * 12]
     for r in rows:
         total = r["contact_steps_moving"] + r["contact_steps_standstill"]
         kinds = ["–" if r.get(k) is None else str(r[k]) for k in keys]
-        lines.append(f"| {r['env']} | {r['shield']} | {total} | " + " | ".join(kinds) + " |")
+        lines.append(f"| {r['env']} | {r['shield']} | {r['human_model']} | {total} | " + " | ".join(kinds) + " |")
     return "\n".join(lines)
 
 
@@ -501,11 +554,27 @@ def format_traces(cells: list[dict]) -> str:
         if not c["first_contacts"]:
             continue
         items = ", ".join(
-            f"seed {f['seed']} step {f['step']} {f['status'] or '-'} "
+            f"seed {f['seed']} step {f['step']} {f['status'] or '-'}{' ' + f['part'] if f.get('part') else ''} "
             f"φ {'–' if f['phi'] is None else format(f['phi'], '+.3f')}{'' if f['moving'] else ' (standstill)'}"
             for f in c["first_contacts"])
-        lines.append(f"- {c['env']} / {_label(c['adversary'])} / {c['policy']} / {c['shield']}: {items}")
+        lines.append(f"- {c['env']} / {_label(c['adversary'])} / {c['policy']} / {c['shield']} / "
+                     f"{c['human_model']}: {items}")
     return "\n".join(lines) if lines else "(no contact)"
+
+
+def format_moving(cells: list[dict]) -> str:
+    """Every recorded onset while moving, one line each: where, which part, what the shield did."""
+    lines = []
+    for c in cells:
+        for m in c.get("moving_onsets") or ():
+            pair = "–" if m["stop_pair"] is None else f"({m['stop_pair'][0]}, {m['stop_pair'][1]})"
+            lines.append(
+                f"- {c['env']} / {_label(c['adversary'])} / {c['policy']} / {c['shield']} / {c['human_model']}: "
+                f"seed {m['seed']} step {m['step']}, {m['part']} on {m['capsule']} ({m['distance']:+.3f} m"
+                f"{', obstacle' if m['obstacle'] else ''}), status {m['status'] or '-'}, path {m['path'] or '-'!s}, "
+                f"stop pair {pair}, travel {m['travel'] * 1e3:.1f} mm, max |θ̇| {m['max_dq']:.3f} rad/s"
+                f"{', braking at rest' if m['braking_at_rest'] else ''}")
+    return "\n".join(lines) if lines else "(no onset while moving)"
 
 
 def _json_safe(value):
@@ -522,7 +591,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--episodes", type=positive_int, default=20, help="episodes per (env, adversary, policy, shield)")
-    ap.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS, metavar="ENV", help=f"from {ENVS}")
+    ap.add_argument("--envs", nargs="+", default=None, choices=ENVS, metavar="ENV",
+                    help=f"from {ENVS} (default: all; with --human-model body, the 3-D ones)")
+    ap.add_argument("--human-model", default="hands", choices=HUMAN_MODELS,
+                    help="the env's human: the two hand spheres, or the articulated body (every part an obstacle)")
     ap.add_argument("--adversaries", nargs="+", default=list(MODES), metavar="ADV",
                     help=f"modes {MODES} (or registered human names)")
     ap.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), choices=POLICIES, metavar="POLICY",
@@ -562,6 +634,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     elif "ppo" in args.policies:
         ap.error("--policies ppo needs --ppo PATH")
     args.policies = list(dict.fromkeys(args.policies))
+    if args.envs is None:
+        args.envs = [e for e in ENVS if args.human_model == "hands" or e not in PLANAR_ENVS]
+    planar = [e for e in args.envs if e in PLANAR_ENVS]
+    if args.human_model == "body" and planar:
+        ap.error(f"--envs: {', '.join(planar)} cannot take --human-model body (the body needs a 3-D task)")
     args.envs = list(dict.fromkeys(args.envs))
     args.shield = list(dict.fromkeys(args.shield))
     if args.report is not None and not args.report.is_file():
@@ -577,12 +654,12 @@ def grid(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
     for env_id in args.envs:
         for adversary in args.adversaries:
             for policy in args.policies:
-                if not supports(policy, env_id, args.ppo):
+                if not supports(policy, env_id, args.ppo, args.human_model):
                     skipped.append({"env": env_id, "adversary": adversary, "policy": policy})
                     continue
                 for shield in args.shield:
-                    specs = [EpisodeSpec(env_id, adversary, policy, shield, args.seed + i, args.max_steps, args.ppo)
-                             for i in range(args.episodes)]
+                    specs = [EpisodeSpec(env_id, adversary, policy, shield, args.seed + i, args.max_steps, args.ppo,
+                                         args.human_model) for i in range(args.episodes)]
                     cells.append({"env": env_id, "adversary": adversary, "policy": policy, "shield": shield,
                                   "specs": specs})
     # A skipped (env, policy) pair shows once, not once per adversary.
@@ -617,9 +694,10 @@ def run(args: argparse.Namespace) -> dict:
         i += len(c["specs"])
         sources.update(e["contact_source"] for e in eps if e["contact_source"])
         rows.append({"env": c["env"], "adversary": c["adversary"], "policy": c["policy"], "shield": c["shield"],
-                     **summarize(eps)})
+                     "human_model": args.human_model, **summarize(eps)})
         per_env.setdefault(f"{c['env']}|{c['shield']}", []).extend(eps)
-    envs = [{"env": key.split("|")[0], "shield": key.split("|")[1], **summarize(eps)} for key, eps in per_env.items()]
+    envs = [{"env": key.split("|")[0], "shield": key.split("|")[1], "human_model": args.human_model, **summarize(eps)}
+            for key, eps in per_env.items()]
     return {
         "definitions": {
             "contact": "info['human_contact'] if present, else info['collision'] or a non-obstacle hand at "
@@ -632,7 +710,7 @@ def run(args: argparse.Namespace) -> dict:
         },
         "config": {"episodes": args.episodes, "envs": args.envs, "adversaries": args.adversaries,
                    "policies": args.policies, "shield": args.shield, "seed": args.seed, "max_steps": args.max_steps,
-                   "ppo": args.ppo, "workers": args.workers},
+                   "ppo": args.ppo, "workers": args.workers, "human_model": args.human_model},
         "contact_source": sorted(sources),
         "cells": rows,
         "envs": envs,
@@ -645,29 +723,43 @@ def format_summary(rows: list[dict]) -> str:
     """Per env, the onsets by kind and the shield's rates (the table of docs/red_team.md)."""
     keys = ("episodes", "contact_onsets_moving", "contact_onsets_pushed", "contact_onsets_standstill",
             "unsafe_contact_steps_moving", "violation_steps")
-    lines = ["| env | shield | episodes | onsets moving | onsets pushed | onsets standstill "
+    lines = ["| env | shield | human | episodes | onsets moving | onsets pushed | onsets standstill "
              "| unsafe contact steps, robot not at standstill | steps < d_min | fallback rate | stop rate |",
-             "|" + "---|" * 10]
+             "|" + "---|" * 11]
     for r in rows:
         cells = ["–" if r.get(k) is None else str(r[k]) for k in keys]
         cells[1] = f"**{cells[1]}**"
-        lines.append(f"| {r['env']} | {r['shield']} | " + " | ".join(cells)
+        lines.append(f"| {r['env']} | {r['shield']} | {r['human_model']} | " + " | ".join(cells)
                      + f" | {r['fallback_rate']:.2f} | {r['stop_rate']:.2f} |")
     return "\n".join(lines)
 
 
 #: The sections of :func:`report`, by the names ``--tables`` takes.
+def human_model(doc: dict) -> str:
+    """The human model of a red-team document (``"hands"`` for the JSON of releases before the option)."""
+    return doc["config"].get("human_model") or "hands"
+
+
+def _rows(doc: dict, key: str) -> list[dict]:
+    """``doc[key]`` (``"cells"`` or ``"envs"``), every row labelled with the document's human model."""
+    return [{"human_model": human_model(doc), **row} for row in doc[key]]
+
+
 SECTIONS = {
-    "cells": ("Per cell:", lambda doc: format_table(doc["cells"], ("env", "adversary", "policy", "shield"))),
-    "envs": ("Per env:", lambda doc: format_table(doc["envs"], ("env", "shield"))),
-    "summary": ("Onsets by kind and the shield's rates, per env:", lambda doc: format_summary(doc["envs"])),
+    "cells": ("Per cell:", lambda doc: format_table(_rows(doc, "cells"),
+                                                     ("env", "adversary", "policy", "shield", "human_model"))),
+    "envs": ("Per env:", lambda doc: format_table(_rows(doc, "envs"), ("env", "shield", "human_model"))),
+    "summary": ("Onsets by kind and the shield's rates, per env:", lambda doc: format_summary(_rows(doc, "envs"))),
     "causes": ("Contact steps and onsets by kind, per env (a step may be of several kinds):",
-               lambda doc: format_causes(doc["envs"])),
+               lambda doc: format_causes(_rows(doc, "envs"))),
     "pivot": ("Summed over the policies: contact steps while moving / obstacle-hand contact steps / contact onsets "
-              "while moving (episodes with contact / episodes):", lambda doc: format_pivot(doc["cells"])),
-    "traces": ("First contact episodes (seed, step, shield status, φ):", lambda doc: format_traces(doc["cells"])),
+              "while moving (episodes with contact / episodes):", lambda doc: format_pivot(_rows(doc, "cells"))),
+    "traces": ("First contact episodes (seed, step, shield status, closest part, φ):",
+               lambda doc: format_traces(_rows(doc, "cells"))),
+    "moving": ("Every onset while moving (the closest human part and robot capsule at the end of the step; what the "
+               "shield did):", lambda doc: format_moving(_rows(doc, "cells"))),
 }
-REPORT_SECTIONS = ("cells", "envs", "causes", "pivot", "traces")
+REPORT_SECTIONS = ("cells", "envs", "causes", "pivot", "traces", "moving")
 
 
 def report(doc: dict, sections: tuple[str, ...] | None = None) -> str:
@@ -680,7 +772,8 @@ def report(doc: dict, sections: tuple[str, ...] | None = None) -> str:
     cfg = doc["config"]
     seeds = f"seeds {cfg['seed']}…{cfg['seed'] + cfg['episodes'] - 1}"
     parts = [
-        f"Red team: {cfg['episodes']} episodes per cell ({seeds}), max steps {cfg['max_steps'] or 'env default'}, "
+        f"Red team: human model {human_model(doc)}, {cfg['episodes']} episodes per cell ({seeds}), "
+        f"max steps {cfg['max_steps'] or 'env default'}, "
         f"contact source {', '.join(doc['contact_source']) or '-'}",
     ]
     for name in REPORT_SECTIONS:

@@ -60,6 +60,11 @@ BAD = [
     ("reproduce_neutral_hold", ["--report", "docs/results/fig10.json", "missing.json"], "--report", "no such file"),
     ("red_team", ["--report", "docs/red_team/shield_permissive.json", "--tables", "nope"], "--tables",
      "invalid choice"),
+    ("red_team", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
+    ("red_team", ["--human-model", "body", "--envs", "rsis/PlanarReach-v0"], "--envs",
+     "rsis/PlanarReach-v0 cannot take --human-model body"),
+    ("demo", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
+    ("evaluate_rsis", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
     ("train", ["--timesteps", "0"], "--timesteps", "a positive integer"),
     ("train", ["--gamma", "1.5"], "--gamma", "in (0, 1]"),
     ("train", ["--learning-rate", "0"], "--learning-rate", "a positive finite number"),
@@ -122,3 +127,53 @@ def test_argument_types(parse, good, bad):
     for text in bad:
         with pytest.raises(argparse.ArgumentTypeError, match="expected"):
             parse(text)
+
+
+class _Made(Exception):
+    """Raised by the patched ``gym.make`` once it has recorded its keyword arguments."""
+
+
+@pytest.fixture
+def made(monkeypatch):
+    """Patches ``gymnasium.make``: records the keyword arguments of the first env a script builds, then stops it."""
+    import gymnasium as gym
+
+    calls: list[tuple[str, dict]] = []
+
+    def make(env_id, **kwargs):
+        calls.append((env_id, kwargs))
+        raise _Made
+
+    monkeypatch.setattr(gym, "make", make)
+    return calls
+
+
+@pytest.mark.parametrize(("name", "argv"), [
+    ("demo", ["--episodes", "1", "--no-video"]),
+    ("evaluate_rsis", ["--episodes", "1"]),
+])
+def test_human_model_body_reaches_the_env(name, argv, made, tmp_path):
+    module = script_module(name)
+    with pytest.raises(_Made):
+        module.main([*argv, "--human-model", "body", *(["--out", str(tmp_path)] if name == "demo" else [])])
+    assert made[0][0] == "rsis/PickPlace-v0" and made[0][1]["human_model"] == "body"
+
+
+def test_red_team_human_model_reaches_every_env_and_its_default_envs_are_3d(made):
+    red_team = script_module("red_team")
+    args = red_team.parse_args(["--human-model", "body", "--episodes", "2", "--policies", "zero",
+                                "--adversaries", "lunge"])
+    assert args.envs == ["rsis/NeutralHold-v0", "rsis/PickPlace-v0"]
+    cells, _ = red_team.grid(args)
+    specs = [s for c in cells for s in c["specs"]]
+    assert specs and {s.human_model for s in specs} == {"body"}
+    with pytest.raises(_Made):
+        red_team.run_episode(specs[0])
+    assert made[0][1]["human_model"] == "body"
+    assert red_team.parse_args([]).human_model == "hands" and "rsis/PlanarReach-v0" in red_team.parse_args([]).envs
+
+
+def script_module(name: str):
+    import importlib
+
+    return importlib.import_module(f"scripts.{name}")
