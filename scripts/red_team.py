@@ -149,6 +149,7 @@ COLUMNS = (
     ("min_distance", "min distance [m]", "{:+.3f}"),
     ("fallback_rate", "fallback rate", "{:.3f}"),
     ("stop_rate", "stop rate", "{:.3f}"),
+    ("success_rate", "success", "{:.2f}"),
 )
 
 
