@@ -209,17 +209,24 @@ class RSISParallelEnv(ParallelEnv):
         return layout
 
     def _build_view_index(self, obstacles_of_task: tuple[int, ...]) -> None:
-        """controller_view()'s index arrays, built once: obstacle parts (→ human), the others (→ others)."""
+        """controller_view()'s index arrays, built once: obstacle parts (→ human), the others (→ others).
+
+        With the body, the arm of a hand the task receives with (PickPlace's left hand, which
+        holds the tray) joins ``others`` too: the robot works next to it as next to the hand;
+        ``receiving`` marks the hand alone (only it may meet the tool).
+        """
         body = self.world.body
         # The hands the task does not avoid (with the body, every other part is an obstacle).
         free = {HAND_NAMES[i] for i in range(len(HAND_NAMES)) if i not in obstacles_of_task}
+        arms = {f"{hand.removesuffix('_hand')}_{limb}" for hand in free for limb in ("forearm", "upper_arm")}
         entries = self.perception.names
         part = entries if body is None else body.entry_part
-        obstacles = [i for i, p in enumerate(part) if p not in free]
-        others = [i for i, p in enumerate(part) if p in free]
+        others = [i for i, p in enumerate(part) if p in free or (body is not None and p in arms)]
+        obstacles = [i for i in range(len(part)) if i not in others]
         self._view_index = None if not others else tuple(
             (np.array(i, dtype=np.intp), tuple(entries[k] for k in i)) for i in (obstacles, others)
         )
+        self._receiving = None if body is None or not others else np.array([part[i] in free for i in others])
 
     # --- PettingZoo API -----------------------------------------------------------------------
     @functools.cache  # noqa: B019 - spaces are fixed per agent
@@ -340,13 +347,19 @@ class RSISParallelEnv(ParallelEnv):
         return self.world.data
 
     # --- controller side ------------------------------------------------------------------------
+    @property
+    def n_obstacle_parts(self) -> int:
+        """Entries of ``controller_view().human``: the parts the robot avoids (hands, or the body's spheres)."""
+        return len(self.perception.names) if self._view_index is None else len(self._view_index[0][0])
+
     def controller_view(self) -> ControllerView:
         """What a controller may read now: joint state, perceived hands, bounds, payload, workcell.
 
         ``human`` holds the hands the task says to avoid (``TaskConfig.obstacles``) and, with
         ``human_model="body"``, every other body part's spheres; ``others`` the perceived hands
-        that are not obstacles (the receiving left hand of reach and pick-and-place; ``None``
-        when every part is an obstacle); ``workcell`` the static ``cell/...`` obstacles. The
+        that are not obstacles (the receiving left hand of reach and pick-and-place, with the body
+        also its arm, ``receiving`` marking the hand; ``None`` when every part is an obstacle);
+        ``workcell`` the static ``cell/...`` obstacles. The
         robot observation carries the perceived hands. ``bounds`` are the hands' bounds; the
         body's parts carry their own (``HumanEstimate.max_speed`` / ``max_acceleration``).
         """
@@ -366,6 +379,7 @@ class RSISParallelEnv(ParallelEnv):
             time=self.world.time,
             workcell=self.world.workcell,
             others=others,
+            receiving=self._receiving,
         )
 
     # --- internals ------------------------------------------------------------------------------
@@ -434,7 +448,7 @@ def _check_agent(agent: str) -> str:
 
 def _select(est: HumanEstimate, index: np.ndarray, names: tuple[str, ...]) -> HumanEstimate:
     """The parts ``index`` (named ``names``) of a human estimate."""
-    bounds = [b[index] if b.size else b for b in (est.max_speed, est.max_acceleration)]
+    bounds = [b[index] if b.size else b for b in (est.max_speed, est.max_acceleration, est.speed_bound)]
     return HumanEstimate(names, est.position[index], est.velocity[index], est.radius[index], est.uncertainty[index],
                          *bounds)
 

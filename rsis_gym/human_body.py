@@ -18,7 +18,8 @@ w₀ ⊥ b), carried to u by the smallest rotation taking b to u,
 which is a smooth unit tangent field everywhere except u = −b (a hand straight behind and above
 the shoulder, which no person's shoulder reaches). Joint limits: elbow flexion in
 [:data:`FLEXION_MIN`, :data:`FLEXION_MAX`] (r² = L₁² + L₂² + 2 L₁ L₂ cos flexion, so r in
-[r_min, r_max]), and u at least :data:`BEHIND_CONE` away from −b. A hand outside that set is
+[r_min, r_max]), and u within :data:`FRONT_CONE` (60°) of the facing direction f = −x (−b is
+149° from f; the set lies inside the workspace box). A hand outside that set is
 clipped onto it (:meth:`ArmIK.project`, used by ``HandDynamics`` as the workspace box is), so
 the hand's state follows the clipped position.
 
@@ -27,9 +28,21 @@ allowed set, so ‖ė‖ ≤ ‖J‖ ‖ḣ‖ and ‖ë‖ ≤ ‖J‖ ‖ḧ�
 sup ‖J‖ and sup ‖D²e‖ (the latter as √Σₖ‖∂²eₖ/∂h²‖₂², which bounds ‖D²e[v, v]‖ for unit v)
 are **numerical**: central differences on a grid over the whole allowed set (every allowed
 direction, r from r_min to r_max), times :data:`BOUND_MARGIN` (:func:`arm_motion_bounds`); not a
-proof. The wrist (1 − λ) e + λ h, λ = L_f / L₂, obeys the convex combination of the elbow's and
-the hand's bounds; the torso, neck, head and shoulders are fixed this session (bounds 0). A
-point on a limb between two joints obeys the larger of their bounds.
+proof. The wrist (1 − λ) e + λ h, λ = L_f / L₂, and every point (1 − t) a + t b of a limb move
+with the same affine combination of their joints' velocities.
+
+**What the shield is told: a speed profile.** A hand obeys ‖ḣ(t)‖ ≤ min(‖ḣ(0)‖ + a t, v)
+(a, v the hand bounds). Every joint j of its arm obeys ‖q̇ⱼ‖ ≤ kⱼ ‖ḣ‖ with the gain
+kⱼ = sup ‖J‖ for the elbow, (1 − λ) sup ‖J‖ + λ for the wrist, 1 for the hand and 0 for the
+fixed joints (:meth:`BodyModel.joint_gains`), hence ‖q̇ⱼ(t)‖ ≤ min(kⱼ ‖ḣ(0)‖ + kⱼ a t, kⱼ v) for
+all t ≥ 0, and its distance travelled is at most kⱼ times the hand's. That is the profile the
+shield needs (its rows' worst approach over a period and the certified stop's reachable balls
+use only it), with the *current speed bound* kⱼ ‖ḣ(0)‖ (``HumanEstimate.speed_bound``) in place
+of the part's own speed; kⱼ a is the profile's growth rate, not a bound on ‖q̈ⱼ‖, which the
+curvature term ‖D²e‖ ‖ḣ‖² can exceed (50 m/s² at the elbow: as an acceleration bound it would
+let the elbow reach 2.5 m/s within one 50 ms period from rest and hold the arm 0.65 m away). A
+point (1 − t) a + t b of a limb has the combined gain (1 − t) k_a + t k_b
+(:meth:`BodyModel.entry_bounds`).
 
 **Skeleton → parts.** The robot sees a Kinect-like skeleton (:data:`JOINTS`) and turns it into
 spheres (:meth:`BodyModel.parts`): the hands and the head as themselves, every limb capsule
@@ -54,12 +67,20 @@ from rsis_gym.state import HumanBounds
 
 #: MJCF of the body (torso, arms), attached with the prefix ``human/`` to a scene with the hands.
 BODY_XML = "human_body.xml"
-#: Elbow flexion range [rad]. 145° is the normal flexion of an adult elbow (AAOS); the least
-#: flexion is 30°, not 0°: a locked-straight elbow makes the elbow's speed unbounded in the hand's
-#: (‖J‖ ∝ 1/sin β), and 30° costs 2.2 cm of reach.
-FLEXION_MIN, FLEXION_MAX = math.radians(30.0), math.radians(145.0)
-#: No hand within this angle of −b (straight behind and above the shoulder) [rad].
-BEHIND_CONE = math.radians(30.0)
+#: Elbow flexion range [rad] of the IK, inside the anatomical 0°–145° (AAOS). The ends are chosen
+#: for the bounds the shield needs (``arm_motion_bounds``): towards a straight elbow ‖J‖ ∝ 1/sin β
+#: and ‖D²e‖ ∝ 1/sin³ β, and a folded arm puts the hand near the shoulder, where the swivel field
+#: turns fast. With 45°–120° and the front cone below, sup ‖J‖ = 1.57 and sup ‖D²e‖ = 15.9 /m
+#: (2.5 m/s, 50 m/s² for the default hand bounds; 30°–145° and any direction but a 30° cone
+#: around −b gave 4.0 and 62 /m, i.e. 6.5 m/s and 184 m/s²). Reach 0.33–0.60 m from the shoulder
+#: (0.20–0.63 m before).
+FLEXION_MIN, FLEXION_MAX = math.radians(45.0), math.radians(120.0)
+#: Largest angle [rad] between a hand's shoulder direction u and the facing direction
+#: :data:`FACING`. 60° keeps the swivel field's singular direction −b far away (149°) and the
+#: reach inside the default workspace box; 90° (the frontal half-space) gave sup ‖J‖ = 2.2.
+FRONT_CONE = math.radians(60.0)
+#: The direction the person faces (towards the robot).
+FACING = np.array([-1.0, 0.0, 0.0])
 #: Safety factor on the numerical bounds of the elbow's Jacobian and second derivative.
 BOUND_MARGIN = 1.1
 #: Forward-down reach direction b (the person faces −x) and the elbow's direction for it.
@@ -81,6 +102,7 @@ SPHERES = (("left_hand", "left_hand"), ("right_hand", "right_hand"), ("head", "h
 #: Limb chain spacing as a multiple of the limb's radius: s = 2 r gives R = √2 r.
 CHAIN_SPACING = 2.0
 _ARMS = ("left", "right")
+_FACING = FACING.tolist()
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -130,8 +152,8 @@ class ArmIK:
     def project(self, arm: int, p: list) -> list:
         """The allowed hand position closest along the shoulder ray to ``p`` (3 floats, plain Python).
 
-        The direction is turned out of the cone around −b onto its boundary, the distance to the
-        shoulder clipped to [r_min, r_max].
+        A direction more than :data:`FRONT_CONE` from :data:`FACING` is turned onto the cone's
+        boundary, the distance to the shoulder clipped to [r_min, r_max].
         """
         shoulder, forward, hint = self._plain  # type: ignore[attr-defined]
         s, b = shoulder[arm], forward[arm]
@@ -141,15 +163,17 @@ class ArmIK:
             u = b
         else:
             u = [d[0] / r, d[1] / r, d[2] / r]
-        behind = -(u[0] * b[0] + u[1] * b[1] + u[2] * b[2])  # cos of the angle to −b
-        cone = math.cos(BEHIND_CONE)
-        if behind > cone:
-            side = [u[i] + behind * b[i] for i in range(3)]  # u's part ⊥ b
+        f = _FACING
+        front = u[0] * f[0] + u[1] * f[1] + u[2] * f[2]  # cos of the angle to the facing direction
+        cone = math.cos(FRONT_CONE)
+        if front < cone:
+            side = [u[i] - front * f[i] for i in range(3)]  # u's part ⊥ f
             norm = math.sqrt(side[0] ** 2 + side[1] ** 2 + side[2] ** 2)
-            if norm < 1e-9:
-                side, norm = hint[arm], 1.0
-            sin = math.sin(BEHIND_CONE)
-            u = [-cone * b[i] + sin * side[i] / norm for i in range(3)]
+            if norm < 1e-9:  # straight behind: towards the reach direction's side part
+                side = [b[i] - (b[0] * f[0] + b[1] * f[1] + b[2] * f[2]) * f[i] for i in range(3)]
+                norm = math.sqrt(side[0] ** 2 + side[1] ** 2 + side[2] ** 2)
+            sin = math.sin(FRONT_CONE)
+            u = [cone * f[i] + sin * side[i] / norm for i in range(3)]
         r = min(max(r, self.r_min), self.r_max)
         return [s[0] + r * u[0], s[1] + r * u[1], s[2] + r * u[2]]
 
@@ -212,7 +236,7 @@ def arm_motion_bounds(shoulder: tuple, upper: float, lower: float, low: tuple[fl
     """(sup ‖J‖, sup ‖D²e‖) of the elbows over the hands' allowed set, × :data:`BOUND_MARGIN`.
 
     Numerical (module doc): central differences at ``samples`` directions (a Fibonacci sphere,
-    the cone around −b removed) × ``radii`` distances from each shoulder (``((x, y, z), (x, y,
+    the directions outside :data:`FRONT_CONE` removed) × ``radii`` distances from each shoulder (``((x, y, z), (x, y,
     z))``, left and right), the points outside the workspace box ``low``–``high`` dropped (the
     hands never are there).
     """
@@ -228,7 +252,7 @@ def arm_motion_bounds(shoulder: tuple, upper: float, lower: float, low: tuple[fl
     eye = np.eye(3)
     for arm in range(2):
         s, b, w0 = ik.shoulder[arm], ik.forward[arm], ik.hint[arm]
-        u = sphere[-(sphere @ b) <= math.cos(BEHIND_CONE)]
+        u = sphere[sphere @ FACING >= math.cos(FRONT_CONE)]
         h = s + (r[:, None, None] * u[None, :, :]).reshape(-1, 3)
         h = h[np.all((h >= low) & (h <= high), axis=1)]
         if not len(h):
@@ -330,20 +354,32 @@ class BodyModel:
         vel[10:12] = de + lam * (hand_velocity - de)
         return pos, vel
 
-    def joint_bounds(self, bounds: HumanBounds) -> tuple[np.ndarray, np.ndarray]:
-        """Speed and acceleration bounds ``(len(JOINTS),)`` of every joint under the hand ``bounds`` (module doc)."""
-        max_speed, max_acceleration = bounds.max_speed, bounds.max_acceleration
+    def joint_gains(self, bounds: HumanBounds) -> np.ndarray:
+        """``(len(JOINTS),)`` gains kⱼ with ‖q̇ⱼ‖ ≤ kⱼ ‖ḣ‖ for the hand ḣ of joint j's arm (module doc)."""
         ik = self.ik
-        j_sup, h_sup = arm_motion_bounds(tuple(map(tuple, ik.shoulder.tolist())), ik.upper, ik.lower,
-                                         bounds.workspace_low, bounds.workspace_high)
-        speed, acc = np.zeros(len(JOINTS)), np.zeros(len(JOINTS))
-        speed[0:2], acc[0:2] = max_speed, max_acceleration
-        speed[8:10] = j_sup * max_speed
-        acc[8:10] = j_sup * max_acceleration + h_sup * max_speed**2
+        j_sup, _ = arm_motion_bounds(tuple(map(tuple, ik.shoulder.tolist())), ik.upper, ik.lower,
+                                     bounds.workspace_low, bounds.workspace_high)
+        gain = np.zeros(len(JOINTS))
+        gain[0:2], gain[8:10] = 1.0, j_sup
         lam = self.forearm / self.ik.lower
-        speed[10:12] = (1 - lam) * speed[8:10] + lam * speed[0:2]
-        acc[10:12] = (1 - lam) * acc[8:10] + lam * acc[0:2]
-        return speed, acc
+        gain[10:12] = (1 - lam) * j_sup + lam
+        return gain
+
+    def joint_bounds(self, bounds: HumanBounds) -> tuple[np.ndarray, np.ndarray]:
+        """Speed bound kⱼ v and profile growth rate kⱼ a ``(len(JOINTS),)`` of every joint under the hand ``bounds``.
+
+        The second is not a bound on the joint's acceleration (module doc: the speed profile).
+        """
+        gain = self.joint_gains(bounds)
+        return gain * bounds.max_speed, gain * bounds.max_acceleration
+
+    def joint_sides(self) -> np.ndarray:
+        """``(len(JOINTS),)`` the hand (0 left, 1 right) driving each joint; −1 for the fixed ones."""
+        side = np.full(len(JOINTS), -1)
+        for arm, name in enumerate(_ARMS):
+            for joint in ("hand", "elbow", "wrist"):
+                side[_J[f"{name}_{joint}"]] = arm
+        return side
 
     # --- skeleton → parts ------------------------------------------------------------------------
     def __post_init__(self):
@@ -376,6 +412,17 @@ class BodyModel:
         """Centres and velocities of the estimate's entries for a skeleton (the first half of :meth:`parts`)."""
         weights = self._index["weights"]
         return weights @ position, weights @ velocity
+
+    def entry_bounds(self, per_joint: np.ndarray) -> np.ndarray:
+        """Gains, speed bounds or profile rates ``(n_entries,)`` of the entries' centres from the joints'.
+
+        An entry's centre is the affine combination c = (1 − t) a + t b of two joints (t = 0 for
+        the hands and the head), so ċ = (1 − t) ȧ + t ḃ exactly, and ‖ċ‖ ≤ (1 − t) ‖ȧ‖ + t ‖ḃ‖:
+        its gain is the same combination of theirs (both joints of a limb belong to one arm, or
+        one is fixed). A sphere near the fixed shoulder moves little, one near the elbow nearly
+        as fast as the elbow.
+        """
+        return self._index["weights"] @ np.asarray(per_joint, dtype=float)
 
     def parts(self, position: np.ndarray, velocity: np.ndarray, per_joint: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

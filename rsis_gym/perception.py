@@ -124,7 +124,8 @@ class SkeletonPerception:
     The estimate's entries are :attr:`rsis_gym.human_body.BodyModel.names` (the hands first, as
     in the hands-only estimate); its ``uncertainty`` of a limb sphere is the larger of its two
     joints' (a point between two joints is off by at most the larger of their errors), and its
-    ``max_speed`` / ``max_acceleration`` are the parts' bounds.
+    ``max_speed`` / ``max_acceleration`` / ``speed_bound`` are the parts' speed profile
+    (:mod:`rsis_gym.human_body`: gain × the hand bounds, gain × the perceived hand speed).
     """
 
     def __init__(self, config: PerceptionConfig, body: BodyModel, bounds: HumanBounds, dt: float):
@@ -135,9 +136,11 @@ class SkeletonPerception:
         speed, acc = body.joint_bounds(bounds)
         self._joint_speed = speed
         self._static = config.noise_bound_sigmas * config.noise_std * np.sqrt(3.0) + speed * config.delay_steps * dt
-        zero = np.zeros_like(body.fixed)
-        self.max_speed = body.parts(body.fixed, zero, speed)[3]
-        self.max_acceleration = body.parts(body.fixed, zero, acc)[3]
+        self.max_speed, self.max_acceleration = body.entry_bounds(speed), body.entry_bounds(acc)
+        # speed_bound = entry gains × the perceived speed of the hand driving each joint.
+        gain, side = body.joint_gains(bounds), body.joint_sides()
+        self._side_weights = np.stack([body.entry_bounds(np.where(side == arm, gain, 0.0)) for arm in (0, 1)], axis=1)
+        self._speed_lag = bounds.max_acceleration * config.delay_steps * dt  # a delayed speed may have grown since
         self._zero = np.zeros(len(speed))
         # Exact perception sees the true skeleton, whose limb lengths are constant: so are the chain
         # radii, taken from the first skeleton of an episode (reset).
@@ -160,7 +163,7 @@ class SkeletonPerception:
         if self._exact_radius is not None:
             centre, vel = self.body.interpolate(position, velocity)
             return HumanEstimate(self.names, centre, vel, self._exact_radius, self._zero_entries, self.max_speed,
-                                 self.max_acceleration)
+                                 self.max_acceleration, self._speed_bound(velocity))
         if cfg.exact:
             raise RuntimeError("SkeletonPerception.observe() before reset()")
         self._buffer.append((position.copy(), velocity.copy()))
@@ -180,4 +183,13 @@ class SkeletonPerception:
                 unc[lost] = lu[lost] + self._joint_speed[lost] * self.dt
         self._last = (p, v, unc)
         centre, vel, radius, part_unc = self.body.parts(p, v, unc)
-        return HumanEstimate(self.names, centre, vel, radius, part_unc, self.max_speed, self.max_acceleration)
+        return HumanEstimate(self.names, centre, vel, radius, part_unc, self.max_speed, self.max_acceleration,
+                             self._speed_bound(v))
+
+    def _speed_bound(self, joint_velocity: np.ndarray) -> np.ndarray:
+        """Each entry's current speed bound: its gains on the two hands × their (perceived) speeds.
+
+        A delayed estimate's hand speed may since have grown by ``a × delay``, which is added.
+        """
+        hand_speed = np.sqrt((joint_velocity[0:2] ** 2).sum(axis=1)) + self._speed_lag
+        return self._side_weights @ hand_speed

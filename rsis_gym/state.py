@@ -90,6 +90,11 @@ class HumanEstimate:
         max_speed, max_acceleration: ``(n_parts,)`` bounds [m/s, m/s²] on each part's true motion
             where they differ from the hands' (the articulated body's elbows and forearms,
             :mod:`rsis_gym.human_body`); empty: the view's :class:`HumanBounds` hold for every part.
+        speed_bound: ``(n_parts,)`` [m/s], or empty. Where given, the parts obey the speed profile
+            ``‖ṗ(t)‖ ≤ min(speed_bound + max_acceleration · t, max_speed)`` from now on, and
+            ``max_acceleration`` is that profile's growth rate, not a bound on ``‖p̈‖`` (the body's
+            arm parts, whose speed is bounded by a gain times their hand's). Empty: ``‖p̈‖ ≤
+            max_acceleration`` and ``velocity`` is the parts' speed (the paper's hands).
     """
 
     names: tuple[str, ...]
@@ -99,6 +104,7 @@ class HumanEstimate:
     uncertainty: np.ndarray = field(default_factory=lambda: np.zeros(0))
     max_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
     max_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    speed_bound: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -131,8 +137,11 @@ class ControllerView:
         workcell: the static obstacles of the cell (table, fixtures), or ``None`` if unknown;
             a real controller knows its cell layout.
         others: perceived human parts that are *not* obstacles of the task (e.g. the hand
-            receiving the workpiece), or ``None`` when every part is in ``human``. Controllers
-            must not push the robot away from them; the tool may approach them.
+            receiving the workpiece, and with the body the arm that holds it), or ``None`` when
+            every part is in ``human``. Controllers must not push the robot away from them; the
+            tool may approach them.
+        receiving: ``(len(others.radius),)`` bool, the entries of ``others`` the tool may touch
+            (the receiving hand, not the arm holding it), or ``None``: all of them.
     """
 
     q: np.ndarray
@@ -144,3 +153,4 @@ class ControllerView:
     time: float = 0.0
     workcell: Workcell | None = None
     others: HumanEstimate | None = None
+    receiving: np.ndarray | None = None

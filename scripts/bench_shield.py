@@ -36,10 +36,10 @@ from shields.joint_limits import joint_limit_interval
 from shields.projection import SafeProjection
 
 
-def _active_states(n: int, seed: int):
+def _active_states(n: int, seed: int, human_model: str = "hands"):
     """(view, u_ref) pairs of shielded NeutralHold rollouts where the shield was active."""
     out = []
-    env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=dict_human()))
+    env = SafeSetShield(gym.make("rsis/NeutralHold-v0", human=dict_human(), human_model=human_model))
     scale = env.unwrapped.action_scale
     episode = 0
     with tqdm(total=n, desc="collecting active states", leave=False) as bar:
@@ -59,7 +59,7 @@ def _active_states(n: int, seed: int):
     return out, env.algorithm
 
 
-def _env_rates(steps: int, seed: int, block: int = 50) -> dict:
+def _env_rates(steps: int, seed: int, human_model: str = "hands", block: int = 50) -> dict:
     """Env steps/s of NeutralHold ("approach" human, random actions), unshielded and shielded.
 
     The two envs step in alternating blocks of ``block`` steps, so that a change of the machine's
@@ -67,7 +67,7 @@ def _env_rates(steps: int, seed: int, block: int = 50) -> dict:
     """
     envs, actions, elapsed = {}, {}, {}
     for name, wrap in (("unshielded", False), ("shielded", True)):
-        env = gym.make("rsis/NeutralHold-v0", human="approach")
+        env = gym.make("rsis/NeutralHold-v0", human="approach", human_model=human_model)
         env = SafeSetShield(env) if wrap else env
         env.reset(seed=seed)
         env.action_space.seed(seed)
@@ -170,7 +170,10 @@ def report(out: dict) -> str:
         rows.append(f"| shielded / unshielded env steps/s | {out['env_shielded_over_unshielded']:.2f} "
                     f"({rates['shielded']:.0f} / {rates['unshielded']:.0f}) | ≥ 0.6 |")
     paths = ", ".join(f"{p} {100 * f:.0f} %" for p, f in sorted(out["path_fractions"].items(), key=lambda kv: -kv[1]))
-    rows += ["", f"{out['steps']} shield-active states of `{out['robot']}` (seed {out['seed']}); paths: {paths}."]
+    model = out.get("human_model", "hands")
+    parts = "two hands" if model == "hands" else f"the body ({out['hands']} perceived parts)"
+    rows += ["", f"{out['steps']} shield-active states of `{out['robot']}` against {parts} (seed {out['seed']}); "
+             f"paths: {paths}."]
     return "\n".join(rows)
 
 
@@ -180,13 +183,15 @@ def main(argv=None):
     ap.add_argument("--steps", type=positive_int, default=2000, help="shield-active states to time")
     ap.add_argument("--env-steps", type=nonnegative_int, default=300,
                     help="steps for the env steps/s comparison (0: skip)")
+    ap.add_argument("--human-model", choices=("hands", "body"), default="hands",
+                    help="the paper's two hands, or the articulated body (every part a human part)")
     ap.add_argument("--json", type=Path, default=None, help="write the headline numbers to this JSON file")
     add_report_option(ap)
     args = ap.parse_args(argv)
     if args.report is not None:
         print(report(args.report))
         return
-    states, shield = _active_states(args.steps, args.seed)
+    states, shield = _active_states(args.steps, args.seed, args.human_model)
     robot = shield.robot
     t_kin, t_build, t_solve, t_slsqp, t_total, statuses, paths, diffs = [], [], [], [], [], [], [], []
     t_stop: list[float] = []
@@ -230,7 +235,8 @@ def main(argv=None):
         return dict(median_us=float(np.median(x)), p99_us=float(np.percentile(x, 99)))
 
     out = dict(
-        robot=robot.name, hands=2, steps=args.steps, seed=args.seed,
+        robot=robot.name, human_model=args.human_model, hands=len(states[0][0].human.radius), steps=args.steps,
+        seed=args.seed,
         kinematics=stat(t_kin), build_U_S=stat(t_build), solve_shield=stat(t_solve),
         solve_shield_solved=stat([t for t, st in zip(t_solve, statuses) if st == "solved"] or [np.nan]),
         solve_shield_fallback=stat([t for t, st in zip(t_solve, statuses) if st == "fallback"] or [np.nan]),
@@ -263,7 +269,7 @@ def main(argv=None):
         max_solution_difference_vs_slsqp=float(np.max(diffs)) if diffs else None,
     )
     if args.env_steps:
-        rates = _env_rates(args.env_steps, args.seed)
+        rates = _env_rates(args.env_steps, args.seed, args.human_model)
         out["env_steps_per_s"] = rates
         out["env_shielded_over_unshielded"] = rates["shielded"] / rates["unshielded"]
     print(json.dumps(out, indent=2))

@@ -19,9 +19,7 @@ class Scalar(IntEnum):
     D = 3  # index constant D [m²]
     K_PHI = 4  # index gain k_φ [s·m]
     ETA = 5  # η_R [m²/s]
-    A_MAX = 6  # human acceleration bound [m/s²]
-    V_MAX = 7  # human speed bound [m/s]
-    DT = 8  # control period t_s [s]
+    DT = 6  # control period t_s [s] (the human parts' bounds travel as per-part arrays)
 
 
 #: Length of the scalar array.

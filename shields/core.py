@@ -144,6 +144,9 @@ class SafeSetAlgorithm:
         self._scalars_value = np.zeros(N_SCALARS)
         self._limits_key: float | None = None
         self._limits_value = robot.limits
+        self._uniform_key: tuple | None = None
+        self._uniform_value = (np.zeros(0), np.zeros(0))
+        self._no_profile_value = np.zeros(0)
 
     def reset(self) -> None:
         """Fresh OSQP workspaces: nothing from earlier calls (OSQP's adapted step size ρ) carries over.
@@ -186,17 +189,26 @@ class SafeSetAlgorithm:
         a1, b1 = capsule_axes(R, o, table[0], table[1])
         return a1, b1, radius, support, origin_jacobian(o, z, c.dof, self.robot.nq), dq1
 
-    def _hand_args(self, human) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validated positions, velocities and radii (uncertainty added) of perceived hands.
+    def _hand_args(self, human, bounds) -> tuple[np.ndarray, ...]:
+        """Validated positions, velocities, radii (uncertainty added) and bounds of perceived parts.
+
+        Returns ``(position, velocity, radius, max_speed, max_acceleration, speed_bound)``: the
+        bounds ``(n,)`` are each part's own (``HumanEstimate.max_speed`` / ``max_acceleration``,
+        an articulated body's), or the view's ``bounds`` for every part where the estimate has
+        none (the paper's hands); ``speed_bound`` ``(n,)`` is the estimate's (a speed profile) or
+        ``−inf`` (an acceleration bound: the velocity is the part's speed).
 
         Raises:
-            _BadEstimate: anything non-finite, a negative radius or uncertainty, or wrong shapes.
+            _BadEstimate: anything non-finite, a negative radius, uncertainty or bound, or wrong shapes.
         """
         try:
             position = np.asarray(human.position, dtype=float)
             velocity = np.asarray(human.velocity, dtype=float)
             radius = np.asarray(human.radius, dtype=float)
             uncertainty = np.asarray(human.uncertainty, dtype=float)
+            speed = np.asarray(human.max_speed, dtype=float)
+            acceleration = np.asarray(human.max_acceleration, dtype=float)
+            now = np.asarray(getattr(human, "speed_bound", ()), dtype=float)
         except (TypeError, ValueError) as err:
             raise _BadEstimate(f"the human estimate is not numeric ({err})") from None
         n = radius.shape[0] if radius.ndim == 1 else -1
@@ -206,13 +218,38 @@ class SafeSetAlgorithm:
         inflated = _inflated_radius(position, velocity, radius, uncertainty)
         if inflated is None:
             raise _BadEstimate("the human estimate has non-finite entries or negative radii/uncertainty")
-        return position, velocity, inflated
+        if speed.shape == (0,) and acceleration.shape == (0,):
+            speed, acceleration = self._uniform_bounds(n, bounds)
+        elif speed.shape != (n,) or acceleration.shape != (n,) or not (
+                _finite(speed) and _finite(acceleration) and speed.min() >= 0.0 and acceleration.min() >= 0.0):
+            raise _BadEstimate(f"the human estimate's part bounds must be finite, ≥ 0 and of shape ({n},), got "
+                               f"max_speed {speed.shape}, max_acceleration {acceleration.shape}")
+        if now.shape == (0,):
+            now = self._no_profile(n)
+        elif now.shape != (n,) or not _finite(now) or now.min() < 0.0:
+            raise _BadEstimate(f"the human estimate's part bounds must be finite, ≥ 0 and of shape ({n},), got "
+                               f"speed_bound {now.shape}")
+        return position, velocity, inflated, speed, acceleration, now
+
+    def _no_profile(self, n: int) -> np.ndarray:
+        """``(n,)`` of ``−inf``: no part has a speed profile (cached)."""
+        if len(self._no_profile_value) != n:
+            self._no_profile_value = np.full(n, -np.inf)
+        return self._no_profile_value
+
+    def _uniform_bounds(self, n: int, bounds) -> tuple[np.ndarray, np.ndarray]:
+        """``(n,)`` arrays of the view's hand bounds (cached: the same every step)."""
+        key = (n, bounds.max_speed, bounds.max_acceleration)
+        if self._uniform_key != key:
+            self._uniform_value = (np.full(n, float(bounds.max_speed)), np.full(n, float(bounds.max_acceleration)))
+            self._uniform_key = key
+        return self._uniform_value
 
     def _guarded(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
         """Arguments of :func:`_guarded_pairs` for this view (obstacle hands)."""
         return self._robot_args(view, q, dq) + (
             self._capsules if view.payload is None else self._capsules_payload,
-            *self._hand_args(view.human), self._scalars(view, 0.0))
+            *self._hand_args(view.human, view.bounds)[:3], self._scalars(view, 0.0))
 
     def _scalars(self, view: ControllerView, sweep: float) -> np.ndarray:
         """The kernels' scalars, entries named by :class:`shields._scalars.Scalar`; margin = least + sweep."""
@@ -223,7 +260,6 @@ class SafeSetAlgorithm:
             values[Scalar.KEEP_OUT_RADIUS], values[Scalar.KEEP_OUT_HEIGHT] = b.keep_out_radius, b.keep_out_height
             values[Scalar.MARGIN] = p.d_min + self.keep_out_margin
             values[Scalar.D], values[Scalar.K_PHI], values[Scalar.ETA] = self._D, p.k_phi, p.eta
-            values[Scalar.A_MAX], values[Scalar.V_MAX] = b.max_acceleration, b.max_speed
             values[Scalar.DT] = view.control_dt
             self._scalars_value = values
             self._scalars_key = (view.bounds, view.control_dt)
@@ -265,11 +301,11 @@ class SafeSetAlgorithm:
         u_ref, q, dq, dt = self._checked_inputs(view, u_ref, velocity_set)
         lo, hi = joint_limit_interval(q, dq, self._braking_limits(dt), dt)
         try:
-            obstacles = self._hand_args(view.human)
-            others = None if view.others is None or not len(view.others.radius) else self._hand_args(view.others)
+            obstacles = self._hand_args(view.human, view.bounds)
+            others = None if view.others is None or not len(view.others.radius) else self._hand_args(
+                view.others, view.bounds)
         except _BadEstimate as err:
             return self._braked(q, dq, u_ref, dt, t0, f"bad human estimate: {err}")
-        _check_part_bounds(view)
         n_parts = len(view.human.radius)
         if n_parts > self.params.max_parts:
             raise ShieldInputError(
@@ -277,7 +313,8 @@ class SafeSetAlgorithm:
             )
         constraint, phi_max, d_min_seen = self._set_of_safe_control(view, q, dq, dt, u_ref, lo, hi, velocity_set,
                                                                     obstacles, others)
-        G, h = (self._no_rows, self._no_bound) if constraint is None else constraint
+        # U_S without the rows no input of the box can violate (the diagnostics keep all of U_S).
+        G, h = (self._no_rows, self._no_bound) if constraint is None else _binding_rows(*constraint, lo, hi)
         t1 = time.perf_counter()
         if _inside(u_ref, G, h, lo, hi, 1e-9):
             u, status, path = u_ref.copy(), "inactive", ""
@@ -287,7 +324,7 @@ class SafeSetAlgorithm:
         t2 = time.perf_counter()
         clearance, ssa_status, pair = np.inf, status, (-1, 0)
         if self.params.stop:
-            hands = _stop_hands(obstacles, others)
+            hands = _stop_hands(obstacles, others, view.receiving)
             verified, clearance, pair = self._stop_model.verify(q, dq, u, dt, view, hands, self.params)
             if not verified:
                 u, clearance, pair, path = self._fall_back_to_stop(q, dq, u, dt, view, hands, clearance, pair)
@@ -336,8 +373,8 @@ class SafeSetAlgorithm:
         index = self._index(view, q, dq) if n_parts else None  # the paper's continuous-time U_S, switch (13b)
         if index is None:
             return None, -np.inf, np.inf
-        return (set_of_safe_control(index, p.k_phi, p.eta, view.bounds.max_acceleration), float(index.phi.max()),
-                float(index.d.min()))
+        a_max = obstacles[4][index.part]  # each pair's part's own bound
+        return (set_of_safe_control(index, p.k_phi, p.eta, a_max), float(index.phi.max()), float(index.d.min()))
 
     #: Fractions of the way from the braking input to SSA's refused input the stop tries, largest first.
     stop_fractions = (0.5, 0.25)
@@ -395,14 +432,23 @@ class SafeSetAlgorithm:
                                     stop_clearance=-np.inf, u=u)
 
 
-def _stop_hands(obstacles, others) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every perceived hand for the certified stop: positions, velocities, radii, goal flags."""
-    pos, vel, rad = obstacles
+def _stop_hands(obstacles, others, receiving=None) -> tuple[np.ndarray, ...]:
+    """Every perceived part for the certified stop: positions, velocities, radii, bounds, speed bounds, goal flags.
+
+    The goal flags (the tool may meet the part slowly) are ``receiving`` for ``others``
+    (``ControllerView.receiving``; ``None``: every entry of ``others``) and false for the obstacles.
+    """
+    n = len(obstacles[2])
     if others is None:
-        return pos, vel, rad, np.zeros(len(rad), dtype=np.bool_)
-    p2, v2, r2 = others
-    goal = np.concatenate((np.zeros(len(rad), dtype=np.bool_), np.ones(len(r2), dtype=np.bool_)))
-    return np.vstack((pos, p2)), np.vstack((vel, v2)), np.concatenate((rad, r2)), goal
+        return (*obstacles, np.zeros(n, dtype=np.bool_))
+    m = len(others[2])
+    flags = np.ones(m, dtype=np.bool_) if receiving is None else np.asarray(receiving, dtype=np.bool_)
+    if flags.shape != (m,):
+        raise ShieldInputError(f"view.receiving must be None or ({m},) bools, one per entry of view.others; "
+                               f"got shape {flags.shape}")
+    goal = np.concatenate((np.zeros(n, dtype=np.bool_), flags))
+    return (np.vstack((obstacles[0], others[0])), np.vstack((obstacles[1], others[1])),
+            *(np.concatenate((x, y)) for x, y in zip(obstacles[2:], others[2:], strict=True)), goal)
 
 
 class _BadEstimate(Exception):
@@ -461,17 +507,17 @@ class _StopModel:
         """
         joints, local, radius, lever, tool, _, _, cell_guarded = self.arrays(view.payload)
         c = self.chain
-        b = view.bounds
+        b = view.bounds  # the keep-out cylinder; the parts' speed and acceleration bounds come with `hands`
         cell = view.workcell
         if cell is None or len(cell) == 0:
             centre, rot, half = _NO_BOX
         else:
             centre, rot, half = cell.centre, cell.rotation, cell.half_size
-        pos, vel, rad, goal = hands
+        pos, vel, rad, speed, acc, now, goal = hands
         ok, clearance, _, capsule, other = verify_trajectory(
             q, dq, u, dt, self.robot.limits.acceleration, int(params.stop_substeps), c.parent, c.rot, c.trans, c.axis,
-            c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, float(b.max_acceleration),
-            float(b.max_speed), float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
+            c.dof, joints, local, radius, lever, tool, pos, vel, rad, goal, acc, speed, now,
+            float(b.keep_out_radius), float(b.keep_out_height), float(params.stop_margin),
             centre, rot, half, CELL_CLEARANCE, TOOL_SPEED, cell_guarded, float(params.stop_creep))
         return bool(ok), float(clearance), (int(capsule), int(other))
 
@@ -516,7 +562,8 @@ def _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_posi
 
 @kernel
 def _sampled_constraint(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
-                        part_radius, scalars, u_ref, lo, hi, v_centre, v_radius, extrapolate):  # pragma: no cover
+                        part_radius, part_speed, part_acceleration, part_speed_now, scalars, u_ref, lo, hi, v_centre,
+                        v_radius, extrapolate):  # pragma: no cover
     """Sampled ``U_S`` (:func:`shields.safe_set.sampled_set_of_safe_control`) of the guarded pairs in one call.
 
     Linearised at the clipped ``u_ref``; a predictor's velocity balls ``(v_centre, v_radius)``
@@ -536,14 +583,49 @@ def _sampled_constraint(a, b, cap_radius, support, jacobians, dq, capsules, part
     """
     _, t = _guarded_pairs(a, b, cap_radius, support, jacobians, dq, capsules, part_position, part_velocity,
                           part_radius, scalars)
-    cap = _approach_caps(t.normal, v_centre, v_radius, part_position.shape[0])
+    n_parts = part_position.shape[0]
+    cap = _approach_caps(t.normal, v_centre, v_radius, n_parts)
+    P = t.d.shape[0]
+    a_max, v_max, w_start = np.empty(P), np.empty(P), np.empty(P)
+    for i in range(P):  # pairs are capsule-major over the parts
+        p = i % n_parts
+        a_max[i], v_max[i], w_start[i] = part_acceleration[p], part_speed[p], max(t.approach[i], part_speed_now[p])
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, u_lin, scalars[Scalar.K_PHI],
-                         scalars[Scalar.ETA], scalars[Scalar.A_MAX], scalars[Scalar.V_MAX], scalars[Scalar.DT],
-                         scalars[Scalar.D], cap, extrapolate)
+    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, w_start, u_lin, scalars[Scalar.K_PHI],
+                         scalars[Scalar.ETA], a_max, v_max, scalars[Scalar.DT], scalars[Scalar.D], cap, extrapolate)
     if len(t.d) == 0:
         return G, h, -np.inf, np.inf
     return G, h, t.phi.max(), t.d.min()
+
+
+@kernel
+def _binding_rows(G, h, lo, hi):  # pragma: no cover - compiled
+    """The rows of ``G u ≤ h`` that some ``u`` of the box ``[lo, hi]`` violates; the others hold on all of it.
+
+    A row with ``max_{u ∈ [lo, hi]} gᵀu = Σ_j max(g_j lo_j, g_j hi_j) ≤ h`` cannot bind: ``Ω ∩ U_S``
+    (the box is always part of it) is the same without it, so the projection, its fallback and
+    their certificates are too. With the articulated body most pairs are far from the arm and
+    their rows are of this kind; dropping them keeps the QP small.
+    """
+    keep = np.empty(h.shape[0], dtype=np.bool_)
+    n = 0
+    for i in range(h.shape[0]):
+        top = 0.0
+        for j in range(G.shape[1]):
+            g = G[i, j]
+            top += g * hi[j] if g > 0.0 else g * lo[j]
+        keep[i] = top > h[i]
+        n += keep[i]
+    if n == h.shape[0]:
+        return G, h
+    G2, h2 = np.empty((n, G.shape[1])), np.empty(n)
+    k = 0
+    for i in range(h.shape[0]):
+        if keep[i]:
+            G2[k] = G[i]
+            h2[k] = h[i]
+            k += 1
+    return G2, h2
 
 
 @kernel
@@ -619,24 +701,3 @@ def _check_vector(name: str, x, n: int) -> np.ndarray:
     if not _finite(arr):
         raise ShieldInputError(f"{name} must be finite, got {arr}")
     return arr
-
-
-def _check_part_bounds(view: ControllerView) -> None:
-    """Refuse parts whose own bounds exceed ``view.bounds``: every row assumes the hands' bounds.
-
-    ``HumanEstimate.max_speed`` / ``max_acceleration`` are empty for the paper's hands; the
-    articulated body (``human_model="body"``) sets them per part, and its elbows exceed the hands'.
-    """
-    b = view.bounds
-    for estimate in (view.human, view.others):
-        if estimate is None or not len(estimate.max_speed):
-            continue
-        fast = (estimate.max_speed > b.max_speed * (1 + 1e-12)) | (
-            estimate.max_acceleration > b.max_acceleration * (1 + 1e-12))
-        if fast.any():
-            names = [n for n, f in zip(estimate.names, fast, strict=True) if f]
-            raise ShieldInputError(
-                f"human parts {names[:3]}{' …' if len(names) > 3 else ''} move faster than the bounds the "
-                f"shield assumes for every part ({b.max_speed} m/s, {b.max_acceleration} m/s²); the shield "
-                "does not model per-part bounds yet (human_model='hands')"
-            )

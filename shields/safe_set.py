@@ -122,19 +122,22 @@ def human_worst_approach(w: float, a_max: float, v_max: float, dt: float,
     """
     w = min(w, v_max)
     w_cap = max(w_cap, w - a_max * dt)  # no prediction can demand more than braking at a_max
-    knots = np.empty(5)
-    knots[0], knots[1], n = 0.0, dt, 2
-    for t in ((v_max - w) / a_max, (w_cap + a_max * dt - w) / (2.0 * a_max), (w_cap + a_max * dt - v_max) / a_max):
-        if 0.0 < t < dt:  # False for nan/inf (unbounded speed or no prediction)
-            knots[n] = t
-            n += 1
-    knots = np.sort(knots[:n])
-    travel, prev = 0.0, min(w, v_max, w_cap + a_max * dt)
-    for k in range(1, n):
-        t = knots[k]
+    # The kinks inside (0, dt), sorted by compare-and-swap: no array per call (this runs per pair).
+    t1, t2, t3 = (v_max - w) / a_max, (w_cap + a_max * dt - w) / (2.0 * a_max), (w_cap + a_max * dt - v_max) / a_max
+    k1 = t1 if 0.0 < t1 < dt else dt  # False for nan/inf (unbounded speed or no prediction): dt adds nothing
+    k2 = t2 if 0.0 < t2 < dt else dt
+    k3 = t3 if 0.0 < t3 < dt else dt
+    if k1 > k2:
+        k1, k2 = k2, k1
+    if k2 > k3:
+        k2, k3 = k3, k2
+    if k1 > k2:
+        k1, k2 = k2, k1
+    travel, prev, last = 0.0, min(w, v_max, w_cap + a_max * dt), 0.0
+    for t in (k1, k2, k3, dt):
         value = min(w + a_max * t, v_max, w_cap + a_max * (dt - t))
-        travel += 0.5 * (prev + value) * (t - knots[k - 1])
-        prev = value
+        travel += 0.5 * (prev + value) * (t - last)
+        prev, last = value, t
     return travel, prev
 
 
@@ -142,11 +145,11 @@ def sampled_set_of_safe_control(
     index: SafetyIndex,
     k_phi: float,
     eta: float,
-    max_acceleration: float,
+    max_acceleration: float | np.ndarray,
     dt: float,
     D: float,
     u_lin: np.ndarray,
-    max_speed: float = np.inf,
+    max_speed: float | np.ndarray = np.inf,
     approach_cap: np.ndarray | None = None,
 ) -> Constraint:
     """Sampled-time ``U_S``: one always-present row per pair bounding the next-sample φ (module doc).
@@ -155,27 +158,31 @@ def sampled_set_of_safe_control(
         index: safety indices of the pairs at the current sample.
         k_phi: ``k_φ`` in [s·m].
         eta: ``η_R`` in [m²/s].
-        max_acceleration: human bound ``a_max`` in [m/s²].
+        max_acceleration: human bound ``a_max`` in [m/s²]: one for every part, or ``(P,)`` per
+            pair (the bound of the pair's part: an articulated body's parts have their own).
         dt: control period ``t_s`` in [s] over which ``u`` is held.
         D: index constant ``D`` in [m²].
         u_lin: ``(nv,)`` linearisation input (e.g. the clipped reference) [rad/s²].
-        max_speed: human bound ``v_max`` in [m/s].
+        max_speed: human bound ``v_max`` in [m/s], one or ``(P,)`` per pair.
         approach_cap: ``(P,)`` largest approach speed ``w_cap`` [m/s] of each pair's part at the
             next sample, from a predictor's uncertainty set (module doc); ``None``: no cap.
 
     Returns:
         ``Constraint(G, h)``: ``G u ≤ h`` implies ``φ₁ ≤ −η_R t_s`` under the model.
     """
-    cap = np.full(len(index.d), np.inf) if approach_cap is None else np.asarray(approach_cap, dtype=float)
+    P = len(index.d)
+    cap = np.full(P, np.inf) if approach_cap is None else np.asarray(approach_cap, dtype=float)
+    a_max = np.ascontiguousarray(np.broadcast_to(np.asarray(max_acceleration, dtype=float), (P,)))
+    v_max = np.ascontiguousarray(np.broadcast_to(np.asarray(max_speed, dtype=float), (P,)))
     G, h = _sampled_rows(
-        index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, np.asarray(u_lin, dtype=float),
-        float(k_phi), float(eta), float(max_acceleration), float(max_speed), float(dt), float(D), cap, True,
+        index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, index.approach,
+        np.asarray(u_lin, dtype=float), float(k_phi), float(eta), a_max, v_max, float(dt), float(D), cap, True,
     )
     return Constraint(G, h)
 
 
 @kernel
-def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
+def _sampled_rows(nJ, n_drift, d, d_dot, approach, w_start, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
                   extrapolate):  # pragma: no cover
     """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc).
 
@@ -183,7 +190,9 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_m
     next-sample distance and rate is extrapolated over the period (``ṙ t_s + β₀ t_s²/2``,
     ``β₀ t_s``). ``False``: the pairs already belong to the state ``u_lin`` reaches at the next
     sample (:func:`shields.core._sampled_constraint`); only the hands' worst-case approach is
-    added.
+    added. ``a_max``, ``v_max``: ``(P,)`` the bounds of each pair's part; ``w_start`` ``(P,)``
+    the approach speed its worst case starts from: ``approach`` for a part with an acceleration
+    bound, the part's speed bound for one with a speed profile (``HumanEstimate.speed_bound``).
     """
     P, nv = nJ.shape
     G = np.empty((P, nv))
@@ -193,7 +202,7 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, u_lin, k_phi, eta, a_max, v_m
         for j in range(nv):
             nJu += nJ[i, j] * u_lin[j]
         beta0 = nJu + n_drift[i]  # nᵀ(J_c u_lin + H_c)
-        travel, w1 = human_worst_approach(approach[i], a_max, v_max, dt, cap[i])
+        travel, w1 = human_worst_approach(w_start[i], a_max[i], v_max[i], dt, cap[i])
         r_dot = d_dot[i] + approach[i]
         if extrapolate:
             d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel

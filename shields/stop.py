@@ -60,6 +60,8 @@ def braking_input(dq, u_bar, dt):  # pragma: no cover - compiled
 def _reach(speed, a_max, v_max, t):  # pragma: no cover - compiled
     """``∫₀ᵗ min(speed + a_max τ, v_max) dτ``: the farthest a hand moving at ``speed`` gets in ``t``."""
     speed = min(speed, v_max)
+    if a_max <= 0.0 or speed >= v_max:  # no acceleration left (a fixed part: a_max = v_max = 0)
+        return speed * t
     t_top = (v_max - speed) / a_max
     if t <= t_top:
         return speed * t + 0.5 * a_max * t * t
@@ -105,7 +107,7 @@ def _window_speed(a, b, vel, acc, tau, step, parent, o, z, dof, joint):  # pragm
 
 @kernel
 def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, dof, cap_joint, cap_local,
-                      cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, keep_out_radius, keep_out_height,
+                      cap_radius, lever, tool, hp, hv, hr, goal, a_max, v_max, hs, keep_out_radius, keep_out_height,
                       margin, box_centre, box_rot, box_half, cell_margin, tool_speed,
                       cell_guarded, creep=0.0):  # pragma: no cover - compiled
     """Verify "``u`` for one period, then brake to standstill" (module doc).
@@ -119,7 +121,11 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     ``tool`` ``(k,)`` bool, parts allowed to touch the ``goal`` hands in a window where no point of
     theirs moves faster than ``tool_speed`` [m/s] at the window's ends (:func:`_window_speed`:
     sampled every ``Δ``, not a bound over the window); hands ``hp, hv`` ``(H, 3)``,
-    ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool; boxes ``(B, …)``; the cell
+    ``hr`` ``(H,)`` radii with uncertainty, ``goal`` ``(H,)`` bool, ``a_max``, ``v_max`` ``(H,)``
+    each hand's (part's) acceleration and speed bounds, ``hs`` ``(H,)`` a part's current speed
+    bound where it obeys a speed profile (``HumanEstimate.speed_bound``: ``a_max`` is then the
+    profile's growth rate, so only the ball around its position applies), ``−inf`` for a part
+    with an acceleration bound; boxes ``(B, …)``; the cell
     clearance ``cell_margin`` [m]: a capsule that starts at least that far from a box may not touch
     it; one that starts closer (the tool at a grasp) is not checked against that box;
     ``cell_guarded`` ``(k,)`` bool: the capsules checked against the cell at all (the links, not
@@ -144,7 +150,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
     speed_h = np.empty(H)
     hr_max = 0.0
     for h in range(H):
-        speed_h[h] = np.sqrt(hv[h, 0] ** 2 + hv[h, 1] ** 2 + hv[h, 2] ** 2)
+        speed_h[h] = max(np.sqrt(hv[h, 0] ** 2 + hv[h, 1] ** 2 + hv[h, 2] ** 2), hs[h])
         hr_max = max(hr_max, hr[h])
     cell_floor = np.empty((k, B))
     worst, worst_t, worst_c, worst_o = np.inf, 0.0, -1, 0
@@ -190,7 +196,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 continue
             ac, bc, reachable = _clip(a, b, cap_radius, keep_out_radius, keep_out_height, hr_max + d_max + margin)
             clear, c, h = _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal,
-                                          tool, tool_fast, a_max, v_max, t, step, centre)
+                                          tool, tool_fast, a_max, v_max, hs, t, step, centre)
             if clear < worst:
                 worst, worst_t, worst_c, worst_o = clear, t, c, h
         for i in range(nv):
@@ -262,19 +268,20 @@ def _cell_clearance(a, b, cap_radius, delta, box_centre, box_rot, box_half, cell
 
 @kernel
 def _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal, tool, tool_fast, a_max,
-                    v_max, t, step, centre):  # pragma: no cover - compiled
+                    v_max, hs, t, step, centre):  # pragma: no cover - compiled
     """Smallest clearance of the (clipped) capsules to every hand's reachable set over ``[t, t + Δ]``.
 
     A hand is within ``r1`` (its bounded reach from where it is) of its position and within
-    ``r2`` of its constant-velocity extrapolation; the clearance is the larger of the two bounds.
+    ``r2`` of its constant-velocity extrapolation (a part with a speed profile, ``hs > −inf``: only
+    ``r1``); the clearance is the larger of the two bounds.
     Unreachable capsules, and the tool meeting a hand it hands over to slowly, are skipped.
     Returns ``(clearance, capsule, hand)``; ``(inf, −1, 0)`` when nothing is checked.
     """
     worst, worst_c, worst_h = np.inf, -1, 0
     t_hi = t + step
     for h in range(hp.shape[0]):
-        r1 = _reach(speed_h[h], a_max, v_max, t_hi)
-        r2 = 0.5 * a_max * t_hi * t_hi + speed_h[h] * step
+        r1 = _reach(speed_h[h], a_max[h], v_max[h], t_hi)
+        r2 = 0.5 * a_max[h] * t_hi * t_hi + speed_h[h] * step
         for j in range(3):
             centre[j] = hp[h, j] + hv[h, j] * t
         for c in range(ac.shape[0]):
@@ -283,7 +290,7 @@ def _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, sp
             base = cap_radius[c] + hr[h] + delta[c] + margin
             clear1 = _segment_point(ac[c], bc[c], hp[h]) - base - r1
             clear2 = _segment_point(ac[c], bc[c], centre) - base - r2
-            clear = max(clear1, clear2)
+            clear = max(clear1, clear2) if hs[h] == -np.inf else clear1
             if clear < worst:
                 worst, worst_c, worst_h = clear, c, h
     return worst, worst_c, worst_h

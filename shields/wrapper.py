@@ -84,17 +84,9 @@ class SafeSetShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
             d_min = getattr(base, "d_min", None)
             if d_min is None:
                 raise TypeError(f"{type(base).__name__} has no d_min; pass d_min= to SafeSetShield")
-        model = getattr(getattr(getattr(base, "core", None), "options", None), "human_model", "hands")
-        if model != "hands":
-            # The shield bounds every part by the hand bounds; a body's elbows can move faster than
-            # its hands (rsis_gym.human_body), so the guarantee would not cover them yet.
-            raise ShieldInputError(
-                f"SafeSetShield models the human as its hands (human_model='hands'); this env has "
-                f"human_model={model!r}, whose arm parts move outside the hand bounds the shield assumes"
-            )
         if "max_parts" not in params and hasattr(base, "core"):
-            # Allocate QP rows for the hands this env's shield avoids (fixed sparsity, smallest QP).
-            params["max_parts"] = len(base.core.world.obstacles)
+            # Allocate QP rows for the parts this env's shield avoids (fixed sparsity, smallest QP).
+            params["max_parts"] = base.core.n_obstacle_parts
         self.algorithm = SafeSetAlgorithm(base.robot, d_min=float(d_min), **params)
         bounds = getattr(getattr(base, "core", None), "bounds", None)
         if bounds is not None:

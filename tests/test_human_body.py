@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rsis_gym
-from rsis_gym.human_body import BEHIND_CONE, FLEXION_MAX, FLEXION_MIN, JOINTS, LIMBS
+from rsis_gym.human_body import FACING, FLEXION_MAX, FLEXION_MIN, FRONT_CONE, JOINTS, LIMBS
 from rsis_gym.options import RSISOptionError
 from rsis_gym.tasks.neutral_hold import NeutralHold
 from rsis_gym.world import HAND_NAMES, World
@@ -102,7 +102,7 @@ def test_ik_respects_joint_limits_and_clips_unreachable_targets(world):
     r = np.linalg.norm(clipped - ik.shoulder, axis=-1)
     assert r.max() <= ik.r_max + 1e-9 and r.min() >= ik.r_min - 1e-9
     u = (clipped - ik.shoulder) / r[..., None]
-    assert (-(u * ik.forward).sum(-1)).max() <= math.cos(BEHIND_CONE) + 1e-9
+    assert (u @ FACING).min() >= math.cos(FRONT_CONE) - 1e-9
     # Too far: onto the reach along the same ray; at the shoulder: the least reach.
     far = ik.shoulder[0] + 1.5 * ik.forward[0]
     np.testing.assert_allclose(ik.project(0, far.tolist()), ik.shoulder[0] + ik.r_max * ik.forward[0], atol=1e-12)
@@ -161,6 +161,7 @@ def test_forearm_contact_counts_with_the_body_only():
 
 
 def test_receiving_hand_is_no_obstacle_but_the_rest_of_the_body_is():
+    """Contacts count every part but the receiving hand; the controller works next to its whole arm."""
     env = rsis_gym.parallel_env("pick_place", human_model="body")
     env.reset(seed=0)
     world = env.world
@@ -169,11 +170,14 @@ def test_receiving_hand_is_no_obstacle_but_the_rest_of_the_body_is():
     for name in ("right_hand", "left_forearm", "left_upper_arm", "torso", "head"):
         assert kind[world.model.geom(f"human/{name}").id] == 2, name
     view = env.controller_view()
-    assert view.others.names == ("human/left_hand",)
+    assert view.others.names[0] == "human/left_hand"
+    assert {n.rsplit("/", 1)[0] for n in view.others.names[1:]} == {"human/left_forearm", "human/left_upper_arm"}
+    assert view.receiving.tolist() == [True] + [False] * (len(view.others.names) - 1)  # only the hand meets the tool
     assert view.human.names[0] == "human/right_hand"
-    assert any(n.startswith("human/left_forearm/") for n in view.human.names)
-    assert len(view.human.names) + 1 == len(env.perception.names)
+    assert not any(n.startswith("human/left_") for n in view.human.names)
+    assert len(view.human.names) + len(view.others.names) == len(env.perception.names)
     assert view.human.max_speed.shape == (len(view.human.names),)
+    assert view.others.max_speed.shape == (len(view.others.names),)
 
 
 def test_perception_reports_every_part_and_the_spheres_cover_the_capsules():
@@ -234,24 +238,54 @@ def test_skeleton_noise_delay_and_per_joint_dropout():
     np.testing.assert_allclose(static, speed * 2 * env.control_dt)
 
 
-def test_part_bounds_hold_along_random_hand_motions(world):
-    speed, acc = world.body.joint_bounds(world.bounds)
-    ik, dt = world.body.ik, 0.002
+def test_part_speed_profiles_hold_along_random_hand_motions(world):
+    """‖q̇ⱼ‖ ≤ kⱼ ‖ḣ‖ at every instant, so the joints' travel is at most kⱼ times their hand's (module doc)."""
+    gain, side = world.body.joint_gains(world.bounds), world.body.joint_sides()
+    body, dt = world.body, 0.002
     rng = np.random.default_rng(6)
-    worst_v = worst_a = 0.0
+    worst = 0.0
     for _ in range(20):
         world.reset(world.robot.neutral, np.array([r.sample(rng) for r in CFG.hand_regions]))
         hands = world.hands
-        e = [ik.elbows(hands.position)]
+        joints = [body.skeleton(hands.position, hands.velocity)[0]]
+        hand_path = np.zeros(2)
         for _ in range(150):
+            before = hands.position.copy()
             hands.step(rng.uniform(-1, 1, (2, 3)) * world.bounds.max_acceleration, dt)
-            e.append(ik.elbows(hands.position))
-        e = np.array(e)
-        v = np.linalg.norm(np.diff(e, axis=0), axis=-1) / dt
-        a = np.linalg.norm(np.diff(e, 2, axis=0), axis=-1) / dt**2
-        worst_v, worst_a = max(worst_v, v.max()), max(worst_a, a.max())
-    assert worst_v <= speed[JOINTS.index("left_elbow")]
-    assert worst_a <= acc[JOINTS.index("left_elbow")]
+            hand_path += np.linalg.norm(hands.position - before, axis=1)
+            joints.append(body.skeleton(hands.position, hands.velocity)[0])
+            pos, vel = body.skeleton(hands.position, hands.velocity)
+            speed = np.linalg.norm(vel, axis=1)
+            hand_speed = np.linalg.norm(hands.velocity, axis=1)
+            driven = side >= 0
+            assert np.all(speed[driven] <= gain[driven] * hand_speed[side[driven]] + 1e-9)
+            assert np.all(speed[~driven] == 0.0)
+        travel = np.linalg.norm(joints[-1] - joints[0], axis=1)
+        driven = side >= 0
+        assert np.all(travel[driven] <= gain[driven] * hand_path[side[driven]] + 1e-9)
+        worst = max(worst, float((speed[driven] / np.maximum(gain[driven] * hand_speed[side[driven]], 1e-12)).max()))
+    assert worst > 0.3  # the motions do exercise the bound
+    speed_bound, rate = world.body.joint_bounds(world.bounds)
+    np.testing.assert_allclose(speed_bound, gain * world.bounds.max_speed)
+    np.testing.assert_allclose(rate, gain * world.bounds.max_acceleration)
+
+
+def test_the_estimate_carries_each_parts_speed_profile():
+    """speed_bound = gain × the perceived hand speed, per entry; max_speed and the rate scale the hand bounds alike."""
+    env = rsis_gym.parallel_env("neutral_hold", human_model="body")
+    env.reset(seed=1)
+    for _ in range(8):
+        env.step({"robot": np.zeros(6), "human": np.ones(6)})
+    est, body, bounds = env.controller_view().human, env.world.body, env.bounds
+    gain = body.entry_bounds(body.joint_gains(bounds))
+    np.testing.assert_allclose(est.max_speed, gain * bounds.max_speed)
+    np.testing.assert_allclose(est.max_acceleration, gain * bounds.max_acceleration)
+    hand_speed = np.linalg.norm(est.velocity[:2], axis=1)
+    assert hand_speed.min() > 0.05
+    np.testing.assert_allclose(est.speed_bound[:2], hand_speed)  # a hand's gain is 1
+    assert np.all(est.speed_bound >= np.linalg.norm(est.velocity, axis=1) - 1e-9)  # it bounds every entry's speed
+    fixed = [i for i, n in enumerate(est.names) if n.startswith(("human/torso/", "human/head", "human/neck/"))]
+    assert np.all(est.speed_bound[fixed] == 0.0)
 
 
 def test_robot_observation_and_spaces_are_those_of_the_hands_model():
@@ -411,31 +445,3 @@ def test_arm_quaternions_point_the_bodies_along_their_segments():
         mujoco.mju_quat2Mat(rot, q)
         np.testing.assert_allclose(np.linalg.norm(q), 1.0)
         np.testing.assert_allclose(rot.reshape(3, 3)[:, 2], segment / np.linalg.norm(segment), atol=1e-8)
-
-
-def test_the_shield_refuses_the_body_until_it_models_its_parts():
-    """Its rows bound every part by the hand bounds, which the body's elbows exceed: refuse, don't mislead."""
-    from shields import SafeSetShield
-    from shields.exceptions import ShieldInputError
-
-    with pytest.raises(ShieldInputError, match="human_model='body'"):
-        SafeSetShield(gym.make("rsis/NeutralHold-v0", human_model="body"))
-
-
-def test_the_algorithm_refuses_parts_faster_than_its_bounds():
-    """The same refusal where the rows are built: a body view reaching SafeSetAlgorithm directly."""
-    from shields import SafeSetAlgorithm
-    from shields.exceptions import ShieldInputError
-
-    env = gym.make("rsis/NeutralHold-v0", human_model="body")
-    env.reset(seed=0)
-    core = env.unwrapped.core
-    algorithm = SafeSetAlgorithm(core.robot, d_min=core.d_min, max_parts=64)
-    with pytest.raises(ShieldInputError, match=r"move faster than the bounds the shield assumes"):
-        algorithm.filter(core.controller_view(), np.zeros(core.robot.nq))
-    hands = gym.make("rsis/NeutralHold-v0")
-    hands.reset(seed=0)
-    hands_core = hands.unwrapped.core
-    u, _ = SafeSetAlgorithm(hands_core.robot, d_min=hands_core.d_min).filter(hands_core.controller_view(),
-                                                                            np.zeros(hands_core.robot.nq))
-    assert np.all(np.isfinite(u))

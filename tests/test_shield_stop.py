@@ -85,7 +85,8 @@ def _verify(shield, q, dq, u, hands, velocity=None, dt=0.05, goal=None, bounds=N
     return verify_trajectory(
         np.asarray(q, float), np.asarray(dq, float), np.asarray(u, float), dt, shield.robot.limits.acceleration, 2,
         c.parent, c.rot, c.trans, c.axis, c.dof, joints, local, radius, lever, tool, hands, vel,
-        np.full(len(hands), 0.06), goal, bounds.max_acceleration, bounds.max_speed, bounds.keep_out_radius,
+        np.full(len(hands), 0.06), goal, np.full(len(hands), bounds.max_acceleration),
+        np.full(len(hands), bounds.max_speed), np.full(len(hands), -np.inf), bounds.keep_out_radius,
         bounds.keep_out_height, 0.005, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), 0.02, 0.25, links,
         float(shield.params.stop_creep))
 

@@ -45,8 +45,8 @@ class Step:
         sweep: how far any capsule point can move within one period [m].
         velocity_set: a predictor's velocity balls of the obstacle hands (centres, radii;
             radii ``inf`` without a predictor).
-        hands: the obstacle hands' validated positions, velocities and radii (uncertainty
-            added), the arguments of the hands' kernels.
+        hands: the obstacle parts' validated positions, velocities, radii (uncertainty added),
+            speed and acceleration bounds, the arguments of the hands' kernels.
         others: the same for the other hands (``view.others``), or ``None``.
     """
 
@@ -62,8 +62,8 @@ class Step:
     robot_args: tuple
     sweep: float
     velocity_set: tuple[np.ndarray, np.ndarray]
-    hands: tuple[np.ndarray, np.ndarray, np.ndarray]
-    others: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    hands: tuple[np.ndarray, ...]
+    others: tuple[np.ndarray, ...] | None
 
 
 class ConstraintSource(Protocol):

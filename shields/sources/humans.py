@@ -99,7 +99,8 @@ class HumanSource:
             hands = step.others
             scalars = shield._scalars(view, step.sweep).copy()
             scalars[Scalar.D], scalars[Scalar.K_PHI] = (shield.params.d_min + GOAL_D_OFFSET) ** 2, GOAL_K_PHI
-            scalars[Scalar.ETA], scalars[Scalar.A_MAX] = GOAL_ETA, 0.0  # a_max = 0: the hand keeps its velocity
+            scalars[Scalar.ETA] = GOAL_ETA
+            hands = (*hands[:4], np.zeros(len(hands[2])), hands[5])  # a_max = 0: the hand keeps its velocity
             none = shield._no_set
             rest = (step.u_ref, step.lo, step.hi, none[0], none[1])
             if len(self._body):
@@ -112,7 +113,7 @@ class HumanSource:
             if len(tool):
                 from shields.core import _guarded_pairs
 
-                _, t = _guarded_pairs(*(step.robot_args + (tool,) + hands + (scalars,)))
+                _, t = _guarded_pairs(*(step.robot_args + (tool,) + hands[:3] + (scalars,)))
                 G, h = _tool_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, step.dt, TOOL_SPEED,
                                   TOOL_DECELERATION)
                 blocks_G.append(G)
