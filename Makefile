@@ -1,5 +1,5 @@
 # Targets people and CI both call. Without an active virtual environment, a local .venv is
-# created and the project installed into it (editable, with the rl, bench, dev and ray extras).
+# created and the project installed into it (editable, with the rl, bench, dev, ray and mocap extras).
 # CONSTRAINTS pins the CPU build of torch (constraints/cpu-torch.txt); `make install CONSTRAINTS=`
 # installs without it.
 PYTHON ?= python3
@@ -17,7 +17,7 @@ STAMP := $(VENV)/.rsis-installed
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[rl,bench,dev,ray]'
+	$(PY) -m pip install $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[rl,bench,dev,ray,mocap]'
 	@touch $(STAMP)
 
 install: $(STAMP)

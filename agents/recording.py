@@ -287,6 +287,15 @@ class Recording:
             )
 
 
+def bounds_metadata(bounds: HumanBounds) -> dict[str, Any]:
+    """The ``bounds`` metadata of a recording made under ``bounds`` (JSON-ready; infinities as strings)."""
+    out = asdict(bounds)
+    out["workspace_low"] = list(out["workspace_low"])
+    out["workspace_high"] = list(out["workspace_high"])
+    # Standard JSON has no infinity (an unbounded keep-out height): store it as a string.
+    return {k: (str(v) if isinstance(v, float) and not np.isfinite(v) else v) for k, v in out.items()}
+
+
 def data_path(name: str) -> Path:
     """The file of a recording shipped with rsis-gym, ``agents/data/<name>``, from any directory.
 
@@ -296,7 +305,7 @@ def data_path(name: str) -> Path:
     shipped = resources.files("agents").joinpath("data")
     resource = shipped.joinpath(name)
     if Path(name).name != name or not resource.is_file():
-        names = sorted(r.name for r in shipped.iterdir() if r.name.endswith(".npz"))
+        names = sorted(r.name for r in shipped.iterdir() if r.name.endswith((".npz", ".bvh")))
         raise FileNotFoundError(f"no shipped recording {name!r}; rsis-gym ships {names}")
     return Path(str(resource))  # the package is installed on a file system (its MJCF assets are, too)
 
@@ -475,17 +484,12 @@ class HumanRecorder:
             return None
         core = self.core
         spec = core.human_spec
-        bounds = asdict(spec.bounds)
-        bounds["workspace_low"] = list(bounds["workspace_low"])
-        bounds["workspace_high"] = list(bounds["workspace_high"])
-        # Standard JSON has no infinity (an unbounded keep-out height): store it as a string.
-        bounds = {k: (str(v) if isinstance(v, float) and not np.isfinite(v) else v) for k, v in bounds.items()}
         meta = RecordingMetadata(
             task=spec.task,
             control_dt=float(spec.control_dt),
             n_hands=spec.n_hands,
             hand_names=tuple(HAND_NAMES),
-            bounds=bounds,
+            bounds=bounds_metadata(spec.bounds),
             seed=self._seed,
             source=self.source,
             generated=self.generated,

@@ -20,6 +20,7 @@ EXTRAS = {
     "tensorboard": "rl",
     "casadi": "bench",
     "scipy": "bench",
+    "pybvh": "mocap",
 }
 
 

@@ -37,8 +37,8 @@ from typing import Any
 from rsis_gym.cli import add_report_option
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Modules the optional extras bring (pyproject's rl, bench, ray); a command may miss only these.
-EXTRA_MODULES = ("stable_baselines3", "torch", "tensorboard", "scipy", "casadi", "ray")
+#: Modules the optional extras bring (pyproject's rl, bench, ray, mocap); a command may miss only these.
+EXTRA_MODULES = ("stable_baselines3", "torch", "tensorboard", "scipy", "casadi", "ray", "pybvh")
 DEMO_ARGS = ["--episodes", "1"]
 
 

@@ -18,7 +18,7 @@ from rsis_gym.cli import HelpFormatter, finite_float, nonnegative_int, positive_
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ("bench_distance", "bench_env", "bench_planners", "bench_shield", "evaluate", "feasibility_sweep",
-           "plot_training", "record_human", "red_team", "stress_shield", "teleop", "train", "train_human")
+           "import_bvh", "plot_training", "record_human", "red_team", "stress_shield", "teleop", "train", "train_human")
 
 
 BAD = [
@@ -53,6 +53,9 @@ BAD = [
     ("plot_training", ["runs/x", "--window", "0"], "--window", "a positive integer"),
     ("record_human", ["--steps", "0"], "--steps", "a positive integer"),
     ("record_human", ["--human", "ghost"], "--human", "invalid choice"),
+    ("import_bvh", ["clip.bvh", "--time-scale", "0"], "--time-scale", "a positive finite number"),
+    ("import_bvh", ["clip.bvh", "--joint", "LeftHand"], "--joint", "expected ROLE=NAME"),
+    ("import_bvh", ["clip.bvh", "--task", "planar_reach"], "--task", "invalid choice"),
     ("red_team", ["--workers", "0"], "--workers", "a positive integer"),
     ("red_team", ["--tables", "summary"], "--tables", "needs --report"),
     ("demo", ["--report", "no/such.json"], "--report", "expected a saved --json file, got 'no/such.json': no such file"),
