@@ -335,6 +335,15 @@ def closest_part(base: Any) -> tuple[str, str, float]:
             float(dist[k, j]))
 
 
+def stop_part(base: Any, index: int) -> str:
+    """The name of entry ``index`` of a shield diagnostics' ``stop_pair``: a human part or a workcell box."""
+    if index < 0:
+        return f"workcell box {-1 - index}"
+    view = base.controller_view()
+    names = list(view.human.names) + (list(view.others.names) if view.others is not None else [])
+    return str(names[index]).removeprefix("human/") if index < len(names) else f"part {index}"
+
+
 def run_episode(spec: EpisodeSpec) -> dict:
     """Run one episode of the grid and count what happened (see the module docstring)."""
     from shields import SafeSetShield
@@ -401,6 +410,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
                         "path": None if diag is None else str(diag.path),
                         "ssa_status": None if diag is None else str(getattr(diag, "ssa_status", "")),
                         "stop_pair": None if diag is None else [int(v) for v in diag.stop_pair],
+                        "stop_part": None if diag is None else stop_part(base, int(diag.stop_pair[1])),
                         "phi": None if phi is None else float(phi), "travel": travel, "max_dq": max_dq,
                         "max_u": float(np.abs(recorder.u).max()), "braking_at_rest": bool(creeping),
                         "touched": bool(getattr(_world(base), "touched", False)),
@@ -569,6 +579,8 @@ def format_moving(cells: list[dict]) -> str:
     for c in cells:
         for m in c.get("moving_onsets") or ():
             pair = "–" if m["stop_pair"] is None else f"({m['stop_pair'][0]}, {m['stop_pair'][1]})"
+            if m.get("stop_part"):
+                pair += f" = {m['stop_part']}"
             lines.append(
                 f"- {c['env']} / {_label(c['adversary'])} / {c['policy']} / {c['shield']} / {c['human_model']}: "
                 f"seed {m['seed']} step {m['step']}, {m['part']} on {m['capsule']} ({m['distance']:+.3f} m"

@@ -256,3 +256,41 @@ def test_workers_give_the_same_counts(tmp_path):
         docs.append(json.loads(out.read_text()))
     keys = ("steps", "contact_steps_moving", "contact_steps_standstill", "violation_steps", "status_counts")
     assert [{k: c[k] for k in keys} for c in docs[0]["cells"]] == [{k: c[k] for k in keys} for c in docs[1]["cells"]]
+
+
+def test_body_runs_end_to_end_and_every_table_names_it(red_team, tmp_path, capsys, monkeypatch):
+    made = []
+    real_make = gym.make
+
+    def make(env_id, **kwargs):
+        env = real_make(env_id, **kwargs)
+        made.append(env.unwrapped.core.world.body is not None)
+        return env
+
+    monkeypatch.setattr(red_team.gym, "make", make)
+    out = tmp_path / "body.json"
+    red_team.main(["--human-model", "body", "--episodes", "1", "--max-steps", "6", "--adversaries", "pincer",
+                   "--policies", "greedy", "--json", str(out), "--no-progress"])
+    assert made and all(made)  # every env the run built has the articulated body
+    data = json.loads(out.read_text())
+    assert data["config"]["human_model"] == "body"
+    assert [e["env"] for e in data["envs"]] == ["rsis/NeutralHold-v0", "rsis/PickPlace-v0"]
+    assert {row["human_model"] for row in data["cells"] + data["envs"]} == {"body"}
+    assert all(isinstance(row["moving_onsets"], list) for row in data["cells"])
+    capsys.readouterr()
+    red_team.main(["--report", str(out), "--tables", "summary", "pivot"])
+    printed = capsys.readouterr().out
+    assert "| rsis/PickPlace-v0 | ssa | body |" in printed and "PickPlace-v0 (ssa, body)" in printed
+
+
+def test_reports_of_older_json_are_the_hands_and_moving_onsets_are_listed(red_team):
+    doc = {"config": {}, "cells": [{"env": "rsis/PickPlace-v0", "adversary": "adversary-ram", "policy": "random",
+                                    "shield": "ssa", "moving_onsets": [
+                                        {"seed": 3, "step": 41, "part": "right_forearm", "capsule": "robot/link6",
+                                         "distance": -0.001, "obstacle": True, "status": "stop",
+                                         "path": "certified stop", "stop_pair": [5, 7], "stop_part": "head",
+                                         "travel": 0.004, "max_dq": 0.2, "braking_at_rest": False}]}]}
+    text = red_team.format_moving(red_team._rows(doc, "cells"))
+    assert text.startswith("- rsis/PickPlace-v0 / ram / random / ssa / hands: seed 3 step 41, right_forearm on ")
+    assert "path certified stop, stop pair (5, 7) = head, travel 4.0 mm" in text
+    assert red_team.human_model(doc) == "hands"
