@@ -387,6 +387,8 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 out["status"][status] += 1
             contact, out["contact_source"] = human_contact(info, base)
             out["obstacle_contact"] += bool(info["collision"])
+            if out["unsafe_moving"] is None and "unsafe_contact" in info:  # measured (0 until a contact step)
+                out["unsafe_moving"] = 0
             max_dq = float(np.abs(recorder.dq_before).max())
             # Standstill as in tests/test_shield_guarantee.py: no robot point can move more than
             # STANDSTILL_TRAVEL during the step (a braked arm keeps the world's small tracking error).
@@ -421,7 +423,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
                 out["contact_standstill" if still else "contact_moving"] += 1
                 out["braking_at_rest"] += creeping
                 if "unsafe_contact" in info:
-                    out["unsafe_moving"] = (out["unsafe_moving"] or 0) + bool(info["unsafe_contact"] and not still)
+                    out["unsafe_moving"] += bool(info["unsafe_contact"] and not still)
                 world = _world(base)
                 speed = getattr(world, "contact_speed", None)
                 if speed is not None:

@@ -294,3 +294,9 @@ def test_reports_of_older_json_are_the_hands_and_moving_onsets_are_listed(red_te
     assert text.startswith("- rsis/PickPlace-v0 / ram / random / ssa / hands: seed 3 step 41, right_forearm on ")
     assert "path certified stop, stop pair (5, 7) = head, travel 4.0 mm" in text
     assert red_team.human_model(doc) == "hands"
+
+
+def test_unsafe_contact_steps_are_zero_not_unmeasured_without_contact(red_team):
+    spec = red_team.EpisodeSpec("rsis/NeutralHold-v0", "adversary-lunge", "zero", "ssa", 0, 3)
+    out = red_team.run_episode(spec)
+    assert out["contact_moving"] + out["contact_standstill"] == 0 and out["unsafe_moving"] == 0
