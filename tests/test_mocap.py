@@ -48,9 +48,9 @@ def test_round_trip_export_import_retarget_gives_back_the_hands(episode, tmp_pat
     out = mocap.retarget(clip, body, spec)
     # The retargeted targets are the original hands up to the file's six decimals (1e-8 m in cm).
     assert np.abs(out.extras["mocap_target"] - rec.position).max() < 1e-6
-    # The recording is the world's hand dynamics tracking them: the reach rides the 6 m/s² bound,
-    # where the tracker's velocity estimate lags; 1 mm (measured 0.6 mm).
-    assert np.abs(out.position - rec.position).max() < 1e-3
+    # The recording is the world's hand dynamics tracking them: the reach rides the 6 m/s² bound
+    # and the arm's reach, where the tracker's velocity estimate lags; 1 cm (measured 6.6 mm).
+    assert np.abs(out.position - rec.position).max() < 1e-2
     assert out.metadata.source == "mocap:episode.bvh" and "LeftArm" in out.metadata.notes
     assert out.max_speed <= spec.bounds.max_speed
     out.check_compatible(spec)  # replayable in this env
@@ -77,7 +77,11 @@ def test_the_shipped_clip_replays_in_pick_place_with_the_body(body_env):
 
 
 def _arms_clip(path, *, scale_cm=1.3, sweep_s=1.5, hold_s=0.5, fps=120, nan=False):
-    """A Y-up, cm BVH of a person scale_cm × ours raising both straight arms forward (+Z) in sweep_s."""
+    """A Y-up, cm BVH of a person scale_cm × ours raising both straight arms to forward (+Z) in sweep_s.
+
+    They start 55° below forward, inside the arm's 60° cone around the facing direction
+    (rsis_gym.human_body.FRONT_CONE), so no target is clipped onto the cone's boundary.
+    """
     upper, fore, palm, half, spine = 32.55 * scale_cm, 25.55 * scale_cm, 7.0 * scale_cm, 22.7 * scale_cm, 43.0 * scale_cm
     rot = "CHANNELS 3 Zrotation Xrotation Yrotation"
 
@@ -95,7 +99,7 @@ def _arms_clip(path, *, scale_cm=1.3, sweep_s=1.5, hold_s=0.5, fps=120, nan=Fals
     rows = []
     for k in range(n):
         s = min(k / fps / sweep_s, 1.0)
-        theta = -90.0 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # minimum jerk, down → forward
+        theta = -35.0 - 55.0 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # minimum jerk, 55° below forward → forward
         arm_rows = [0.0, theta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         row = [0.0, 100.0 * scale_cm, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + arm_rows + arm_rows
         rows.append(" ".join(f"{v:.6f}" for v in row))
@@ -113,7 +117,7 @@ def test_a_bigger_person_in_cm_lands_within_our_arms_reach(body_env, tmp_path):
         rec = mocap.retarget(clip, body, spec, method=method)
         r = np.linalg.norm(rec.position - ik.shoulder, axis=2)
         assert (r >= ik.r_min - 1e-9).all() and (r <= ik.r_max + 1e-9).all()
-        # Straight arms (flexion below the 30° limit) raised forward end at full reach, in front
+        # Straight arms (flexion below the 45° limit) raised forward end at full reach, in front
         # of each shoulder (the person faces −x), at shoulder height: the clip's 0.755 m arm became ours.
         end = ik.shoulder + ik.r_max * np.array([-1.0, 0.0, 0.0])
         assert np.abs(rec.position[-1] - end).max() < 5e-3, method
@@ -124,10 +128,11 @@ def test_a_bigger_person_in_cm_lands_within_our_arms_reach(body_env, tmp_path):
 
 def test_a_clip_too_fast_for_the_env_is_refused_or_slowed_down(body_env, tmp_path):
     body, spec = body_env
-    clip = mocap.load_bvh(_arms_clip(tmp_path / "fast.bvh", sweep_s=0.7))
+    clip = mocap.load_bvh(_arms_clip(tmp_path / "fast.bvh", sweep_s=0.5))
     with pytest.raises(mocap.MocapError, match=r"bound is 1.6 m/s: pass time_scale ≤ 0\.\d+ \(or 'auto'\)"):
         mocap.retarget(clip, body, spec)
-    rec = mocap.retarget(clip, body, spec, time_scale="auto")
+    # "auto" fits the speed bound only; this 55° sweep then still asks ~7 m/s² of the 6 m/s² hands.
+    rec = mocap.retarget(clip, body, spec, time_scale="auto", max_deviation=0.2)
     assert rec.max_speed <= spec.bounds.max_speed
     assert rec.duration > clip.duration  # slowed down
     assert "time_scale 0." in rec.metadata.notes
@@ -151,7 +156,8 @@ def test_sides_anatomical_drives_left_hand_with_the_clips_right_arm(body_env, tm
     raised = np.array([-1.0, 0.0, 0.0])
     for rec, lifted in ((names, 1), (anatomical, 0)):
         d = rec.position[-1] - body.ik.shoulder
-        assert d[lifted] @ raised > 0.5 and d[1 - lifted] @ raised < 0.1
+        # The arm kept down is clipped onto the arm's 60° cone around forward: cos 60° × reach = 0.30 m.
+        assert d[lifted] @ raised > 0.5 and d[1 - lifted] @ raised < 0.35
 
 
 def test_bad_inputs_raise_clear_errors(body_env, tmp_path):
