@@ -128,6 +128,47 @@ def origin_jacobian(o, z, dof, nv):  # pragma: no cover - compiled
     return J
 
 
+@kernel
+def origin_jacobian_rate(o, z, parent, dof, dq, J):  # pragma: no cover - compiled
+    """Fill rows 6–11 of ``J`` (:func:`origin_jacobian`'s layout) with ``J̇`` at joint velocities ``dq``.
+
+    Joint ``i``'s axis ``z_i`` and origin ``o_i`` are fixed in its parent's body, which turns at
+    ``ω_p`` (the sum of the ancestors' ``z_j θ̇_j``): ``ż_i = ω_p × z_i``, ``ȯ_i = ȯ_p + ω_p × (o_i −
+    o_p)``, so the column ``(o_i × z_i, z_i)`` changes at ``(ȯ_i × z_i + o_i × ż_i, ż_i)``. The
+    layout of :attr:`rsis_gym.robot.Kinematics.jacobians` (Pinocchio's ``data.dJ``, world frame).
+    """
+    nj = o.shape[0]
+    w = np.zeros((nj, 3))  # angular velocity of each joint's body (after its own rotation)
+    v = np.zeros((nj, 3))  # velocity of each joint's origin
+    for i in range(1, nj):
+        p = parent[i]
+        wp0, wp1, wp2 = w[p, 0], w[p, 1], w[p, 2]
+        r0, r1, r2 = o[i, 0] - o[p, 0], o[i, 1] - o[p, 1], o[i, 2] - o[p, 2]
+        v0 = v[p, 0] + wp1 * r2 - wp2 * r1
+        v1 = v[p, 1] + wp2 * r0 - wp0 * r2
+        v2 = v[p, 2] + wp0 * r1 - wp1 * r0
+        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
+        dz0, dz1, dz2 = wp1 * z2 - wp2 * z1, wp2 * z0 - wp0 * z2, wp0 * z1 - wp1 * z0
+        c = dof[i]
+        J[6, c] = (v1 * z2 - v2 * z1) + (o[i, 1] * dz2 - o[i, 2] * dz1)
+        J[7, c] = (v2 * z0 - v0 * z2) + (o[i, 2] * dz0 - o[i, 0] * dz2)
+        J[8, c] = (v0 * z1 - v1 * z0) + (o[i, 0] * dz1 - o[i, 1] * dz0)
+        J[9, c], J[10, c], J[11, c] = dz0, dz1, dz2
+        rate = dq[c]
+        v[i, 0], v[i, 1], v[i, 2] = v0, v1, v2
+        w[i, 0], w[i, 1], w[i, 2] = wp0 + z0 * rate, wp1 + z1 * rate, wp2 + z2 * rate
+
+
+@kernel
+def robot_kinematics(q, dq, parent, rot, trans, axis, dof, cap_joint, cap_local, nv):  # pragma: no cover - compiled
+    """Capsule axes ``a, b`` ``(k, 3)``, ``J`` on ``J̇`` ``(12, nv)`` at ``(q, dq)``: Pinocchio's kinematics in one."""
+    R, o, z = joint_frames(q, parent, rot, trans, axis, dof)
+    a, b = capsule_axes(R, o, cap_joint, cap_local)
+    J = origin_jacobian(o, z, dof, nv)
+    origin_jacobian_rate(o, z, parent, dof, dq, J)
+    return a, b, J
+
+
 def lever_arms(chain: Chain, cap_joint: np.ndarray, cap_local: np.ndarray, support: np.ndarray) -> np.ndarray:
     """``(k, nv)`` bounds ``ℓ`` with ``‖ẋ‖ ≤ Σ_i |θ̇_i| ℓ[c, i]`` for every point ``x`` of capsule ``c``'s axis.
 

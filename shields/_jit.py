@@ -12,12 +12,20 @@ install and no writable home), :func:`kernel` caches in a private per-user direc
 :func:`tempfile.gettempdir` and, if that is not safe to use either, compiles without a cache,
 saying so once with a :class:`KernelCacheWarning`. The first compilation in a process (a cache
 miss, which takes a while) is announced once on the ``shields._jit`` logger.
+
+Numba checks a cached kernel against its own file only, not against the kernels it calls in
+other files, so an edited callee would leave stale machine code inlined in its callers' caches.
+Before the first kernel of a directory is decorated, :func:`_drop_stale_caches` compares a digest
+of the sources (this package's and that directory's ``.py`` files) with the one stored beside
+the cache and removes the directory's cached kernels when it differs. An installed package
+never changes, so this only matters while the sources are edited.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import logging
 import os
 import stat
@@ -46,6 +54,7 @@ _announced = False
 
 def kernel(func: Callable) -> Callable:
     """Decorator for the shield's compiled kernels: ``numba.njit`` with caching that cannot fail."""
+    _drop_stale_caches(Path(func.__code__.co_filename).resolve().parent)
     try:
         dispatcher = _njit(func, cache=True)
     except RuntimeError as err:  # raised by numba when it finds no writable cache directory
@@ -59,6 +68,41 @@ def kernel(func: Callable) -> Callable:
                 dispatcher = _njit(func, cache=True)
     _kernels.add(id(dispatcher))
     return dispatcher
+
+
+#: The file beside a directory's cached kernels that holds the digest of the sources they were built from.
+STAMP = "rsis-kernel-sources.sha256"
+
+
+@functools.cache
+def _drop_stale_caches(directory: Path) -> None:
+    """Remove ``directory``'s cached kernels if the sources changed since they were cached (module doc)."""
+    cache = directory / "__pycache__"
+    digest = _sources_digest(directory)
+    stamp = cache / STAMP
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        for path in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            path.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # read-only install: its sources do not change either
+        pass
+
+
+def _sources_digest(directory: Path) -> str:
+    """SHA-256 of every ``.py`` file of this package and of ``directory`` (names and bytes)."""
+    package = Path(__file__).resolve().parent
+    files = sorted(set(package.rglob("*.py")) | set(directory.glob("*.py")))
+    h = hashlib.sha256()
+    for path in files:
+        h.update(str(path.relative_to(package.parent) if package.parent in path.parents else path.name).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def _njit(func: Callable, cache: bool) -> Callable:

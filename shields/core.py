@@ -25,7 +25,7 @@ import numpy as np
 
 from rsis_gym.robot import JointLimits, RobotModel
 from rsis_gym.state import ControllerView
-from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
+from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian, robot_kinematics
 from shields._jit import kernel
 from shields._scalars import N_SCALARS, Scalar
 from shields.config import ShieldParams, default_params
@@ -172,10 +172,18 @@ class SafeSetAlgorithm:
 
     # --- per-step arguments of the compiled kernels ---------------------------------------------
     def _robot_args(self, view: ControllerView, q: np.ndarray, dq: np.ndarray) -> tuple[Any, ...]:
-        """Capsules, radii, support, Jacobians (with J̇) and ``θ̇`` at ``(q, dq)`` (Pinocchio)."""
-        kin = self.robot.kinematics(q, dq, view.payload)
-        caps = kin.capsules
-        return caps.a, caps.b, caps.radius, kin.support, kin.jacobians, kin.dq
+        """Capsules, radii, support, Jacobians (with J̇) and ``θ̇`` at ``(q, dq)``.
+
+        The compiled chain of :mod:`shields._fk` (read from the Pinocchio model, equal to
+        Pinocchio's ``computeJointJacobiansTimeVariation`` to 1e-12, ``tests/test_shield_stop.py``)
+        in one call, instead of Pinocchio through Python (about 30 µs a step).
+        """
+        table = self.robot._capsule_table(view.payload)
+        joints, local = self._stop_model.table(view.payload)
+        c = self._chain
+        a, b, jacobians = robot_kinematics(q, dq, c.parent, c.rot, c.trans, c.axis, c.dof, joints, local,
+                                           self.robot.nq)
+        return a, b, table.radius, table.support, jacobians, dq
 
     def _robot_args_ahead(self, step: Step) -> tuple[Any, ...]:
         """:meth:`_robot_args` at the state ``u_lin`` reaches at the next sample, by the compiled kinematics (J̇ = 0)."""

@@ -84,3 +84,27 @@ def test_a_fallback_dir_others_can_write_is_not_used(read_only_install, tmp_path
     assert EXPECTED in proc.stdout
     assert "KernelCacheWarning" in proc.stderr and "caching nowhere" in proc.stderr
     assert not list(planted.rglob("*.nbi"))
+
+
+def test_cached_kernels_are_dropped_when_any_source_they_may_inline_changes(tmp_path, monkeypatch):
+    """Numba checks a cache against the kernel's own file only; an edited callee must not leave stale code."""
+    from shields import _jit
+
+    pkg = tmp_path / "pkg"
+    (pkg / "__pycache__").mkdir(parents=True)
+    (pkg / "kernels.py").write_text("x = 1\n")
+    monkeypatch.setattr(_jit, "__file__", str(tmp_path / "shields" / "_jit.py"))  # "this package": a stand-in
+    (tmp_path / "shields").mkdir()
+    callee = tmp_path / "shields" / "callee.py"
+    callee.write_text("y = 1\n")
+    drop = _jit._drop_stale_caches.__wrapped__
+    cached = pkg / "__pycache__" / "kernels.f-1.py311.nbi"
+    cached.write_text("index")
+    drop(pkg)  # no stamp yet: dropped, stamped
+    assert not cached.exists() and (pkg / "__pycache__" / _jit.STAMP).exists()
+    cached.write_text("index")
+    drop(pkg)  # same sources: kept
+    assert cached.exists()
+    callee.write_text("y = 2\n")  # a callee in the shields package changed
+    drop(pkg)
+    assert not cached.exists()

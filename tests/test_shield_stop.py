@@ -6,7 +6,7 @@ import pytest
 from rsis_gym.geometry import segment_point
 from rsis_gym.robot import RobotModel
 from rsis_gym.state import HumanBounds, HumanEstimate
-from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian
+from shields._fk import capsule_axes, chain_from_pinocchio, joint_frames, lever_arms, origin_jacobian, robot_kinematics
 from shields.core import SafeSetAlgorithm
 from shields.stop import braking_input, verify_trajectory
 
@@ -39,6 +39,11 @@ def test_compiled_kinematics_equal_pinocchio(robot):
         J = origin_jacobian(o, z, chain.dof, robot.nq)
         np.testing.assert_allclose(J[:6], kin.jacobians[:6], atol=1e-12)
         assert not J[6:].any()
+        # With J̇ (the shield's per-step kinematics): Pinocchio's computeJointJacobiansTimeVariation.
+        a2, b2, J2 = robot_kinematics(q, dq, *chain, joints, local, robot.nq)
+        np.testing.assert_array_equal(a2, a)
+        np.testing.assert_array_equal(b2, b)
+        np.testing.assert_allclose(J2, kin.jacobians, atol=1e-12)
 
 
 def test_lever_arms_bound_every_point_speed(robot):

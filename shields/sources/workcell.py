@@ -104,7 +104,8 @@ def _cell_rows(a, b, radius, support, JdJ, dq, capsules, centres, rotations, hal
     n_jac, n_drift, d, d_dot, resting, slide_jac, slide_drift, slide_v = _static_pairs(
         a, b, radius, support, JdJ, dq, capsules, dist, t, normal, payload, CELL_CLEARANCE)
     P = d.shape[0]
-    G0, h0 = _sampled_rows(n_jac, n_drift, d, d_dot, np.zeros(P), u_lin, CELL_K_PHI, eta, 0.0, 0.0, dt, CELL_D,
+    still = np.zeros(P)  # a box neither moves nor accelerates
+    G0, h0 = _sampled_rows(n_jac, n_drift, d, d_dot, still, still, u_lin, CELL_K_PHI, eta, still, still, dt, CELL_D,
                            np.full(P, np.inf), True)
     S = slide_v.shape[0]  # two tangents per resting pair, each bounded on both sides
     nv = G0.shape[1]
