@@ -228,15 +228,13 @@ class SafeSetAlgorithm:
             raise _BadEstimate("the human estimate has non-finite entries or negative radii/uncertainty")
         if speed.shape == (0,) and acceleration.shape == (0,):
             speed, acceleration = self._uniform_bounds(n, bounds)
-        elif speed.shape != (n,) or acceleration.shape != (n,) or not (
-                _finite(speed) and _finite(acceleration) and speed.min() >= 0.0 and acceleration.min() >= 0.0):
-            raise _BadEstimate(f"the human estimate's part bounds must be finite, ≥ 0 and of shape ({n},), got "
-                               f"max_speed {speed.shape}, max_acceleration {acceleration.shape}")
         if now.shape == (0,):
             now = self._no_profile(n)
-        elif now.shape != (n,) or not _finite(now) or now.min() < 0.0:
+        if speed.shape != (n,) or acceleration.shape != (n,) or now.shape != (n,) or not _bounds_ok(
+                speed, acceleration, now):
             raise _BadEstimate(f"the human estimate's part bounds must be finite, ≥ 0 and of shape ({n},), got "
-                               f"speed_bound {now.shape}")
+                               f"max_speed {speed.shape}, max_acceleration {acceleration.shape}, speed_bound "
+                               f"{now.shape}")
         return position, velocity, inflated, speed, acceleration, now
 
     def _no_profile(self, n: int) -> np.ndarray:
@@ -375,7 +373,7 @@ class SafeSetAlgorithm:
             blocks = [r for r in (s.rows(step) for s in self.sources) if r is not None and len(r.h)]
             if not blocks:
                 return None, -np.inf, np.inf
-            G = blocks[0].G if len(blocks) == 1 else np.vstack([r.G for r in blocks])
+            G = blocks[0].G if len(blocks) == 1 else np.concatenate([r.G for r in blocks])
             h = blocks[0].h if len(blocks) == 1 else np.concatenate([r.h for r in blocks])
             return Constraint(G, h), max(r.phi for r in blocks), min(r.distance for r in blocks)
         index = self._index(view, q, dq) if n_parts else None  # the paper's continuous-time U_S, switch (13b)
@@ -673,6 +671,17 @@ def _inflated_radius(position, velocity, radius, uncertainty):  # pragma: no cov
                 return None
             out[i] += uncertainty[i]
     return out
+
+
+@kernel
+def _bounds_ok(speed, acceleration, now):  # pragma: no cover - compiled
+    """Every part bound is finite and ≥ 0 (a speed bound may be ``−inf``: no speed profile)."""
+    for i in range(speed.shape[0]):
+        if not (0.0 <= speed[i] < np.inf and 0.0 <= acceleration[i] < np.inf):
+            return False
+        if not (0.0 <= now[i] < np.inf or now[i] == -np.inf):
+            return False
+    return True
 
 
 @kernel

@@ -120,7 +120,7 @@ class HumanSource:
                 blocks_h.append(h)
         if not blocks_G:
             return None
-        G = blocks_G[0] if len(blocks_G) == 1 else np.vstack(blocks_G)
+        G = blocks_G[0] if len(blocks_G) == 1 else np.concatenate(blocks_G)
         h = blocks_h[0] if len(blocks_h) == 1 else np.concatenate(blocks_h)
         return SourceRows(G, h, float(phi_max), float(d_min_seen))
 
