@@ -196,7 +196,7 @@ def verify_trajectory(q, dq, u, dt, u_bar, substeps, parent, rot, trans, axis, d
                 continue
             ac, bc, reachable = _clip(a, b, cap_radius, keep_out_radius, keep_out_height, hr_max + d_max + margin)
             clear, c, h = _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal,
-                                          tool, tool_fast, a_max, v_max, hs, t, step, centre)
+                                          tool, tool_fast, a_max, v_max, hs, t, step, centre, worst)
             if clear < worst:
                 worst, worst_t, worst_c, worst_o = clear, t, c, h
         for i in range(nv):
@@ -268,19 +268,43 @@ def _cell_clearance(a, b, cap_radius, delta, box_centre, box_rot, box_half, cell
 
 @kernel
 def _hand_clearance(ac, bc, reachable, cap_radius, delta, margin, hp, hv, hr, speed_h, goal, tool, tool_fast, a_max,
-                    v_max, hs, t, step, centre):  # pragma: no cover - compiled
+                    v_max, hs, t, step, centre, bound=np.inf):  # pragma: no cover - compiled
     """Smallest clearance of the (clipped) capsules to every hand's reachable set over ``[t, t + Δ]``.
 
     A hand is within ``r1`` (its bounded reach from where it is) of its position and within
     ``r2`` of its constant-velocity extrapolation (a part with a speed profile, ``hs > −inf``: only
     ``r1``); the clearance is the larger of the two bounds.
-    Unreachable capsules, and the tool meeting a hand it hands over to slowly, are skipped.
+    Unreachable capsules, and the tool meeting a hand it hands over to slowly, are skipped, and
+    so is a hand whose clearance to the sphere around every checked capsule point is at least
+    ``bound`` (the caller's smallest clearance so far, which the hand then cannot lower).
     Returns ``(clearance, capsule, hand)``; ``(inf, −1, 0)`` when nothing is checked.
     """
     worst, worst_c, worst_h = np.inf, -1, 0
     t_hi = t + step
+    # A sphere (centre s, radius rs) around every reachable axis, and the largest capsule growth.
+    s0 = s1 = s2 = 0.0
+    n = 0
+    grow = 0.0
+    for c in range(ac.shape[0]):
+        if reachable[c]:
+            s0 += ac[c, 0] + bc[c, 0]
+            s1 += ac[c, 1] + bc[c, 1]
+            s2 += ac[c, 2] + bc[c, 2]
+            n += 2
+            grow = max(grow, cap_radius[c] + delta[c])
+    if n == 0:
+        return worst, worst_c, worst_h
+    s0, s1, s2 = s0 / n, s1 / n, s2 / n
+    rs = 0.0
+    for c in range(ac.shape[0]):
+        if reachable[c]:
+            rs = max(rs, np.sqrt((ac[c, 0] - s0) ** 2 + (ac[c, 1] - s1) ** 2 + (ac[c, 2] - s2) ** 2),
+                     np.sqrt((bc[c, 0] - s0) ** 2 + (bc[c, 1] - s1) ** 2 + (bc[c, 2] - s2) ** 2))
     for h in range(hp.shape[0]):
         r1 = _reach(speed_h[h], a_max[h], v_max[h], t_hi)
+        far = np.sqrt((hp[h, 0] - s0) ** 2 + (hp[h, 1] - s1) ** 2 + (hp[h, 2] - s2) ** 2) - rs
+        if far - grow - hr[h] - margin - r1 >= min(bound, worst):  # ≤ every clear1 of this hand, ≤ clear
+            continue
         r2 = 0.5 * a_max[h] * t_hi * t_hi + speed_h[h] * step
         for j in range(3):
             centre[j] = hp[h, j] + hv[h, j] * t
