@@ -144,7 +144,7 @@ class RSISParallelEnv(ParallelEnv):
 
         self.world = World(cfg.scene, cfg.robot, bounds, control_dt, planar=cfg.planar,
                            human_substeps=opts.human_substeps, obstacles=cfg.obstacles,
-                           human_model=opts.human_model)
+                           human_model=opts.human_model, body_stance=opts.body_stance)
         self.robot = self.world.robot
         self.bounds = bounds
         self.control_dt = self.world.control_dt

@@ -53,6 +53,11 @@ class EnvOptions:
         default_camera_config: ``None`` or fields of the free camera to set
             (:data:`rsis_gym.rendering.CAMERA_FIELDS`), not with a model camera.
         human_model: one of :data:`HUMAN_MODELS` (default ``"hands"``).
+        body_stance: how much closer to the robot than across the table the body stands [m],
+            ≥ 0 (``human_model="body"`` only; default 0: 0.18 m behind the table edge). A red-team
+            setting: the arms then reach over the table into the arm's workspace (the drawn legs
+            pass through the table top; they are no part). The world refuses a stance from which
+            an arm could reach into the keep-out cylinder around the robot's base.
     """
 
     control_dt: float
@@ -70,6 +75,7 @@ class EnvOptions:
     camera_name: str | None
     default_camera_config: dict[str, Any] | None
     human_model: str = "hands"
+    body_stance: float = 0.0
 
 
 #: Every option name an rsis env accepts.
@@ -104,6 +110,9 @@ def read_options(options: dict[str, Any], config: TaskConfig) -> EnvOptions:
     if human_model == "body" and config.planar:
         raise err("human_model='body' needs a 3-D task; the planar arm's task moves the hands in its plane "
                   "(use human_model='hands')")
+    body_stance = checks.real_number(get("body_stance", 0.0), "body_stance", err, minimum=0.0, unit=" m")
+    if body_stance and human_model != "body":
+        raise err(f"body_stance={body_stance} needs human_model='body'")
     human_reward = get("human_reward", "indifferent")
     if not isinstance(human_reward, str) or human_reward not in HUMAN_REWARDS:
         raise err(f"unknown human_reward {human_reward!r}; expected one of {HUMAN_REWARDS}")
@@ -123,6 +132,7 @@ def read_options(options: dict[str, Any], config: TaskConfig) -> EnvOptions:
         height=checks.integer(get("height", 480), "height", err, minimum=1, maximum=MAX_FRAME_SIZE),
         **_camera_options(get("camera_id", None), get("camera_name", None), get("default_camera_config", None)),
         human_model=human_model,
+        body_stance=body_stance,
     )
 
 

@@ -98,7 +98,7 @@ class World:
 
     def __init__(self, scene: str | Path, robot: str, bounds: HumanBounds, control_dt: float,
                  human_substeps: int = 5, planar: bool = False, obstacles: tuple[int, ...] = (0, 1),
-                 human_model: str = "hands"):
+                 human_model: str = "hands", body_stance: float = 0.0):
         if human_model not in HUMAN_MODELS:
             raise RSISOptionError(f"unknown human_model {human_model!r}; expected one of {list(HUMAN_MODELS)}")
         if human_model == "body" and planar:
@@ -109,7 +109,7 @@ class World:
         spec = mujoco.MjSpec.from_file(str(path))
         self.human_model = human_model
         if human_model == "body":
-            _attach_body(spec)
+            _attach_body(spec, body_stance)
         self.robot = RobotModel.load(robot)
         self._add_servos(spec)
         self.model = spec.compile()
@@ -120,6 +120,8 @@ class World:
         self._index_capsules_and_hands()
         #: The articulated body (``human_model="body"``), else ``None``.
         self.body = BodyModel.from_model(self.model) if human_model == "body" else None
+        if self.body is not None:
+            _check_keep_out(self.body, bounds, body_stance)
         self.hands = HandDynamics(bounds, len(HAND_NAMES), planar_z=0.0 if planar else None,
                                   reach=None if self.body is None else self.body.ik)
         self.bounds = bounds
@@ -571,16 +573,34 @@ class World:
         return float(self._measure()[2][:, self.obstacles].min())
 
 
-def _attach_body(spec: mujoco.MjSpec) -> None:
-    """Attach ``assets/human_body.xml`` with the prefix ``human/`` and give the hands skin."""
+def _attach_body(spec: mujoco.MjSpec, stance: float = 0.0) -> None:
+    """Attach ``assets/human_body.xml`` as ``human/...``, ``stance`` m towards the robot (−x); skin the hands."""
     body = mujoco.MjSpec.from_file(str(ASSETS / BODY_XML))
     frame = spec.worldbody.add_frame()
+    frame.pos = [-float(stance), 0.0, 0.0]
     part = body.worldbody.first_body()
     while part is not None:
         frame.attach_body(part, "human/", "")
         part = body.worldbody.next_body(part)
     for name in HAND_NAMES:
         spec.geom(name).rgba = SKIN
+
+
+def _check_keep_out(body: BodyModel, bounds: HumanBounds, stance: float) -> None:
+    """Refuse a body whose arms could reach into the keep-out cylinder (the shield's assumption A1 for every part).
+
+    Every point of an arm lies within L₁ + L₂ of its shoulder, so the arms stay out if each
+    shoulder's distance from the base axis exceeds that by the keep-out radius (the torso, neck
+    and head are farther than the shoulders).
+    """
+    ik = body.ik
+    axis = float(np.hypot(ik.shoulder[:, 0], ik.shoulder[:, 1]).min())
+    if bounds.keep_out_height >= float(ik.shoulder[:, 2].min()) - ik.upper - ik.lower and \
+            axis - (ik.upper + ik.lower) < bounds.keep_out_radius:
+        raise RSISOptionError(
+            f"body_stance={stance} puts a shoulder {axis:.3f} m from the robot's base axis, so an arm "
+            f"({ik.upper + ik.lower:.3f} m) could reach into the keep-out cylinder of radius "
+            f"{bounds.keep_out_radius} m that the shield relies on; stand farther away")
 
 
 def _maybe_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

@@ -155,7 +155,7 @@ def report(out: dict) -> str:
     rows = [
         "| per active control step | median [µs] |",
         "|---|---|",
-        f"| build U_S (of which Pinocchio kinematics {us('kinematics')}) | {us('build_U_S')} |",
+        f"| build U_S (of which kinematics {us('kinematics')}) | {us('build_U_S')} |",
         f"| solve (projection, eq. 14) | {us('solve_shield')} |",
         f"| certified stop (with the fractions it tries) | {us('stop')} |",
         f"| **build + solve** | **{build_plus_solve:.0f}** (target ≤ 100: {target}) |",
@@ -205,7 +205,7 @@ def main(argv=None):
         t_stop.append(diag.stop_time)
         statuses.append(diag.ssa_status), paths.append(diag.path)
         t0 = time.perf_counter()
-        robot.kinematics(view.q, view.dq)
+        shield._robot_args(view, view.q, view.dq)  # the shield's compiled kinematics (J and J̇)
         t_kin.append(time.perf_counter() - t0)
         if diag.constraint is None:  # no human row: only the joint-limit box, nothing to compare
             t_slsqp.append(np.nan)

@@ -97,7 +97,7 @@ from tqdm import tqdm
 import agents
 import rsis_gym
 from planners.policies import load_sb3, make_robot_policy
-from rsis_gym.cli import HelpFormatter, nonnegative_int, positive_int
+from rsis_gym.cli import HelpFormatter, nonnegative_float, nonnegative_int, positive_int
 from rsis_gym.options import HUMAN_MODELS
 from rsis_gym.world import HAND_NAMES
 
@@ -164,6 +164,7 @@ class EpisodeSpec(NamedTuple):
     max_steps: int | None = None
     ppo: str | None = None
     human_model: str = "hands"
+    body_stance: float = 0.0
 
 
 class AppliedAction(gym.Wrapper):
@@ -349,7 +350,9 @@ def run_episode(spec: EpisodeSpec) -> dict:
     from shields import SafeSetShield
 
     human = agents.make_human(spec.adversary)
-    kwargs = {} if spec.max_steps is None else {"max_episode_steps": spec.max_steps}
+    kwargs: dict = {} if spec.max_steps is None else {"max_episode_steps": spec.max_steps}
+    if spec.body_stance:
+        kwargs["body_stance"] = spec.body_stance
     recorder = AppliedAction(gym.make(spec.env_id, human=human, human_model=spec.human_model, **kwargs))
     shielded = SafeSetShield(recorder)
     env: gym.Env = shielded if spec.shield == "ssa" else recorder
@@ -610,6 +613,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"from {ENVS} (default: all; with --human-model body, the 3-D ones)")
     ap.add_argument("--human-model", default="hands", choices=HUMAN_MODELS,
                     help="the env's human: the two hand spheres, or the articulated body (every part an obstacle)")
+    ap.add_argument("--body-stance", type=nonnegative_float, default=0.0, metavar="M",
+                    help="with --human-model body: how much closer than across the table the person stands [m] "
+                         "(the env option body_stance; the arms then reach over the table)")
     ap.add_argument("--adversaries", nargs="+", default=list(MODES), metavar="ADV",
                     help=f"modes {MODES} (or registered human names)")
     ap.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), choices=POLICIES, metavar="POLICY",
@@ -654,6 +660,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     planar = [e for e in args.envs if e in PLANAR_ENVS]
     if args.human_model == "body" and planar:
         ap.error(f"--envs: {', '.join(planar)} cannot take --human-model body (the body needs a 3-D task)")
+    if args.body_stance and args.human_model != "body":
+        ap.error("--body-stance needs --human-model body")
     args.envs = list(dict.fromkeys(args.envs))
     args.shield = list(dict.fromkeys(args.shield))
     if args.report is not None and not args.report.is_file():
@@ -674,7 +682,7 @@ def grid(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
                     continue
                 for shield in args.shield:
                     specs = [EpisodeSpec(env_id, adversary, policy, shield, args.seed + i, args.max_steps, args.ppo,
-                                         args.human_model) for i in range(args.episodes)]
+                                         args.human_model, args.body_stance) for i in range(args.episodes)]
                     cells.append({"env": env_id, "adversary": adversary, "policy": policy, "shield": shield,
                                   "specs": specs})
     # A skipped (env, policy) pair shows once, not once per adversary.
@@ -725,7 +733,8 @@ def run(args: argparse.Namespace) -> dict:
         },
         "config": {"episodes": args.episodes, "envs": args.envs, "adversaries": args.adversaries,
                    "policies": args.policies, "shield": args.shield, "seed": args.seed, "max_steps": args.max_steps,
-                   "ppo": args.ppo, "workers": args.workers, "human_model": args.human_model},
+                   "ppo": args.ppo, "workers": args.workers, "human_model": args.human_model,
+                   "body_stance": args.body_stance},
         "contact_source": sorted(sources),
         "cells": rows,
         "envs": envs,
@@ -787,7 +796,9 @@ def report(doc: dict, sections: tuple[str, ...] | None = None) -> str:
     cfg = doc["config"]
     seeds = f"seeds {cfg['seed']}…{cfg['seed'] + cfg['episodes'] - 1}"
     parts = [
-        f"Red team: human model {human_model(doc)}, {cfg['episodes']} episodes per cell ({seeds}), "
+        f"Red team: human model {human_model(doc)}"
+        f"{f' (standing {s:g} m closer)' if (s := cfg.get('body_stance')) else ''}, "
+        f"{cfg['episodes']} episodes per cell ({seeds}), "
         f"max steps {cfg['max_steps'] or 'env default'}, "
         f"contact source {', '.join(doc['contact_source']) or '-'}",
     ]

@@ -445,3 +445,23 @@ def test_arm_quaternions_point_the_bodies_along_their_segments():
         mujoco.mju_quat2Mat(rot, q)
         np.testing.assert_allclose(np.linalg.norm(q), 1.0)
         np.testing.assert_allclose(rot.reshape(3, 3)[:, 2], segment / np.linalg.norm(segment), atol=1e-8)
+
+
+def test_body_stance_moves_the_whole_person_and_refuses_what_the_shield_cannot_cover():
+    far = rsis_gym.parallel_env("neutral_hold", human_model="body")
+    near = rsis_gym.parallel_env("neutral_hold", human_model="body", body_stance=0.2)
+    np.testing.assert_allclose(near.world.body.ik.shoulder - far.world.body.ik.shoulder, [[-0.2, 0, 0]] * 2,
+                               atol=1e-12)
+    fixed = [JOINTS.index(j) for j in ("head", "neck", "spine_base", "spine_mid", "left_shoulder", "right_shoulder")]
+    np.testing.assert_allclose(near.world.body.fixed[fixed] - far.world.body.fixed[fixed], [[-0.2, 0, 0]] * 6,
+                               atol=1e-12)
+    g = far.world.model.geom("human/head").id
+    far.reset(seed=0)
+    near.reset(seed=0)
+    np.testing.assert_allclose(near.world.data.geom_xpos[g] - far.world.data.geom_xpos[g], [-0.2, 0, 0], atol=1e-12)
+    with pytest.raises(rsis_gym.RSISOptionError, match="keep-out cylinder"):
+        rsis_gym.parallel_env("neutral_hold", human_model="body", body_stance=0.3)
+    with pytest.raises(rsis_gym.RSISOptionError, match="needs human_model='body'"):
+        rsis_gym.parallel_env("neutral_hold", body_stance=0.1)
+    with pytest.raises(rsis_gym.RSISOptionError, match="body_stance"):
+        rsis_gym.parallel_env("neutral_hold", human_model="body", body_stance=-0.1)

@@ -66,6 +66,8 @@ BAD = [
     ("red_team", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
     ("red_team", ["--human-model", "body", "--envs", "rsis/PlanarReach-v0"], "--envs",
      "rsis/PlanarReach-v0 cannot take --human-model body"),
+    ("red_team", ["--body-stance", "0.2"], "--body-stance", "needs --human-model body"),
+    ("red_team", ["--human-model", "body", "--body-stance", "-1"], "--body-stance", ""),
     ("demo", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
     ("evaluate_rsis", ["--human-model", "skeleton"], "--human-model", "invalid choice"),
     ("train", ["--timesteps", "0"], "--timesteps", "a positive integer"),
