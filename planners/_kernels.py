@@ -73,6 +73,19 @@ def _transform(M, local, end):  # pragma: no cover - compiled
 
 
 @kernel
+def worst_approach_parts(w, a_max, v_max, w_floor, dt):  # pragma: no cover - compiled
+    """:func:`worst_approach` with each element's own bounds ``a_max``, ``v_max`` and start ``max(w, w_floor)`` (1-D).
+
+    The per-part form of the shield's sampled rows (``HumanEstimate.max_acceleration`` /
+    ``max_speed``, and ``speed_bound`` as ``w_floor`` for a part with a speed profile, else ``−∞``).
+    """
+    travel, final = np.empty(w.shape[0]), np.empty(w.shape[0])
+    for i in range(w.shape[0]):
+        travel[i], final[i] = human_worst_approach(max(w[i], w_floor[i]), a_max[i], v_max[i], dt, np.inf)
+    return travel, final
+
+
+@kernel
 def worst_approach(w, a_max, v_max, dt):  # pragma: no cover - compiled
     """The shield's worst-case hand approach over one period for every approach speed in ``w`` (1-D).
 
@@ -194,6 +207,7 @@ def _warm_up() -> None:
     row_violation(f(1), f((1, 1)), f(2), f(2), 1)
     linearized_rows(f((1, 1, 1)), f((1, 1)), f(2), np.array([-1, 0]), f(2), f((1, 1)), f(1))
     worst_approach(f(1), 1.0, 1.0, 1.0)
+    worst_approach_parts(f(1), f(1), f(1), f(1), 1.0)
     all_finite(f(1))
     all_finite(f((1, 1)))
     P = f((1, 1))

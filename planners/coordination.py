@@ -39,10 +39,38 @@ horizon without that.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from planners._kernels import worst_approach
+from planners._kernels import worst_approach, worst_approach_parts
+
+
+class PartBounds(NamedTuple):
+    """Each part's bounds as the shield reads them (``HumanEstimate``), ``(P,)`` arrays for the last axis of a call.
+
+    Attributes:
+        max_speed: ``v_max`` per part [m/s].
+        max_acceleration: ``a_max`` per part [m/s²] (a speed profile's growth rate where
+            ``speed_bound`` is finite).
+        speed_bound: the part's current speed bound [m/s], where its worst approach starts; ``−inf``
+            for a part with an acceleration bound (the hands).
+    """
+
+    max_speed: np.ndarray
+    max_acceleration: np.ndarray
+    speed_bound: np.ndarray
+
+    @classmethod
+    def from_estimate(cls, estimate, names=None) -> PartBounds | None:
+        """The bounds of ``estimate``'s entries ``names`` (default: all), or ``None`` when it has none of its own."""
+        if not len(estimate.max_speed):
+            return None
+        index = slice(None) if names is None else [estimate.names.index(n) for n in names]
+        now = np.asarray(estimate.speed_bound, dtype=float)
+        now = np.full(len(estimate.names), -np.inf) if not len(now) else now
+        return cls(np.asarray(estimate.max_speed, dtype=float)[index],
+                   np.asarray(estimate.max_acceleration, dtype=float)[index], now[index])
 
 
 @dataclass(frozen=True)
@@ -92,45 +120,61 @@ class ShieldStandoff:
         return None
 
     def distance(self, human_approach: np.ndarray | float = 0.0,
-                 robot_approach: np.ndarray | float = 0.0) -> np.ndarray:
+                 robot_approach: np.ndarray | float = 0.0, parts: PartBounds | None = None) -> np.ndarray:
         """``d_s(w, s)`` [m] for hand approach speeds ``w`` and robot approach speeds ``s`` [m/s].
 
         Negative speeds are parts moving apart: a receding hand may be followed closely (the
-        square root's argument is clipped at 0), never closer than 0.
+        square root's argument is clipped at 0), never closer than 0. ``parts``: each part's own
+        bounds along the last axis of ``w`` (the articulated body's), as the shield's rows use
+        them; ``None``: the hand bounds for every part.
         """
-        w = np.clip(np.asarray(human_approach, dtype=float), -self.max_speed, self.max_speed)
+        w = self._clipped(human_approach, parts)
         s = np.asarray(robot_approach, dtype=float)
         if not self.sampled:
             return np.sqrt(self.D) + 0.0 * (w + s)
         dt = self.control_dt
-        travel, w1 = self._hand_terms(w)  # hand displacement over the period, final approach speed
+        travel, w1 = self._hand_terms(w, parts)  # hand displacement over the period, final approach speed
         root = np.sqrt(np.maximum(self.D + self.eta * dt + self.k_phi * (s + w1), 0.0))
         return np.maximum(s * dt + travel + root, 0.0)
 
-    def _hand_terms(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _clipped(self, human_approach, parts: PartBounds | None) -> np.ndarray:
+        """Approach speeds clipped to ``±v_max`` (each part's with ``parts``)."""
+        w = np.asarray(human_approach, dtype=float)
+        v = self.max_speed if parts is None else np.asarray(parts.max_speed, dtype=float)
+        return np.clip(w, -v, v)
+
+    def _hand_terms(self, w: np.ndarray, parts: PartBounds | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(Δ_h, w₁)`` of the module docstring for hand approach speeds ``w`` [m/s]: the shield's own bound.
 
         :func:`shields.safe_set.human_worst_approach`, what the sampled rows assume, so the
-        standoff cannot drift from the shield it predicts.
+        standoff cannot drift from the shield it predicts; with ``parts``, each part's bounds and
+        start (``PartBounds.speed_bound``), broadcast along the last axis of ``w``.
         """
+        shape = np.shape(w)
         flat = np.ascontiguousarray(w, dtype=float).reshape(-1)
-        travel, final = worst_approach(flat, float(self.max_acceleration), float(self.max_speed),
-                                       float(self.control_dt))
-        return travel.reshape(np.shape(w)), final.reshape(np.shape(w))
+        dt = float(self.control_dt)
+        if parts is None:
+            travel, final = worst_approach(flat, float(self.max_acceleration), float(self.max_speed), dt)
+        else:
+            a, v, floor = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), shape)).reshape(-1)
+                           for x in (parts.max_acceleration, parts.max_speed, parts.speed_bound))
+            travel, final = worst_approach_parts(flat, a, v, floor, dt)
+        return travel.reshape(shape), final.reshape(shape)
 
-    def approach_speed(self, distance: np.ndarray | float, human_approach: np.ndarray | float = 0.0) -> np.ndarray:
+    def approach_speed(self, distance: np.ndarray | float, human_approach: np.ndarray | float = 0.0,
+                       parts: PartBounds | None = None) -> np.ndarray:
         """``s_max(d, w)`` [m/s]: the fastest robot approach the shield accepts at surface distance ``d`` [m].
 
         The largest ``s ≥ 0`` with ``d_s(w, s) ≤ d`` (:meth:`distance`), 0 where even an arm at
         rest is inside the standoff; ``inf`` with the paper's continuous-time set (its standoff
-        does not depend on the approach speed).
+        does not depend on the approach speed). ``parts``: as in :meth:`distance`.
         """
         d = np.asarray(distance, dtype=float)
-        w = np.clip(np.asarray(human_approach, dtype=float), -self.max_speed, self.max_speed)
+        w = self._clipped(human_approach, parts)
         if not self.sampled:
             return np.where(d >= np.sqrt(self.D), np.inf, 0.0) + 0.0 * w
         dt = self.control_dt
-        travel, w1 = self._hand_terms(w)
+        travel, w1 = self._hand_terms(w, parts)
         y = d - travel  # what is left for s t_c + √(D + η t_c + k_φ (s + w₁))
         c = y * y - self.D - self.eta * dt - self.k_phi * w1
         # (y − s t_c)² = D + η t_c + k_φ (s + w₁), the root with y − s t_c ≥ 0: t_c² s² − (2 y t_c + k_φ) s + c = 0.
@@ -139,7 +183,8 @@ class ShieldStandoff:
         s = 2.0 * c / (b + np.sqrt(disc))  # the smaller root, written without cancellation
         return np.where((d > 0) & (y > 0) & (c > 0), s, 0.0)
 
-    def approach_envelope(self, distance: np.ndarray, human_approach: np.ndarray, ts: float) -> np.ndarray:
+    def approach_envelope(self, distance: np.ndarray, human_approach: np.ndarray, ts: float,
+                          parts: PartBounds | None = None) -> np.ndarray:
         """Closest robot-induced distances [m] a plan sampled every ``ts`` may reach without the shield acting.
 
         Args:
@@ -147,6 +192,7 @@ class ShieldStandoff:
                 position at steps ``1…h`` (what the distance would be if the arm stayed put).
             human_approach: ``(h, …)`` the parts' predicted approach speeds [m/s].
             ts: plan sampling time [s].
+            parts: as in :meth:`distance`.
 
         Returns:
             ``(h, …)``: ``distance`` minus the most the arm can have closed in by each step when
@@ -159,6 +205,6 @@ class ShieldStandoff:
         out = np.empty_like(d)
         for q in range(d.shape[0]):
             for _ in range(sub):
-                closed = closed + (ts / sub) * self.approach_speed(np.maximum(d[q] - closed, 0.0), w[q])
+                closed = closed + (ts / sub) * self.approach_speed(np.maximum(d[q] - closed, 0.0), w[q], parts)
             out[q] = d[q] - closed
         return out

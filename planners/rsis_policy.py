@@ -53,7 +53,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from planners.cfs import CFS
-from planners.coordination import ShieldStandoff
+from planners.coordination import PartBounds, ShieldStandoff
 from planners.problem import (
     CapsuleAbovePlane,
     FrameCone,
@@ -428,7 +428,8 @@ class RSISPolicy:
                 prediction = HumanPrediction(predicted[: ref.horizon + 1, keep], prediction.radius, prediction.names)
             capsules, clearance = None, None
             if prediction is not None and self.standoff is not None:
-                capsules, clearance = self._clearance(q, payload, prediction)
+                capsules, clearance = self._clearance(q, payload, prediction,
+                                                      PartBounds.from_estimate(human, prediction.names))
             vmax = self.robot.limits.velocity
             velocity0 = np.clip(dq, -vmax, vmax)
             extra = (FrameCone(self.robot, TOOL_FRAME, goal, opt.vertical_tolerance, _CONE_SLOPE),) if cone else ()
@@ -444,7 +445,8 @@ class RSISPolicy:
         except PlannerError as err:  # e.g. a NaN in the perceived human: keep the previous plan
             return None, None, None, f"error: {err}", time.perf_counter() - t0, None
 
-    def _clearance(self, q: np.ndarray, payload, prediction: HumanPrediction) -> tuple[tuple[int, ...], np.ndarray]:
+    def _clearance(self, q: np.ndarray, payload, prediction: HumanPrediction,
+                   parts: PartBounds | None = None) -> tuple[tuple[int, ...], np.ndarray]:
         """Capsules and the ``(h, K, P)`` clearance of eq. (22c) that keeps the plan outside the shield's standoff.
 
         Per step ``q``, capsule ``k`` and part ``i``: the shield's standoff
@@ -456,6 +458,7 @@ class RSISPolicy:
         accepts (:meth:`ShieldStandoff.approach_envelope`). Where a part is already closer than that
         the clearance ramps up from the current distance at ``escape_speed``. Capsules only the
         first (vertical) joint moves cannot back away from a hand and keep ``d_min + margin``.
+        ``parts``: the parts' own bounds (the articulated body's), as the shield reads them.
         """
         opt = self.options
         assert self.standoff is not None
@@ -474,14 +477,15 @@ class RSISPolicy:
         normal = (sp_.closest - pos[1:, None]) / np.maximum(sp_.distance, 1e-9)[..., None]
         approach = np.einsum("qkpx,qpx->qkp", normal, vel[1:])
         floor = self.d_min + opt.margin
-        clearance = np.maximum(self.standoff.distance(approach, opt.approach_allowance) + opt.margin, floor)
+        clearance = np.maximum(self.standoff.distance(approach, opt.approach_allowance, parts) + opt.margin, floor)
         surface = sp_.distance - kin.capsules.radius[caps][None, :, None] - prediction.radius[None, None, :]
         if opt.approach_envelope:
             # Close in no faster than the shield lets the arm come within half the margin of its
             # standoff: the plan then reaches the full margin in finite time (an envelope towards
             # ``standoff + margin`` itself would only creep up to it), and the shield rarely acts.
             half = 0.5 * opt.margin
-            clearance = np.maximum(clearance, self.standoff.approach_envelope(surface - half, approach, opt.ts) + half)
+            clearance = np.maximum(clearance,
+                                   self.standoff.approach_envelope(surface - half, approach, opt.ts, parts) + half)
         ramp = np.maximum(surface, floor) + opt.escape_speed * opt.ts * np.arange(1, h + 1)[:, None, None]
         clearance = np.minimum(clearance, ramp)
         clearance[:, fixed] = floor

@@ -7,7 +7,7 @@ import pytest
 
 import rsis_gym  # noqa: F401  (registers the envs)
 from planners import CFS, FrameCone, HumanPrediction, Plan, ProblemError, RSISPolicy, TrajectoryProblem
-from planners.coordination import ShieldStandoff
+from planners.coordination import PartBounds, ShieldStandoff
 from planners.problem import CapsuleSphereCollision
 from rsis_gym.geometry import segment_point
 from rsis_gym.state import ControllerView, HumanEstimate
@@ -36,6 +36,37 @@ def test_defaults_standoff_is_the_default_shields():
     # At rest the next-sample row holds with equality: D − (d − travel)² + k_φ w₁ = −η t_s.
     assert p.D - (rest - travel) ** 2 + p.k_phi * w1 == pytest.approx(-p.eta * dt, abs=1e-9)
     assert rest < 0.3  # the permissive default: 0.24 m on PickPlace
+
+
+def test_per_part_standoff_is_what_the_shields_rows_assume_for_each_part():
+    """With the body's part bounds the planner's standoff follows each part, as the shield's rows do."""
+    import shields
+
+    env = shields.SafeSetShield(gym.make("rsis/PickPlace-v0", human_model="body"))
+    env.reset(seed=0)
+    standoff = ShieldStandoff.from_env(env)
+    est = env.unwrapped.core.controller_view().human
+    parts = PartBounds.from_estimate(est)
+    assert parts is not None and len(parts.max_speed) == len(est.names)
+    w = np.zeros((3, len(est.names)))
+    d = standoff.distance(w, 0.0, parts)
+    hand = est.names.index("human/right_hand")
+    elbow = est.names.index("human/right_forearm/0")
+    torso = est.names.index("human/torso/0")
+    np.testing.assert_allclose(d[:, hand], standoff.distance(0.0))  # a hand at rest: the hands' standoff
+    assert np.all(d[:, elbow] > d[:, hand])  # the elbow may move faster than its hand
+    p, dt = env.algorithm.params, env.unwrapped.control_dt
+    np.testing.assert_allclose(d[:, torso], np.sqrt(p.D + p.eta * dt))  # a fixed part: no travel, no lunge
+    # Uniform hand bounds and no speed profile are the hands' standoff, exactly.
+    n = len(est.names)
+    b = env.unwrapped.core.bounds
+    uniform = PartBounds(np.full(n, b.max_speed), np.full(n, b.max_acceleration), np.full(n, -np.inf))
+    w = np.linspace(-2.0, 2.0, 3 * n).reshape(3, n)
+    np.testing.assert_array_equal(standoff.distance(w, 0.1, uniform), standoff.distance(w, 0.1))
+    np.testing.assert_array_equal(standoff.approach_speed(0.4, w, uniform), standoff.approach_speed(0.4, w))
+    hands = gym.make("rsis/PickPlace-v0")
+    hands.reset(seed=0)
+    assert PartBounds.from_estimate(hands.unwrapped.core.controller_view().human) is None
 
 
 def test_standoff_is_read_from_the_shield_in_the_wrapper_chain(shielded):
