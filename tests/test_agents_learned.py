@@ -53,11 +53,16 @@ def test_learned_human_drives_the_env(planar_model):
     human = agents.make_human("learned", path=planar_model, deterministic=False)
     env = gym.make("rsis/PlanarReach-v0", human=human)
     env.reset(seed=0)
+    env.action_space.seed(0)  # an unseeded random arm could end the episode (success) within the 30 steps
     hands = env.unwrapped.core.world.hands
     start = hands.position.copy()
+    moved = 0.0
     for _ in range(30):
-        env.step(env.action_space.sample())
-    assert np.abs(hands.position - start).max() > 0.01
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        moved = max(moved, float(np.abs(hands.position - start).max()))
+        if term or trunc:
+            break
+    assert moved > 0.01
     obs = env.unwrapped._human_obs
     a = human.act(obs)
     assert a.shape == (6,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
