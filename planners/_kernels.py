@@ -16,7 +16,7 @@ import numpy as np
 
 from shields._capsule_pairs import capsule_sphere, normal_jacobian  # the shield's geometry, shared
 from shields._jit import kernel  # the compile options of every rsis kernel, in one place
-from shields.safe_set import human_worst_approach
+from shields.safe_set import part_worst_approach
 
 
 @kernel
@@ -73,30 +73,19 @@ def _transform(M, local, end):  # pragma: no cover - compiled
 
 
 @kernel
-def worst_approach_parts(w, a_max, v_max, w_floor, dt):  # pragma: no cover - compiled
-    """:func:`worst_approach` with each element's own bounds ``a_max``, ``v_max`` and start ``max(w, w_floor)`` (1-D).
+def worst_approach(w, a_max, v_max, speed_bound, dt):  # pragma: no cover - compiled
+    """The shield's worst-case approach over one period for every approach speed in ``w`` (1-D), each with its bounds.
 
-    The per-part form of the shield's sampled rows (``HumanEstimate.max_acceleration`` /
-    ``max_speed``, and ``speed_bound`` as ``w_floor`` for a part with a speed profile, else ``−∞``).
-    """
-    travel, final = np.empty(w.shape[0]), np.empty(w.shape[0])
-    for i in range(w.shape[0]):
-        travel[i], final[i] = human_worst_approach(max(w[i], w_floor[i]), a_max[i], v_max[i], dt, np.inf)
-    return travel, final
-
-
-@kernel
-def worst_approach(w, a_max, v_max, dt):  # pragma: no cover - compiled
-    """The shield's worst-case hand approach over one period for every approach speed in ``w`` (1-D).
-
-    :func:`shields.safe_set.human_worst_approach` (no predictor cap) element by element.
+    :func:`shields.safe_set.part_worst_approach` (no predictor cap) element by element: the
+    per-part bounds ``a_max``, ``v_max`` and ``speed_bound`` (``−inf``: the part has an
+    acceleration bound) as the shield's sampled rows read them.
 
     Returns:
         ``(travel, final)``: the displacement ``Δ_h`` [m] and final approach speed ``w₁`` [m/s].
     """
     travel, final = np.empty(w.shape[0]), np.empty(w.shape[0])
     for i in range(w.shape[0]):
-        travel[i], final[i] = human_worst_approach(w[i], a_max, v_max, dt, np.inf)
+        travel[i], final[i] = part_worst_approach(w[i], speed_bound[i], a_max[i], v_max[i], dt, np.inf)
     return travel, final
 
 
@@ -206,8 +195,7 @@ def _warm_up() -> None:
     box_and_step_violation(f(2), f(2), f(2), np.ones(1))
     row_violation(f(1), f((1, 1)), f(2), f(2), 1)
     linearized_rows(f((1, 1, 1)), f((1, 1)), f(2), np.array([-1, 0]), f(2), f((1, 1)), f(1))
-    worst_approach(f(1), 1.0, 1.0, 1.0)
-    worst_approach_parts(f(1), f(1), f(1), f(1), 1.0)
+    worst_approach(f(1), f(1), f(1), f(1), 1.0)
     all_finite(f(1))
     all_finite(f((1, 1)))
     P = f((1, 1))

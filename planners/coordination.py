@@ -43,7 +43,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from planners._kernels import worst_approach, worst_approach_parts
+from planners._kernels import worst_approach
 
 
 class PartBounds(NamedTuple):
@@ -146,19 +146,18 @@ class ShieldStandoff:
     def _hand_terms(self, w: np.ndarray, parts: PartBounds | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(Δ_h, w₁)`` of the module docstring for hand approach speeds ``w`` [m/s]: the shield's own bound.
 
-        :func:`shields.safe_set.human_worst_approach`, what the sampled rows assume, so the
+        :func:`shields.safe_set.part_worst_approach`, what the sampled rows assume, so the
         standoff cannot drift from the shield it predicts; with ``parts``, each part's bounds and
         start (``PartBounds.speed_bound``), broadcast along the last axis of ``w``.
         """
         shape = np.shape(w)
         flat = np.ascontiguousarray(w, dtype=float).reshape(-1)
-        dt = float(self.control_dt)
-        if parts is None:
-            travel, final = worst_approach(flat, float(self.max_acceleration), float(self.max_speed), dt)
-        else:
-            a, v, floor = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), shape)).reshape(-1)
-                           for x in (parts.max_acceleration, parts.max_speed, parts.speed_bound))
-            travel, final = worst_approach_parts(flat, a, v, floor, dt)
+        if parts is None:  # the hand bounds for every part, each starting at its approach speed
+            parts = PartBounds(np.asarray(self.max_speed, dtype=float), np.asarray(self.max_acceleration, dtype=float),
+                               np.asarray(-np.inf))
+        a, v, floor = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), shape)).reshape(-1)
+                       for x in (parts.max_acceleration, parts.max_speed, parts.speed_bound))
+        travel, final = worst_approach(flat, a, v, floor, float(self.control_dt))
         return travel.reshape(shape), final.reshape(shape)
 
     def approach_speed(self, distance: np.ndarray | float, human_approach: np.ndarray | float = 0.0,

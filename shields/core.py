@@ -592,12 +592,12 @@ def _sampled_constraint(a, b, cap_radius, support, jacobians, dq, capsules, part
     n_parts = part_position.shape[0]
     cap = _approach_caps(t.normal, v_centre, v_radius, n_parts)
     P = t.d.shape[0]
-    a_max, v_max, w_start = np.empty(P), np.empty(P), np.empty(P)
+    a_max, v_max, speed_bound = np.empty(P), np.empty(P), np.empty(P)
     for i in range(P):  # pairs are capsule-major over the parts
         p = i % n_parts
-        a_max[i], v_max[i], w_start[i] = part_acceleration[p], part_speed[p], max(t.approach[i], part_speed_now[p])
+        a_max[i], v_max[i], speed_bound[i] = part_acceleration[p], part_speed[p], part_speed_now[p]
     u_lin = np.minimum(np.maximum(u_ref, lo), hi)
-    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, w_start, u_lin, scalars[Scalar.K_PHI],
+    G, h = _sampled_rows(t.n_jacobian, t.n_drift, t.d, t.d_dot, t.approach, speed_bound, u_lin, scalars[Scalar.K_PHI],
                          scalars[Scalar.ETA], a_max, v_max, scalars[Scalar.DT], scalars[Scalar.D], cap, extrapolate)
     if len(t.d) == 0:
         return G, h, -np.inf, np.inf

@@ -141,6 +141,19 @@ def human_worst_approach(w: float, a_max: float, v_max: float, dt: float,
     return travel, prev
 
 
+@kernel
+def part_worst_approach(w: float, speed_bound: float, a_max: float, v_max: float, dt: float,
+                        w_cap: float = np.inf) -> tuple[float, float]:
+    """:func:`human_worst_approach` of a part with approach speed ``w`` and speed bound ``speed_bound``.
+
+    A part with a speed profile (``HumanEstimate.speed_bound``: ``a_max`` bounds the growth of
+    its speed bound, not its acceleration) may approach at up to that bound from now on, so its
+    worst case starts there; ``speed_bound = −inf`` (a part with an acceleration bound, the
+    hands) starts at ``w``. The one rule for the shield's rows and the planner's standoff.
+    """
+    return human_worst_approach(max(w, speed_bound), a_max, v_max, dt, w_cap)
+
+
 def sampled_set_of_safe_control(
     index: SafetyIndex,
     k_phi: float,
@@ -175,14 +188,14 @@ def sampled_set_of_safe_control(
     a_max = np.ascontiguousarray(np.broadcast_to(np.asarray(max_acceleration, dtype=float), (P,)))
     v_max = np.ascontiguousarray(np.broadcast_to(np.asarray(max_speed, dtype=float), (P,)))
     G, h = _sampled_rows(
-        index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, index.approach,
+        index.n_jacobian, index.n_drift, index.d, index.d_dot, index.approach, np.full(P, -np.inf),
         np.asarray(u_lin, dtype=float), float(k_phi), float(eta), a_max, v_max, float(dt), float(D), cap, True,
     )
     return Constraint(G, h)
 
 
 @kernel
-def _sampled_rows(nJ, n_drift, d, d_dot, approach, w_start, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
+def _sampled_rows(nJ, n_drift, d, d_dot, approach, speed_bound, u_lin, k_phi, eta, a_max, v_max, dt, D, cap,
                   extrapolate):  # pragma: no cover
     """The rows of :func:`sampled_set_of_safe_control`, pair by pair (formulas of the module doc).
 
@@ -190,9 +203,8 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, w_start, u_lin, k_phi, eta, a
     next-sample distance and rate is extrapolated over the period (``ṙ t_s + β₀ t_s²/2``,
     ``β₀ t_s``). ``False``: the pairs already belong to the state ``u_lin`` reaches at the next
     sample (:func:`shields.core._sampled_constraint`); only the hands' worst-case approach is
-    added. ``a_max``, ``v_max``: ``(P,)`` the bounds of each pair's part; ``w_start`` ``(P,)``
-    the approach speed its worst case starts from: ``approach`` for a part with an acceleration
-    bound, the part's speed bound for one with a speed profile (``HumanEstimate.speed_bound``).
+    added. ``a_max``, ``v_max``, ``speed_bound``: ``(P,)`` the bounds of each pair's part
+    (:func:`part_worst_approach`; ``speed_bound = −inf`` for a part with an acceleration bound).
     """
     P, nv = nJ.shape
     G = np.empty((P, nv))
@@ -202,7 +214,7 @@ def _sampled_rows(nJ, n_drift, d, d_dot, approach, w_start, u_lin, k_phi, eta, a
         for j in range(nv):
             nJu += nJ[i, j] * u_lin[j]
         beta0 = nJu + n_drift[i]  # nᵀ(J_c u_lin + H_c)
-        travel, w1 = human_worst_approach(w_start[i], a_max[i], v_max[i], dt, cap[i])
+        travel, w1 = part_worst_approach(approach[i], speed_bound[i], a_max[i], v_max[i], dt, cap[i])
         r_dot = d_dot[i] + approach[i]
         if extrapolate:
             d1 = d[i] + r_dot * dt + 0.5 * beta0 * dt * dt - travel

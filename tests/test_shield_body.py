@@ -170,3 +170,16 @@ def test_the_shield_lets_the_expert_do_pick_and_place_next_to_the_body():
     policy = make_robot_policy("expert", env)
     counts, active, info = _run(env, lambda obs: policy.predict(obs)[0], 0, 400)
     assert info["is_success"] and counts["moving"] == 0 and active > 0
+
+
+def test_a_receiving_mask_of_the_wrong_length_is_a_clear_error():
+    """ControllerView.receiving must have one flag per entry of view.others."""
+    from shields.exceptions import ShieldInputError
+
+    env = SafeSetShield(gym.make("rsis/PickPlace-v0", human_model="body"))
+    env.reset(seed=0)
+    view = env.unwrapped.core.controller_view()
+    assert view.receiving is not None and len(view.receiving) == len(view.others.radius)
+    bad = dataclasses.replace(view, receiving=np.ones(len(view.others.radius) + 1, dtype=bool))
+    with pytest.raises(ShieldInputError, match=r"view.receiving must be None or \(11,\) bools"):
+        env.algorithm.filter(bad, np.full(6, 5.0))
